@@ -1,0 +1,35 @@
+# taichi-insect: the two commands a new user needs.
+#   make demo   set up .venv if missing, then run the main job on a built-in default
+#   make test   set up .venv if missing, then run the test suite (CPU backend)
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+export TI_SKIP_VERSION_CHECK := ON
+export TI_OFFLINE_CACHE_FILE_PATH := $(CURDIR)/.cache/taichi
+export MPLBACKEND := Agg
+
+.PHONY: demo test bench lint clean setup
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -c constraints.txt -e ".[dev]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m taichi_insect demo --out out
+
+test: $(STAMP)
+	$(PY) -m pytest -q -ra
+
+bench: $(STAMP)
+	$(PY) -m taichi_insect bench physics --json
+
+lint: $(STAMP)
+	$(PY) -m ruff check taichi_insect tests tools
+
+clean:
+	rm -rf out .cache .pytest_cache

@@ -1,0 +1,5 @@
+"""`python -m taichi_insect` runs the command-line interface."""
+
+from taichi_insect.cli import main
+
+raise SystemExit(main())

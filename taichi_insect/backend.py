@@ -1,0 +1,114 @@
+"""The one module that initialises Taichi.
+
+`init()` picks the backend (CUDA when available, else CPU; overridable by the
+`TAICHI_INSECT_ARCH` environment variable or an explicit `arch=` argument), the default
+float precision, CPU thread count, seed and offline-cache location, and turns off
+Taichi's network version check. Calling it again with the same settings does nothing;
+calling it with different settings re-initialises Taichi (kernels recompile, existing
+Taichi fields become invalid, torch tensors are unaffected). Nothing here runs at import.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+
+ARCH_ENV = "TAICHI_INSECT_ARCH"
+PRECISIONS = ("f32", "f64")
+ARCHS = ("auto", "cpu", "cuda", "vulkan")
+
+
+@dataclass(frozen=True)
+class BackendConfig:
+    """What `init` chose. arch: "cpu" or "cuda"...; precision: "f32" or "f64"."""
+
+    arch: str
+    precision: str
+    threads: int
+    seed: int
+    offline_cache_dir: str
+
+    @property
+    def torch_dtype(self):
+        import torch
+
+        return torch.float64 if self.precision == "f64" else torch.float32
+
+    @property
+    def torch_device(self) -> str:
+        return "cuda" if self.arch == "cuda" else "cpu"
+
+
+_current: BackendConfig | None = None
+
+
+def _cuda_available() -> bool:
+    try:
+        import torch
+
+        return bool(torch.cuda.is_available())
+    except Exception:  # pragma: no cover - torch import failure
+        return False
+
+
+def default_cache_dir() -> str:
+    env = os.environ.get("TI_OFFLINE_CACHE_FILE_PATH")
+    if env:
+        return env
+    return str(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "taichi_insect")
+
+
+def init(arch: str | None = None, precision: str = "f32", threads: int | None = None,
+         seed: int = 0, offline_cache_dir: str | None = None) -> BackendConfig:
+    """Initialise Taichi once; return the configuration in force."""
+    global _current
+    import taichi as ti
+
+    arch = (arch or os.environ.get(ARCH_ENV) or "auto").lower()
+    if arch not in ARCHS:
+        raise ValueError(f"arch {arch!r} is not supported; allowed: {', '.join(ARCHS)} "
+                         f"(also settable through ${ARCH_ENV})")
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision {precision!r} is not supported; allowed: {', '.join(PRECISIONS)}")
+    if arch == "auto":
+        arch = "cuda" if _cuda_available() else "cpu"
+    threads = int(threads if threads is not None else (os.cpu_count() or 1))
+    cache = offline_cache_dir or default_cache_dir()
+    wanted = BackendConfig(arch, precision, threads, int(seed), cache)
+    if _current == wanted:
+        return _current
+    ti_arch = {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan}[arch]
+    kwargs = dict(
+        arch=ti_arch,
+        default_fp=ti.f64 if precision == "f64" else ti.f32,
+        default_ip=ti.i32,
+        random_seed=int(seed),
+        offline_cache=True,
+        offline_cache_file_path=cache,
+        log_level=ti.WARN,
+        check_out_of_bound=False,
+    )
+    if arch == "cpu":
+        kwargs["cpu_max_num_threads"] = threads
+    ti.init(**kwargs)
+    _current = wanted
+    return _current
+
+
+def current() -> BackendConfig:
+    """The configuration in force, initialising with defaults if needed."""
+    return _current if _current is not None else init()
+
+
+def ensure(precision: str | None = None, arch: str | None = None) -> BackendConfig:
+    """Initialise if needed; re-initialise only when a different precision/arch is asked."""
+    cfg = _current
+    if cfg is None:
+        return init(arch=arch, precision=precision or "f32")
+    if (precision and precision != cfg.precision) or (arch and arch != cfg.arch):
+        return init(arch=arch or cfg.arch, precision=precision or cfg.precision,
+                    threads=cfg.threads, seed=cfg.seed, offline_cache_dir=cfg.offline_cache_dir)
+    return cfg

@@ -1,0 +1,157 @@
+"""Command-line interface: `taichi-insect <command>` (also `python -m taichi_insect`).
+
+Every command that writes figures takes `--json` and then prints exactly one JSON object
+on stdout (human-readable progress goes to stderr). Bad input exits with status 2 and
+one clear message naming the file, field and allowed range.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from taichi_insect.errors import DataFileError
+
+
+def _emit(args, result: dict, text: str):
+    if getattr(args, "json", False):
+        print(json.dumps(result, indent=None, default=float))
+    else:
+        print(text)
+
+
+def _log(msg: str):
+    print(msg, file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------- species
+def cmd_species(args):
+    from taichi_insect.species import builtin_species_names, load_species
+
+    if args.action == "list":
+        rows = [load_species(n) for n in builtin_species_names()]
+        result = {"species": [{"name": s.name, "latin_name": s.latin_name, "n_wings": s.n_wings,
+                               "path": s.path} for s in rows]}
+        text = "\n".join(f"{s.name:10s} {s.latin_name:20s} {s.n_wings} wings" for s in rows)
+        _emit(args, result, text)
+        return 0
+    if not args.name:
+        raise SystemExit("species show: give a species NAME or PATH")
+    s = load_species(args.name)
+    summary = s.summary()
+    text = "\n".join(f"{k:28s} {v}" for k, v in summary.items())
+    _emit(args, summary, text)
+    return 0
+
+
+# --------------------------------------------------------------------------- wingbeat fit
+def cmd_fit_wingbeat(args):
+    import numpy as np
+
+    from taichi_insect import fourier_fit, plotting
+
+    cols = [args.time_col, args.stroke_col, args.deviation_col, args.rotation_col]
+    data = fourier_fit.load_columns(args.path, cols)
+    t = data[:, 0]
+    keep = np.ones(len(t), bool)
+    if args.t_min is not None:
+        keep &= t >= args.t_min
+    if args.t_max is not None:
+        keep &= t < args.t_max
+    if keep.sum() < 8:
+        raise DataFileError(args.path, "time", f"only {int(keep.sum())} samples in the requested window")
+    scale = 180.0 / math.pi if args.units == "rad" else 1.0
+    angles = {name: data[keep, i + 1] * scale for i, name in enumerate(("stroke", "deviation", "rotation"))}
+    period = args.period if args.segment == "period" else None
+    if args.segment == "period" and period is None:
+        raise SystemExit("fit-wingbeat: --segment period needs --period SECONDS")
+    fits = fourier_fit.fit_wingbeat(t[keep], angles, harmonics=args.harmonics, period=period,
+                                    t0=args.t_min if args.t_min is not None else None)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    snippet = fourier_fit.species_snippet(fits)
+    (out / "wingbeat_fit.toml").write_text(snippet)
+    png = out / "wingbeat_fit.png"
+    plotting.plot_wingbeat_fit(fits, png, title=f"{Path(args.path).name}: {args.harmonics}-harmonic fit")
+    result = {name: f.as_dict() for name, f in fits.items()}
+    result.update({"harmonics": args.harmonics, "segment": args.segment, "samples": int(keep.sum()),
+                   "png": str(png), "snippet": str(out / "wingbeat_fit.toml")})
+    text = snippet + "\n" + "\n".join(f"{n}: rmse {f.rmse_deg:.3f} deg" for n, f in fits.items())
+    _emit(args, result, text)
+    return 0
+
+
+# --------------------------------------------------------------------------- wingbeat plots
+def cmd_wingbeat(args):
+    from taichi_insect.wingbeat_demo import plot_species_wingbeats
+
+    result = plot_species_wingbeats(args.species, Path(args.out))
+    _emit(args, result, "\n".join(result["png"]))
+    return 0
+
+
+def cmd_demo(args):
+    from taichi_insect.species import builtin_species_names
+    from taichi_insect.wingbeat_demo import plot_species_wingbeats
+
+    out = Path(args.out)
+    names = builtin_species_names()
+    _log(f"demo: baseline and modulated wingbeats of {', '.join(names)} -> {out}/")
+    result = plot_species_wingbeats(names, out / "wingbeats")
+    _emit(args, result, "wrote:\n" + "\n".join(result["png"]))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="taichi-insect", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    sp = sub.add_parser("species", help="list built-in species or show one")
+    sp.add_argument("action", choices=("list", "show"))
+    sp.add_argument("name", nargs="?", help="species name or path to a TOML file")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=cmd_species)
+
+    fw = sub.add_parser("fit-wingbeat", help="fit a Fourier baseline wingbeat to recorded angles")
+    fw.add_argument("path")
+    fw.add_argument("--time-col", type=int, default=0, help="0-based column of time (s)")
+    fw.add_argument("--stroke-col", type=int, required=True)
+    fw.add_argument("--deviation-col", type=int, required=True)
+    fw.add_argument("--rotation-col", type=int, required=True)
+    fw.add_argument("--units", choices=("deg", "rad"), default="deg")
+    fw.add_argument("--t-min", type=float)
+    fw.add_argument("--t-max", type=float)
+    fw.add_argument("--segment", choices=("period", "reversals"), default="reversals")
+    fw.add_argument("--period", type=float, help="wingbeat period (s) for --segment period")
+    fw.add_argument("--harmonics", type=int, default=3)
+    fw.add_argument("--out", default="out/fit_wingbeat")
+    fw.add_argument("--json", action="store_true")
+    fw.set_defaults(func=cmd_fit_wingbeat)
+
+    wb = sub.add_parser("wingbeat", help="plot baseline and modulated wingbeats of species")
+    wb.add_argument("species", nargs="+")
+    wb.add_argument("--out", default="out/wingbeats")
+    wb.add_argument("--json", action="store_true")
+    wb.set_defaults(func=cmd_wingbeat)
+
+    dm = sub.add_parser("demo", help="the main job on built-in defaults (what `make demo` runs)")
+    dm.add_argument("--out", default="out")
+    dm.add_argument("--json", action="store_true")
+    dm.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except DataFileError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,157 @@
+"""Wingbeat kinematics as Taichi functions (twin of `taichi_insect.kinematics`).
+
+See `taichi_insect.kinematics` for the model (Lu et al. Eqs 1-2 with an accumulated
+phase and a normalised sigmoid). Side state vectors have N_WB_STATE = 7 components:
+phase (wingbeats), amp_from, amp_to (rad), freq_from, freq_to (Hz), amp_cmd (rad),
+freq_cmd (Hz).
+"""
+
+import taichi as ti
+
+MAX_HARMONICS = 8
+N_COEFF = 2 * MAX_HARMONICS + 1
+PHASE, AMP_FROM, AMP_TO, FREQ_FROM, FREQ_TO, AMP_CMD, FREQ_CMD = range(7)
+N_WB_STATE = 7
+FOURIER, COSINE = 0, 1
+TWO_PI = 6.283185307179586
+
+
+@ti.func
+def normalised_sigmoid(s, gamma):
+    """Eq 2 sigmoid, exactly 0 and 1 with zero slope at s = 0, 1: vec3 (value, d/ds, d2/ds2)."""
+    x = ti.min(ti.max(s, 0.0), 1.0)
+    sig = 1.0 / (1.0 + ti.exp(-gamma * (x - 0.5)))
+    s0 = 1.0 / (1.0 + ti.exp(gamma * 0.5))
+    span = 1.0 - 2.0 * s0
+    d0 = gamma * s0 * (1.0 - s0) / span
+    d1 = gamma * sig * (1.0 - sig)
+    d2 = gamma * d1 * (1.0 - 2.0 * sig)
+    p = x * (1.0 - x) * (1.0 - 2.0 * x)
+    p1 = 1.0 - 6.0 * x + 6.0 * x * x
+    p2 = -6.0 + 12.0 * x
+    return ti.Vector([(sig - s0) / span - d0 * p, d1 / span - d0 * p1, d2 / span - d0 * p2])
+
+
+@ti.func
+def command_profile(wb, tau, gamma, variant):
+    """vec5 (A, dA/dt, d2A/dt2, f, df/dt) of one side at its current phase."""
+    out = ti.Vector([wb[AMP_TO], 0.0, 0.0, wb[FREQ_TO], 0.0])
+    if variant == FOURIER:
+        phase = wb[PHASE]
+        s = (phase - ti.floor(phase)) / tau
+        g = normalised_sigmoid(s, gamma)
+        if s >= 1.0:
+            g[1] = 0.0
+            g[2] = 0.0
+        d_amp = wb[AMP_TO] - wb[AMP_FROM]
+        d_freq = wb[FREQ_TO] - wb[FREQ_FROM]
+        f = wb[FREQ_FROM] + d_freq * g[0]
+        s_dot = f / tau
+        f_dot = d_freq * g[1] * s_dot
+        s_ddot = f_dot / tau
+        out = ti.Vector([wb[AMP_FROM] + d_amp * g[0], d_amp * g[1] * s_dot,
+                         d_amp * (g[2] * s_dot * s_dot + g[1] * s_ddot), f, f_dot])
+    return out
+
+
+@ti.func
+def frequency_at(wb, phase, tau, gamma, variant):
+    """Blended frequency (Hz) at a trial phase in or just past the current wingbeat."""
+    f = wb[FREQ_TO]
+    if variant == FOURIER:
+        beat = ti.floor(wb[PHASE])
+        s = (phase - beat) / tau
+        if phase - beat >= 1.0:
+            s = 1.0
+        f = wb[FREQ_FROM] + (wb[FREQ_TO] - wb[FREQ_FROM]) * normalised_sigmoid(s, gamma)[0]
+    return f
+
+
+@ti.func
+def advance_side(wb, dt, tau, gamma, variant):
+    """One midpoint substep of the phase; latch the commands at a wingbeat boundary."""
+    phase = wb[PHASE]
+    f0 = frequency_at(wb, phase, tau, gamma, variant)
+    f_mid = frequency_at(wb, phase + 0.5 * dt * f0, tau, gamma, variant)
+    new_phase = phase + dt * f_mid
+    out = wb
+    if ti.floor(new_phase) > ti.floor(phase):
+        out[AMP_FROM] = wb[AMP_TO]
+        out[AMP_TO] = wb[AMP_CMD]
+        out[FREQ_FROM] = wb[FREQ_TO]
+        out[FREQ_TO] = wb[FREQ_CMD]
+    out[PHASE] = new_phase
+    return out
+
+
+@ti.func
+def series_terms(coeffs: ti.template(), s, p, k, phase, variant):
+    """vec3 (G, dG/dphi, d2G/dphi2) of series k of species s, pair p (a0 excluded)."""
+    g = ti.Vector([0.0, 0.0, 0.0])
+    for n in ti.static(range(MAX_HARMONICS)):
+        if variant == FOURIER or n == 0:
+            w = TWO_PI * (n + 1)
+            c = ti.cos(w * phase)
+            sn = ti.sin(w * phase)
+            a = coeffs[s, p, k, 1 + n]
+            b = coeffs[s, p, k, 1 + MAX_HARMONICS + n]
+            g += ti.Vector([a * c + b * sn, w * (-a * sn + b * c), -w * w * (a * c + b * sn)])
+    return g
+
+
+@ti.func
+def wing_angles(coeffs: ti.template(), s, p, scaled, amp_b, prof, phase, variant):
+    """Stroke, deviation, rotation (rad), rates (rad/s), accelerations (rad/s^2): 3x3 matrix.
+
+    Row 0: angles, row 1: rates, row 2: accelerations; columns stroke, deviation, rotation.
+    prof: vec5 from `command_profile`; scaled: vec3 of 0/1.
+    """
+    out = ti.Matrix.zero(float, 3, 3)
+    f = prof[3]
+    f_dot = prof[4]
+    for k in ti.static(range(3)):
+        g = series_terms(coeffs, s, p, k, phase, variant)
+        r = 1.0
+        r1 = 0.0
+        r2 = 0.0
+        if scaled[k] > 0.5:
+            r = prof[0] / amp_b
+            r1 = prof[1] / amp_b
+            r2 = prof[2] / amp_b
+        out[0, k] = coeffs[s, p, k, 0] + r * g[0]
+        out[1, k] = r1 * g[0] + r * g[1] * f
+        out[2, k] = r2 * g[0] + 2.0 * r1 * g[1] * f + r * (g[2] * f * f + g[1] * f_dot)
+    return out
+
+
+@ti.kernel
+def trace_wingbeat(coeffs: ti.types.ndarray(), scaled: ti.types.ndarray(),
+                   params: ti.types.ndarray(), commands: ti.types.ndarray(),
+                   wb0: ti.types.ndarray(), variant: ti.i32, out: ti.types.ndarray()):
+    """Trace one wing's angles over S substeps for a command schedule (tests, tools).
+
+    coeffs: (1, 1, 3, N_COEFF) rad; scaled: (3,); params: (4,) = dt s, tau, gamma, A_b rad;
+    commands: (S, 3) = amplitude rad, frequency Hz, apply flag (1: new command before
+    this substep, 0: keep);
+    wb0: (N_WB_STATE,) initial side state; out: (S, 11) = phase, 3 angles, 3 rates,
+    3 accelerations, amplitude. Serial (one trace).
+    """
+    ti.loop_config(serialize=True)
+    for _ in range(1):
+        wb = ti.Vector.zero(float, N_WB_STATE)
+        for j in ti.static(range(N_WB_STATE)):
+            wb[j] = wb0[j]
+        sc = ti.Vector([scaled[0], scaled[1], scaled[2]])
+        dt, tau, gamma, amp_b = params[0], params[1], params[2], params[3]
+        for i in range(commands.shape[0]):
+            if commands[i, 2] > 0.5:
+                wb[AMP_CMD] = commands[i, 0]
+                wb[FREQ_CMD] = commands[i, 1]
+            prof = command_profile(wb, tau, gamma, variant)
+            ang = wing_angles(coeffs, 0, 0, sc, amp_b, prof, wb[PHASE], variant)
+            out[i, 0] = wb[PHASE]
+            for r in ti.static(range(3)):
+                for k in ti.static(range(3)):
+                    out[i, 1 + 3 * r + k] = ang[r, k]
+            out[i, 10] = prof[0]
+            wb = advance_side(wb, dt, tau, gamma, variant)

@@ -1,0 +1,389 @@
+"""Species as data: load, validate and derive the parameters of one insect species.
+
+A species file (TOML, SI units, other units carry a suffix such as `_deg`) holds the body
+(mass, dimensions for the prolate-spheroid inertia of Eq 11), one or two wing pairs
+(hinge, length, planform, stroke plane, baseline wingbeat as a Fourier series, Eq 1),
+the commanded amplitude and frequency ranges, aerodynamic coefficients (Eqs 4, 7) and
+the real-data statistics used by the rewards (Eqs 14-15). Every number cites its source
+in the `[sources]` table (dotted field path -> citation, or "estimate").
+
+Derived quantities (wing area, second moment of area, aspect ratio, inertia tensor,
+wing loading, baseline amplitude) are computed here, never typed in.
+
+Frames: body frame x forward (head), y left, z dorsal (up), origin at the body-frame
+reference point; `center_of_mass_m` is the centre of mass in that frame. Only the left
+wing of each pair is described; the right wing is its mirror image (y -> -y).
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from taichi_insect.errors import DataFileError
+from taichi_insect.planform import BladeElements, Planform
+from taichi_insect.validation import Field, validate
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+GRAVITY_M_S2 = 9.80665
+MAX_HARMONICS = 8
+MAX_WING_PAIRS = 2
+ANGLES = ("stroke", "deviation", "rotation")
+
+_FOURIER = {
+    "a0": Field("number", lo=-180.0, hi=180.0, unit="deg"),
+    "a": Field("numbers", lo=-180.0, hi=180.0, min_length=1, unit="deg"),
+    "b": Field("numbers", lo=-180.0, hi=180.0, min_length=1, unit="deg"),
+}
+
+_TABLE_PLANFORM = {
+    "kind": Field("str", choices=("table",)),
+    "span_fraction": Field("numbers", lo=0.0, hi=1.0, min_length=2),
+    "chord_m": Field("numbers", lo=0.0, hi=1.0, min_length=2, unit="m"),
+    "axis_from_leading_edge": Field("number", lo=0.0, hi=1.0),
+}
+
+_OUTLINE_PLANFORM = {
+    "kind": Field("str", choices=("fourier_outline",)),
+    "a0": Field("number", lo=0.0, hi=4.0),
+    "a": Field("numbers", lo=-2.0, hi=2.0, min_length=1),
+    "b": Field("numbers", lo=-2.0, hi=2.0, min_length=1),
+    "center": Field("numbers", lo=-2.0, hi=2.0, length=2),
+}
+
+_WING_PAIR = {
+    "name": Field("str"),
+    "hinge_left_m": Field("vec3", lo=-0.5, hi=0.5, unit="m"),
+    "length_m": Field("number", lo=1e-4, hi=0.5, unit="m"),
+    "stroke_plane_deg": Field("number", lo=-180.0, hi=180.0, unit="deg"),
+    "blade_elements": Field("int", lo=2, hi=512, required=False, default=16),
+    "planform": Field("table"),
+    "stroke_deg": _FOURIER,
+    "deviation_deg": _FOURIER,
+    "rotation_deg": _FOURIER,
+}
+
+SCHEMA = {
+    "species": {
+        "name": Field("str"),
+        "latin_name": Field("str"),
+        "description": Field("str", required=False, default=""),
+    },
+    "body": {
+        "mass_kg": Field("number", lo=1e-8, hi=1.0, unit="kg"),
+        "length_m": Field("number", lo=1e-4, hi=0.5, unit="m"),
+        "width_m": Field("number", lo=1e-4, hi=0.5, unit="m"),
+        "depth_m": Field("number", lo=1e-4, hi=0.5, unit="m"),
+        "center_of_mass_m": Field("vec3", lo=-0.5, hi=0.5, unit="m", required=False,
+                                  default=[0.0, 0.0, 0.0]),
+        "pitch_deg": Field("number", lo=-90.0, hi=90.0, unit="deg"),
+    },
+    "wingbeat": {
+        "baseline_frequency_hz": Field("number", lo=0.1, hi=2000.0, unit="Hz"),
+        "amplitude_range_deg": Field("numbers", lo=0.0, hi=360.0, length=2, unit="deg"),
+        "frequency_range_hz": Field("numbers", lo=0.0, hi=4000.0, length=2, unit="Hz"),
+        "transition_fraction": Field("number", lo=0.01, hi=1.0, required=False, default=0.5),
+        "transition_gamma": Field("number", lo=0.1, hi=100.0, required=False, default=10.0),
+        "substeps_per_wingbeat": Field("int", lo=4, hi=8192, required=False, default=32),
+        "amplitude_scaled_angles": Field("strs", choices=ANGLES, required=False,
+                                         default=list(ANGLES)),
+    },
+    "aerodynamics": {
+        "C_Pa": Field("number", lo=0.0, hi=20.0),
+        "C_D0": Field("number", lo=0.0, hi=5.0),
+        "C_r": Field("number", lo=-20.0, hi=20.0),
+        "air_density_kg_m3": Field("number", lo=0.01, hi=2000.0, unit="kg/m^3",
+                                   required=False, default=1.225),
+    },
+    "statistics": {
+        "amplitude_mean_deg": Field("number", lo=0.0, hi=360.0, unit="deg"),
+        "amplitude_sd_deg": Field("number", lo=1e-6, hi=360.0, unit="deg"),
+        "frequency_mean_hz": Field("number", lo=0.0, hi=4000.0, unit="Hz"),
+        "frequency_sd_hz": Field("number", lo=1e-6, hi=4000.0, unit="Hz"),
+        "speed_range_m_s": Field("numbers", lo=0.0, hi=100.0, length=2, unit="m/s"),
+        "acceleration_range_m_s2": Field("numbers", lo=0.0, hi=1000.0, length=2, unit="m/s^2"),
+    },
+    "wing_pair": Field("tables"),  # checked one by one by _wing_pair
+    "sources": Field("table"),
+}
+
+
+@dataclass(frozen=True)
+class FourierSeries:
+    """W(t) = a0 + sum_n a_n cos(2 pi n t) + b_n sin(2 pi n t), t in wingbeats, radians."""
+
+    a0: float
+    a: np.ndarray
+    b: np.ndarray
+
+    def __call__(self, t):
+        t = np.asarray(t, float)[..., None]
+        n = np.arange(1, len(self.a) + 1)
+        w = 2.0 * np.pi * n * t
+        return self.a0 + (self.a * np.cos(w) + self.b * np.sin(w)).sum(-1)
+
+    def padded(self, harmonics=MAX_HARMONICS):
+        """(2 * harmonics + 1,) array [a0, a_1..a_H, b_1..b_H], zero padded."""
+        out = np.zeros(2 * harmonics + 1)
+        out[0] = self.a0
+        out[1:1 + len(self.a)] = self.a
+        out[1 + harmonics:1 + harmonics + len(self.b)] = self.b
+        return out
+
+
+@dataclass(frozen=True)
+class WingPair:
+    """One wing pair; the left wing is described, the right one is its mirror image."""
+
+    name: str
+    hinge_left_m: np.ndarray          # (3,) body frame, relative to the centre of mass, m
+    length_m: float
+    stroke_plane_rad: float           # WABBIT eta0: body->stroke plane is Ry(eta0)
+    planform: Planform
+    elements: BladeElements
+    stroke: FourierSeries             # radians
+    deviation: FourierSeries
+    rotation: FourierSeries
+
+    @property
+    def area_m2(self) -> float:
+        return self.planform.area()
+
+    @property
+    def s2_m4(self) -> float:
+        return self.planform.moment(2)
+
+
+@dataclass(frozen=True)
+class Species:
+    """A validated species with its derived quantities (SI units)."""
+
+    name: str
+    latin_name: str
+    path: str
+    raw: dict = field(repr=False)
+    mass_kg: float = 0.0
+    body_length_m: float = 0.0
+    body_width_m: float = 0.0
+    body_depth_m: float = 0.0
+    body_pitch_rad: float = 0.0
+    wing_pairs: tuple = ()
+    baseline_frequency_hz: float = 0.0
+    amplitude_range_rad: tuple = (0.0, 0.0)
+    frequency_range_hz: tuple = (0.0, 0.0)
+    transition_fraction: float = 0.5
+    transition_gamma: float = 10.0
+    substeps_per_wingbeat: int = 32
+    amplitude_scaled: tuple = (True, True, True)
+    C_Pa: float = 0.0
+    C_D0: float = 0.0
+    C_r: float = 0.0
+    air_density: float = 1.225
+    statistics: dict = field(default_factory=dict)
+
+    @property
+    def n_wings(self) -> int:
+        return 2 * len(self.wing_pairs)
+
+    @property
+    def inertia_kg_m2(self) -> np.ndarray:
+        """Principal inertia of a solid ellipsoid (Eq 11) with semi-axes L/2, W/2, D/2.
+
+        Lu et al. Eq 11 writes I_x = m/5 (b_w^2 + b_d^2) with b the semi-axes of the
+        prolate spheroid; the body length, width and depth are full axes, hence /2.
+        """
+        a, b, c = self.body_length_m / 2, self.body_width_m / 2, self.body_depth_m / 2
+        m = self.mass_kg
+        return np.diag([m / 5 * (b * b + c * c), m / 5 * (a * a + c * c), m / 5 * (a * a + b * b)])
+
+    @property
+    def wing_area_m2(self) -> float:
+        """Area of all wings together (both sides, all pairs)."""
+        return 2.0 * sum(p.area_m2 for p in self.wing_pairs)
+
+    @property
+    def wing_loading_n_m2(self) -> float:
+        return self.mass_kg * GRAVITY_M_S2 / self.wing_area_m2
+
+    @property
+    def baseline_amplitude_rad(self) -> float:
+        """A_b of Eq 1: peak-to-peak stroke angle of the first pair's baseline cycle."""
+        s = self.wing_pairs[0].stroke(np.linspace(0.0, 1.0, 4097))
+        return float(s.max() - s.min())
+
+    def summary(self) -> dict:
+        fore = self.wing_pairs[0]
+        return {
+            "name": self.name,
+            "latin_name": self.latin_name,
+            "path": self.path,
+            "mass_kg": self.mass_kg,
+            "n_wings": self.n_wings,
+            "wing_pairs": [p.name for p in self.wing_pairs],
+            "wing_length_m": fore.length_m,
+            "wing_area_m2": fore.area_m2,
+            "wing_area_total_m2": self.wing_area_m2,
+            "second_moment_of_area_m4": fore.s2_m4,
+            "nondimensional_s2": fore.s2_m4 / (fore.area_m2 * fore.length_m**2),
+            "aspect_ratio": fore.length_m**2 / fore.area_m2,
+            "inertia_kg_m2": np.diag(self.inertia_kg_m2).tolist(),
+            "wing_loading_n_m2": self.wing_loading_n_m2,
+            "baseline_frequency_hz": self.baseline_frequency_hz,
+            "baseline_amplitude_deg": math.degrees(self.baseline_amplitude_rad),
+            "amplitude_range_deg": [math.degrees(a) for a in self.amplitude_range_rad],
+            "frequency_range_hz": list(self.frequency_range_hz),
+            "aerodynamics": {"C_Pa": self.C_Pa, "C_D0": self.C_D0, "C_r": self.C_r},
+            "blade_elements": [len(p.elements.r) for p in self.wing_pairs],
+        }
+
+
+def builtin_species_names() -> list[str]:
+    root = importlib.resources.files("taichi_insect") / "data" / "species"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def _species_path(name_or_path) -> Path:
+    text = str(name_or_path)
+    if text.endswith(".toml") or "/" in text or "\\" in text:
+        return Path(text)
+    root = importlib.resources.files("taichi_insect") / "data" / "species"
+    path = Path(str(root / f"{text}.toml"))
+    if not path.exists():
+        raise DataFileError(path, None, f"no built-in species named {text!r}; "
+                            f"built-in species: {', '.join(builtin_species_names())}")
+    return path
+
+
+def _series(spec: dict, path, field: str) -> FourierSeries:
+    if len(spec["a"]) != len(spec["b"]):
+        raise DataFileError(path, field, f"'a' and 'b' must have the same length "
+                            f"(got {len(spec['a'])} and {len(spec['b'])})")
+    if len(spec["a"]) > MAX_HARMONICS:
+        raise DataFileError(path, field, f"at most {MAX_HARMONICS} harmonics are allowed, "
+                            f"got {len(spec['a'])}")
+    deg = math.pi / 180.0
+    return FourierSeries(spec["a0"] * deg, np.asarray(spec["a"]) * deg, np.asarray(spec["b"]) * deg)
+
+
+def _planform(spec: dict, length: float, path, field: str) -> Planform:
+    kind = spec.get("kind")
+    if kind == "table":
+        spec = validate(spec, _TABLE_PLANFORM, path, field + ".")
+        s, c = spec["span_fraction"], spec["chord_m"]
+        if len(s) != len(c):
+            raise DataFileError(path, field + ".chord_m",
+                                f"needs one chord per span_fraction ({len(s)}), got {len(c)}")
+        if any(b <= a for a, b in zip(s, s[1:])):
+            raise DataFileError(path, field + ".span_fraction", "must be strictly increasing")
+        planform = Planform.from_table(length, s, c, spec["axis_from_leading_edge"])
+    elif kind == "fourier_outline":
+        spec = validate(spec, _OUTLINE_PLANFORM, path, field + ".")
+        if len(spec["a"]) != len(spec["b"]):
+            raise DataFileError(path, field + ".b", "'a' and 'b' must have the same length")
+        planform = Planform.from_fourier_outline(length, spec["a0"], spec["a"], spec["b"],
+                                                 spec["center"])
+    else:
+        raise DataFileError(path, field + ".kind",
+                            f"unknown planform kind {kind!r}; allowed: table, fourier_outline")
+    if planform.area() <= 0.0:
+        raise DataFileError(path, field, "planform has zero area")
+    if planform.max_chord() > 2.0 * length:
+        raise DataFileError(path, field + ".chord_m",
+                            f"maximum chord {planform.max_chord():.4g} m is not plausible: "
+                            f"allowed at most 2 x wing length ({2 * length:.4g} m)")
+    if planform.tip > 1.05 * length:
+        raise DataFileError(path, field, f"outline reaches {planform.tip:.4g} m, beyond the "
+                            f"wing length {length:.4g} m")
+    return planform
+
+
+def _wing_pair(spec, com, path, index) -> WingPair:
+    prefix = f"wing_pair[{index}]"
+    spec = validate(spec, _WING_PAIR, path, prefix + ".")
+    length = spec["length_m"]
+    planform = _planform(spec["planform"], length, path, prefix + ".planform")
+    if spec["hinge_left_m"][1] < 0.0:
+        raise DataFileError(path, prefix + ".hinge_left_m",
+                            "the left hinge must have y >= 0 (body y axis points left)")
+    series = {a: _series(spec[f"{a}_deg"], path, f"{prefix}.{a}_deg") for a in ANGLES}
+    return WingPair(
+        name=spec["name"],
+        hinge_left_m=np.asarray(spec["hinge_left_m"]) - np.asarray(com),
+        length_m=length,
+        stroke_plane_rad=math.radians(spec["stroke_plane_deg"]),
+        planform=planform,
+        elements=planform.blade_elements(spec["blade_elements"]),
+        **series,
+    )
+
+
+def load_species(name_or_path) -> Species:
+    """Load a species by built-in name (`hoverfly`) or by path; raise DataFileError if bad."""
+    path = _species_path(name_or_path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DataFileError(path, None, f"cannot read file: {exc.strerror}") from None
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DataFileError(path, None, f"not valid TOML: {exc}") from None
+    data = validate(raw, SCHEMA, path)
+    pairs_raw = data["wing_pair"]
+    if not 1 <= len(pairs_raw) <= MAX_WING_PAIRS:
+        raise DataFileError(path, "wing_pair", f"expected 1 to {MAX_WING_PAIRS} [[wing_pair]] tables, "
+                            f"got {len(pairs_raw)}")
+    body, beat, aero, stats = data["body"], data["wingbeat"], data["aerodynamics"], data["statistics"]
+    pairs = tuple(_wing_pair(p, body["center_of_mass_m"], path, i) for i, p in enumerate(pairs_raw))
+    names = [p.name for p in pairs]
+    if len(set(names)) != len(names):
+        raise DataFileError(path, "wing_pair.name", f"wing pair names must differ, got {names}")
+    for key in ("amplitude_range_deg", "frequency_range_hz"):
+        lo, hi = beat[key]
+        if not lo < hi:
+            raise DataFileError(path, f"wingbeat.{key}", f"needs [min, max] with min < max, got {[lo, hi]}")
+    f_lo, f_hi = beat["frequency_range_hz"]
+    if f_lo <= 0.0:
+        raise DataFileError(path, "wingbeat.frequency_range_hz", "minimum frequency must be > 0 Hz")
+    for key in ("speed_range_m_s", "acceleration_range_m_s2"):
+        lo, hi = stats[key]
+        if not lo <= hi:
+            raise DataFileError(path, f"statistics.{key}",
+                                f"needs [min, max] with min <= max, got {[lo, hi]}")
+    deg = math.pi / 180.0
+    species = Species(
+        name=data["species"]["name"],
+        latin_name=data["species"]["latin_name"],
+        path=str(path),
+        raw=raw,
+        mass_kg=body["mass_kg"],
+        body_length_m=body["length_m"],
+        body_width_m=body["width_m"],
+        body_depth_m=body["depth_m"],
+        body_pitch_rad=body["pitch_deg"] * deg,
+        wing_pairs=pairs,
+        baseline_frequency_hz=beat["baseline_frequency_hz"],
+        amplitude_range_rad=(beat["amplitude_range_deg"][0] * deg, beat["amplitude_range_deg"][1] * deg),
+        frequency_range_hz=(f_lo, f_hi),
+        transition_fraction=beat["transition_fraction"],
+        transition_gamma=beat["transition_gamma"],
+        substeps_per_wingbeat=beat["substeps_per_wingbeat"],
+        amplitude_scaled=tuple(a in beat["amplitude_scaled_angles"] for a in ANGLES),
+        C_Pa=aero["C_Pa"],
+        C_D0=aero["C_D0"],
+        C_r=aero["C_r"],
+        air_density=aero["air_density_kg_m3"],
+        statistics=stats,
+    )
+    if species.baseline_amplitude_rad <= 0.0:
+        raise DataFileError(path, "wing_pair[0].stroke_deg", "baseline stroke has zero amplitude")
+    return species

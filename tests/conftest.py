@@ -1,0 +1,26 @@
+"""Shared fixtures: the ../shared data folder and a CPU float64 Taichi backend."""
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+CFD = SHARED / "data" / "bumblebee_cfd"
+
+
+@pytest.fixture(scope="session")
+def cfd_dir():
+    if not (CFD / "kinematics.t").exists():
+        pytest.skip(f"the shared CFD dataset is absent ({CFD}); it lives beside the checkout")
+    return CFD
+
+
+@pytest.fixture(scope="session")
+def ti64():
+    """Taichi on the CPU in float64 (the precision the reference comparisons need)."""
+    from taichi_insect import backend
+
+    return backend.ensure(precision="f64", arch="cpu")

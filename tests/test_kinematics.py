@@ -1,0 +1,123 @@
+"""Wingbeat kinematics (Eqs 1-2): Taichi vs NumPy, analytic derivatives, continuity."""
+
+import numpy as np
+import pytest
+
+from taichi_insect import kinematics as K
+from taichi_insect.species import load_species
+
+STEP_AMP = 1.3  # amplitude command x 1.3
+STEP_FREQ = 1.25
+
+
+def schedule(sp, at_amp, at_freq):
+    amp_b, f_b = sp.baseline_amplitude_rad, sp.baseline_frequency_hz
+
+    def cmd(i):
+        if i == at_amp:
+            return amp_b * STEP_AMP, f_b
+        if i == at_freq:
+            return amp_b * STEP_AMP, f_b * STEP_FREQ
+        return None
+
+    return cmd
+
+
+def taichi_trace(sp, commands, dt, steps, variant):
+    from taichi_insect.kernels import wingbeat as W
+
+    wp = sp.wing_pairs[0]
+    coeffs = np.stack([wp.stroke.padded(), wp.deviation.padded(), wp.rotation.padded()])[None, None]
+    cmd = np.zeros((steps, 3))
+    for i in range(steps):
+        c = commands(i)
+        if c is not None:
+            cmd[i] = (c[0], c[1], 1.0)
+    wb0 = K.initial_side_state(0.0, sp.baseline_amplitude_rad, sp.baseline_frequency_hz)
+    out = np.zeros((steps, 11))
+    params = np.array([dt, sp.transition_fraction, sp.transition_gamma, sp.baseline_amplitude_rad])
+    W.trace_wingbeat(coeffs, np.array(sp.amplitude_scaled, float), params, cmd, wb0, variant, out)
+    return out
+
+
+@pytest.mark.parametrize("name", ["hoverfly", "morpho"])
+@pytest.mark.parametrize("variant", [0, 1])
+def test_taichi_matches_numpy_reference(ti64, name, variant):
+    sp = load_species(name)
+    dt = 1.0 / (sp.baseline_frequency_hz * 64)
+    cmd = schedule(sp, 70, 200)
+    ref = K.trace(sp, cmd, dt, 400, variant=variant)
+    out = taichi_trace(sp, cmd, dt, 400, variant)
+    assert np.allclose(out[:, 0], ref["phase"], rtol=0, atol=1e-12)
+    for j, key in enumerate(("angle", "rate", "acc")):
+        scale = np.abs(ref[key]).max()
+        assert np.abs(out[:, 1 + 3 * j:4 + 3 * j] - ref[key]).max() <= 1e-12 * scale, key
+
+
+def test_analytic_derivatives_match_finite_differences():
+    sp = load_species("hoverfly")
+    dt = 1.0 / (sp.baseline_frequency_hz * 4000)
+    tr = K.trace(sp, schedule(sp, 1500, 9000), dt, 12000)
+    # accelerations may jump (finitely) where a transition starts or ends: skip those samples
+    frac = tr["phase"] - np.floor(tr["phase"])
+    stage = np.floor(tr["phase"]) * 2 + (frac >= sp.transition_fraction)
+    smooth = stage[2:] == stage[:-2]
+    for key, deriv, mask in (("angle", "rate", np.ones_like(smooth)), ("rate", "acc", smooth)):
+        fd = (tr[key][2:] - tr[key][:-2]) / (2 * dt)
+        err = np.abs(fd - tr[deriv][1:-1])[mask].max() / np.abs(tr[deriv]).max()
+        assert err < 1e-4, (key, err)
+
+
+def max_jump(series, dt, rate_scale):
+    """Largest step between consecutive samples, relative to what smooth motion allows."""
+    return np.abs(np.diff(series, axis=0)).max(0) / (rate_scale * dt)
+
+
+@pytest.mark.parametrize("name", ["hoverfly", "morpho"])
+def test_angles_and_rates_continuous_across_amplitude_and_frequency_steps(name):
+    sp = load_species(name)
+    dt = 1.0 / (sp.baseline_frequency_hz * 2000)
+    smooth = K.trace(sp, schedule(sp, 700, 4300), dt, 9000, variant=0)
+    cosine = K.trace(sp, schedule(sp, 700, 4300), dt, 9000, variant=1)
+    # a continuous signal moves at most max|rate| * dt per sample (plus rounding)
+    for tr, bound in ((smooth, 1.05),):
+        ang = max_jump(tr["angle"], dt, np.abs(tr["rate"]).max(0) + 1e-30)
+        rate = max_jump(tr["rate"], dt, np.abs(tr["acc"]).max(0) + 1e-30)
+        assert (ang < bound).all() and (rate < bound).all(), (ang, rate)
+    # the cosine variant switches amplitude at the wingbeat boundary: the stroke angle jumps
+    jump = np.abs(np.diff(cosine["angle"][:, 0])).max()
+    smooth_step = np.abs(cosine["rate"][:, 0]).max() * dt
+    expected = (STEP_AMP - 1.0) * sp.baseline_amplitude_rad / 2 * 0.9
+    assert jump > 20 * smooth_step and jump > expected
+
+
+def test_amplitude_and_frequency_reach_their_commands():
+    sp = load_species("hoverfly")
+    dt = 1.0 / (sp.baseline_frequency_hz * 200)
+    tr = K.trace(sp, schedule(sp, 30, 250), dt, 1600)
+    amp_b, f_b = sp.baseline_amplitude_rad, sp.baseline_frequency_hz
+    assert tr["amp"][0] == pytest.approx(amp_b)
+    assert tr["amp"][-1] == pytest.approx(STEP_AMP * amp_b, rel=1e-12)
+    assert tr["freq"][-1] == pytest.approx(STEP_FREQ * f_b, rel=1e-12)
+    # commands take effect only at the next wingbeat boundary
+    first_beat = tr["phase"] < 1.0
+    assert np.allclose(tr["amp"][first_beat], amp_b)
+    # peak-to-peak stroke in the last full wingbeat equals the commanded amplitude
+    last = (tr["phase"] >= np.floor(tr["phase"][-1]) - 1) & (tr["phase"] < np.floor(tr["phase"][-1]))
+    ptp = np.ptp(tr["angle"][last, 0])
+    assert ptp == pytest.approx(STEP_AMP * amp_b, rel=2e-3)
+
+
+def test_normalised_sigmoid_hits_exact_ends():
+    v, d1, _ = K.normalised_sigmoid(np.array([0.0, 0.5, 1.0]), 10.0)
+    assert v[0] == 0.0 and v[2] == pytest.approx(1.0, abs=1e-15) and v[1] == pytest.approx(0.5)
+    assert d1[0] == pytest.approx(0.0, abs=1e-13) and d1[2] == pytest.approx(0.0, abs=1e-13)
+    s = np.linspace(0, 1, 1001)
+    v, d1, d2 = K.normalised_sigmoid(s, 10.0)
+    assert (d1 >= -1e-13).all()  # monotone
+    # within 1 % of the printed Eq 2 logistic (rescaled) everywhere
+    logistic = 1 / (1 + np.exp(-10 * (s - 0.5)))
+    assert np.abs(v - (logistic - logistic[0]) / (logistic[-1] - logistic[0])).max() < 0.01
+    # derivatives are those of the value
+    assert np.allclose(np.gradient(v, s)[1:-1], d1[1:-1], atol=1e-4)
+    assert np.allclose(np.gradient(d1, s)[1:-1], d2[1:-1], atol=2e-3)

@@ -1,0 +1,173 @@
+"""Species files: every shipped one loads, golden derived numbers, clear errors."""
+
+import json
+import math
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from taichi_insect.errors import DataFileError
+from taichi_insect.species import GRAVITY_M_S2, builtin_species_names, load_species
+
+
+def test_builtin_species_are_the_three_of_the_brief():
+    assert builtin_species_names() == ["bumblebee", "hoverfly", "morpho"]
+
+
+def piecewise_linear_moments(span, chord):
+    """Exact integrals of c(r) and c(r) r^2 for a piecewise-linear chord (independent)."""
+    area = s2 = 0.0
+    for (r0, c0), (r1, c1) in zip(zip(span, chord), zip(span[1:], chord[1:])):
+        k = (c1 - c0) / (r1 - r0)
+        b = c0 - k * r0  # c = k r + b on the segment
+        area += k * (r1**2 - r0**2) / 2 + b * (r1 - r0)
+        s2 += k * (r1**4 - r0**4) / 4 + b * (r1**3 - r0**3) / 3
+    return area, s2
+
+
+@pytest.mark.parametrize("name", ["hoverfly", "morpho"])
+def test_table_planform_area_and_s2_match_exact_integrals(name):
+    sp = load_species(name)
+    for pair, raw in zip(sp.wing_pairs, sp.raw["wing_pair"]):
+        span = np.array(raw["planform"]["span_fraction"]) * raw["length_m"]
+        area, s2 = piecewise_linear_moments(list(span), raw["planform"]["chord_m"])
+        assert pair.area_m2 == pytest.approx(area, rel=1e-9)
+        assert pair.s2_m4 == pytest.approx(s2, rel=1e-6)
+
+
+def test_hoverfly_golden_numbers():
+    s = load_species("hoverfly").summary()
+    assert s["mass_kg"] == pytest.approx(1.0e-4)
+    assert s["n_wings"] == 2
+    # Le Roy et al. 2025 at 100 mg: R 10.7 mm, mean chord 2.8 mm, S2* = 0.33
+    # (the 21-point linear table of the beta planform sits 1.1 % below its exact area)
+    assert s["wing_area_m2"] == pytest.approx(10.7e-3 * 2.8e-3, rel=0.02)
+    assert s["nondimensional_s2"] == pytest.approx(0.33, rel=0.02)
+    assert s["aspect_ratio"] == pytest.approx(10.7 / 2.8, rel=0.02)
+    assert s["baseline_amplitude_deg"] == pytest.approx(100.0, abs=0.05)
+
+
+def test_morpho_golden_numbers():
+    sp = load_species("morpho")
+    s = sp.summary()
+    assert s["n_wings"] == 4 and s["wing_pairs"] == ["fore", "hind"]
+    # both sides, both pairs: 68 cm^2 silhouette and 0.72 N/m^2 wing loading (Le Roy 2021)
+    assert s["wing_area_total_m2"] == pytest.approx(68e-4, rel=0.03)
+    assert s["wing_loading_n_m2"] == pytest.approx(0.72, rel=0.03)
+    hind_over_fore = sp.wing_pairs[1].area_m2 / sp.wing_pairs[0].area_m2
+    assert hind_over_fore == pytest.approx(1.10, rel=0.02)
+
+
+def test_bumblebee_outline_area_matches_shoelace_of_the_raw_outline():
+    sp = load_species("bumblebee")
+    pl = sp.raw["wing_pair"][0]["planform"]
+    t = np.linspace(0, 2 * np.pi, 20000, endpoint=False)
+    n = np.arange(1, len(pl["a"]) + 1)[:, None]
+    rad = pl["a0"] / 2 + (np.array(pl["a"])[:, None] * np.cos(n * t)
+                          + np.array(pl["b"])[:, None] * np.sin(n * t)).sum(0)
+    x = pl["center"][0] + rad * np.cos(t)
+    y = pl["center"][1] + rad * np.sin(t)
+    shoelace = 0.5 * abs(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+    R = 0.0132
+    assert sp.wing_pairs[0].area_m2 == pytest.approx(shoelace * R * R, rel=2e-3)
+    assert sp.summary()["aspect_ratio"] == pytest.approx(1 / shoelace, rel=2e-3)
+    assert sp.mass_kg * GRAVITY_M_S2 == pytest.approx(1.7e-3, rel=0.02)
+
+
+@pytest.mark.parametrize("name", ["hoverfly", "morpho", "bumblebee"])
+def test_inertia_is_the_solid_ellipsoid_of_eq11(name):
+    sp = load_species(name)
+    a, b, c = sp.body_length_m / 2, sp.body_width_m / 2, sp.body_depth_m / 2
+    expect = sp.mass_kg / 5 * np.array([b * b + c * c, a * a + c * c, a * a + b * b])
+    assert np.allclose(np.diag(sp.inertia_kg_m2), expect, rtol=1e-12)
+
+
+def numeric_leaves(node, prefix=""):
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from numeric_leaves(v, f"{prefix}{k}.")
+    elif isinstance(node, list) and node and isinstance(node[0], (int, float)):
+        yield prefix[:-1]
+    elif isinstance(node, (int, float)) and not isinstance(node, bool):
+        yield prefix[:-1]
+
+
+@pytest.mark.parametrize("name", ["hoverfly", "morpho", "bumblebee"])
+def test_every_number_cites_a_source(name):
+    sp = load_species(name)
+    raw = dict(sp.raw)
+    sources = raw.pop("sources")
+    leaves = list(numeric_leaves({k: v for k, v in raw.items() if k != "wing_pair"}))
+    for pair in raw["wing_pair"]:
+        leaves += [f"wing_pair.{pair['name']}.{p}" for p in numeric_leaves(pair)]
+    assert leaves
+    for leaf in leaves:
+        parts = leaf.split(".")
+        covered = any(".".join(parts[:i]) in sources for i in range(1, len(parts) + 1))
+        assert covered, f"{name}: {leaf} has no entry in [sources]"
+    assert all(isinstance(v, str) and v for v in sources.values())
+
+
+GOOD = load_species("hoverfly").path
+
+
+def broken(tmp_path, old, new, count=1):
+    text = open(GOOD).read()
+    assert re.search(old, text, flags=re.M), old
+    path = tmp_path / "bad.toml"
+    path.write_text(re.sub(old, new, text, count=count, flags=re.M))
+    return path
+
+
+@pytest.mark.parametrize("old,new,field,words", [
+    (r"^mass_kg = .*$", "", "body.mass_kg", "missing"),
+    (r"^mass_kg = .*$", 'mass_kg = "heavy"', "body.mass_kg", "expected a number"),
+    (r"^mass_kg = .*$", "mass_kg = -1.0", "body.mass_kg", "out of range"),
+    (r"^mass_kg = .*$", "mass_kg = nan", "body.mass_kg", "not finite"),
+    (r"^pitch_deg = .*$", "pitch_deg = 30.0\nwingspan_m = 0.02", "body.wingspan_m", "unknown key"),
+    (r"^axis_from_leading_edge = .*$", "axis_from_leading_edge = 0.25\n", None, None),
+    (r"chord_m = \[0, 0.0012473", "chord_m = [0, 0.05", "chord_m", "not plausible"),
+    (r"^frequency_range_hz = .*$", "frequency_range_hz = [272.0, 100.0]",
+     "wingbeat.frequency_range_hz", "min < max"),
+    (r"^kind = \"table\"$", 'kind = "spline"', "wing_pair[0].planform.kind", "unknown planform"),
+    (r"^a = \[-48.567, -0.955, -1.160\]$", "a = [-48.567, -0.955]", "stroke_deg", "same length"),
+])
+def test_bad_species_files_give_one_clear_error(tmp_path, old, new, field, words):
+    path = broken(tmp_path, old, new)
+    if field is None:  # a harmless edit still loads: the checks are not over-eager
+        assert load_species(path).name == "hoverfly"
+        return
+    with pytest.raises(DataFileError) as exc:
+        load_species(path)
+    msg = str(exc.value)
+    assert str(path) in msg and field in msg and words in msg, msg
+
+
+def test_unreadable_toml_and_missing_file(tmp_path):
+    bad = tmp_path / "x.toml"
+    bad.write_text("[body\nmass_kg = 1")
+    with pytest.raises(DataFileError, match="not valid TOML"):
+        load_species(bad)
+    with pytest.raises(DataFileError, match="cannot read"):
+        load_species(tmp_path / "absent.toml")
+    with pytest.raises(DataFileError, match="built-in species: bumblebee, hoverfly, morpho"):
+        load_species("dragonfly")
+
+
+def test_cli_species_show_json_and_bad_file_exit_code(tmp_path):
+    run = [sys.executable, "-m", "taichi_insect", "species"]
+    out = subprocess.run(run + ["show", "morpho", "--json"], capture_output=True, text=True, check=True)
+    data = json.loads(out.stdout)
+    for key in ("mass_kg", "n_wings", "wing_length_m", "wing_area_m2", "aspect_ratio",
+                "inertia_kg_m2", "baseline_frequency_hz", "baseline_amplitude_deg"):
+        assert key in data
+    assert data["n_wings"] == 4 and math.isclose(data["baseline_frequency_hz"], 6.5)
+    listing = json.loads(subprocess.run(run + ["list", "--json"], capture_output=True, text=True,
+                                        check=True).stdout)
+    assert [s["name"] for s in listing["species"]] == ["bumblebee", "hoverfly", "morpho"]
+    bad = broken(tmp_path, r"^mass_kg = .*$", "mass_kg = -1.0")
+    res = subprocess.run(run + ["show", str(bad)], capture_output=True, text=True)
+    assert res.returncode == 2 and "body.mass_kg" in res.stderr and "Traceback" not in res.stderr
