@@ -1,0 +1,67 @@
+"""Blade-element aerodynamics of one wing element (Lu et al. Eqs 3-7) as Taichi functions.
+
+For an element of chord c and width dr whose half-chord point moves through the air at
+v (relative velocity, body coordinates), with wing axes t (chordwise, toward the leading
+edge), s (span) and n (normal):
+- v_n = v.n, v_t = v.t, V = |v projected on the chord-normal plane|, alpha = atan(|v_n|/|v_t|).
+- Quasi-steady lift and drag (Eqs 3-4: C_l = C_Pa sin a cos a, C_d = C_Pa sin^2 a + C_D0),
+  drag opposing the motion, lift perpendicular to it in the chord-normal plane on the
+  side opposing v_n. Summed, this is exactly a normal force (C_Pa + C_D0) q sin(a)
+  against v_n plus a chordwise force C_D0 q cos(a) against v_t, q = 1/2 rho c V^2 dr:
+      F_qs = -1/2 rho c dr V [ (C_Pa + C_D0) v_n n + C_D0 v_t t ].
+- Added mass (Eq 6, Sedov flat plate): F_am = -(pi/4) rho c^2 dr a_n n with a_n the
+  SIGNED rate of change of the normal velocity (the printed |.| drops the sign).
+- Rotational circulation (Eq 7; Sane & Dickinson 2002): circulation C_r w_s c^2 from the
+  wing's angular velocity w_s about its span axis; its Kutta-Joukowski force rho V Gamma
+  is perpendicular to the flow, and its component along the wing normal is
+  F_rot = -C_r rho c^2 dr w_s v_t n (the normal projection turns V into the chordwise
+  speed v_t = V cos(alpha), signed). Pitching the leading edge up (w_s < 0 in the
+  right-handed wing frame) while translating leading edge first adds to the normal
+  force; pitching down subtracts. Unlike V sgn(v_t) this is continuous where the wing
+  moves broadside (v_t = 0), and mirror-symmetric wings give exactly mirrored forces.
+
+Each term is returned per unit coefficient so that fitting (force linear in C_Pa, C_D0,
+C_r) and simulation share one function.
+"""
+
+import taichi as ti
+
+QS, QS_AM, FULL = 0, 1, 2
+MODELS = {"qs": QS, "qs_am": QS_AM, "full": FULL}
+PI = 3.141592653589793
+
+
+@ti.func
+def element_force_terms(v, a_n, w_span, t, n, chord, dr, rho):
+    """4x3 matrix of force terms (body coordinates, N per unit coefficient).
+
+    Row 0: coefficient of C_Pa; row 1: of C_D0; row 2: added mass (no coefficient);
+    row 3: coefficient of C_r.
+    """
+    v_n = v.dot(n)
+    v_t = v.dot(t)
+    speed = ti.sqrt(v_n * v_n + v_t * v_t)
+    q = -0.5 * rho * chord * dr * speed
+    f_pa = q * v_n * n
+    f_d0 = q * (v_n * n + v_t * t)
+    f_am = -0.25 * PI * rho * chord * chord * dr * a_n * n
+    f_rot = -rho * chord * chord * dr * w_span * v_t * n
+    out = ti.Matrix.zero(float, 4, 3)
+    for c in ti.static(range(3)):
+        out[0, c] = f_pa[c]
+        out[1, c] = f_d0[c]
+        out[2, c] = f_am[c]
+        out[3, c] = f_rot[c]
+    return out
+
+
+@ti.func
+def combine_terms(terms, c_pa, c_d0, c_r, model):
+    """Total element force (vec3) of a model variant: qs, qs_am (+ added mass), full (+ rot)."""
+    f = c_pa * ti.Vector([terms[0, 0], terms[0, 1], terms[0, 2]]) \
+        + c_d0 * ti.Vector([terms[1, 0], terms[1, 1], terms[1, 2]])
+    if model >= QS_AM:
+        f += ti.Vector([terms[2, 0], terms[2, 1], terms[2, 2]])
+    if model >= FULL:
+        f += c_r * ti.Vector([terms[3, 0], terms[3, 1], terms[3, 2]])
+    return f

@@ -1,0 +1,181 @@
+"""The simulator step: one launch advances every insect by one control interval.
+
+Recipe per insect (parallel over insects, serial substeps inside):
+  wing kinematics (Eqs 1-2) -> wing frames -> blade-element forces (Eqs 3-8)
+  -> rigid-body integration (Eqs 10-11) -> wingbeat phase advance.
+Every insect reads the species table at its species id and writes only its own rows,
+so results do not depend on thread order or on the other insects.
+
+Integration per substep dt (species' 1 / (f_b * substeps_per_wingbeat)):
+- forces evaluated once at the start of the substep (explicit);
+- translation: x += v dt + a dt^2 / 2, v += a dt (exact for constant acceleration);
+- rotation: classical RK4 of (q, omega) under the constant aerodynamic torque, with
+  Euler's equations I dw/dt = tau - w x (I w) in body axes, q renormalised.
+Body accelerations are not fed back into the added-mass term (the body is much heavier
+than the air the wings carry); wind is uniform and constant.
+"""
+
+import taichi as ti
+
+from taichi_insect.kernels import aero, frames, wingbeat
+from taichi_insect.kernels import layout as L
+
+GRAVITY = 9.80665
+
+
+@ti.func
+def euler_rhs(x, torque, inertia):
+    """d/dt of x = (quaternion w,x,y,z; body angular velocity): vec7 (Euler, Eq 10)."""
+    q = ti.Vector([x[0], x[1], x[2], x[3]])
+    w = ti.Vector([x[4], x[5], x[6]])
+    dq = 0.5 * frames.quat_multiply(q, ti.Vector([0.0, w[0], w[1], w[2]]))
+    iw = inertia * w
+    dw = (torque - w.cross(iw)) / inertia
+    return ti.Vector([dq[0], dq[1], dq[2], dq[3], dw[0], dw[1], dw[2]])
+
+
+@ti.func
+def rotate_rk4(x, torque, inertia, dt):
+    """One classical RK4 step of (q, omega) under constant torque; q renormalised: vec7."""
+    k1 = euler_rhs(x, torque, inertia)
+    k2 = euler_rhs(x + 0.5 * dt * k1, torque, inertia)
+    k3 = euler_rhs(x + 0.5 * dt * k2, torque, inertia)
+    k4 = euler_rhs(x + dt * k3, torque, inertia)
+    xn = x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    norm = ti.sqrt(xn[0] * xn[0] + xn[1] * xn[1] + xn[2] * xn[2] + xn[3] * xn[3])
+    for j in ti.static(range(4)):
+        xn[j] /= norm
+    return xn
+
+
+@ti.func
+def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), elem: ti.template(),
+               sid, p, side, prof, phase, omega_b, u_air_b,
+               variant, model, elements):
+    """Force and torque (body frame, about the centre of mass) of one wing: 2x3 matrix."""
+    scaled = ti.Vector([body[sid, L.SCALED0], body[sid, L.SCALED0 + 1], body[sid, L.SCALED0 + 2]])
+    ang = wingbeat.wing_angles(coeff, sid, p, scaled, body[sid, L.AMP_B], prof, phase, variant)
+    a = ti.Vector([ang[0, 0], ang[0, 1], ang[0, 2]])
+    r = ti.Vector([ang[1, 0], ang[1, 1], ang[1, 2]])
+    c = ti.Vector([ang[2, 0], ang[2, 1], ang[2, 2]])
+    wf = frames.wing_frame(a, r, c, pair[sid, p, L.ETA0], side)
+    t_ax = ti.Vector([wf[0, 0], wf[0, 1], wf[0, 2]])
+    s_ax = ti.Vector([wf[1, 0], wf[1, 1], wf[1, 2]])
+    n_ax = ti.Vector([wf[2, 0], wf[2, 1], wf[2, 2]])
+    w_w = ti.Vector([wf[3, 0], wf[3, 1], wf[3, 2]])
+    wd_w = ti.Vector([wf[4, 0], wf[4, 1], wf[4, 2]])
+    mirror = 1.0 - 2.0 * side
+    hinge = ti.Vector([pair[sid, p, L.HX], mirror * pair[sid, p, L.HY], pair[sid, p, L.HZ]])
+    w_span = (w_w + omega_b).dot(s_ax)
+    n_dot = w_w.cross(n_ax)
+    rho = body[sid, L.RHO]
+    c_pa, c_d0, c_r = body[sid, L.C_PA], body[sid, L.C_D0], body[sid, L.C_R]
+    force = ti.Vector([0.0, 0.0, 0.0])
+    torque = ti.Vector([0.0, 0.0, 0.0])
+    for k in range(elements):
+        lever = elem[sid, p, k, L.EXMID] * t_ax + elem[sid, p, k, L.ER] * s_ax
+        pos = hinge + lever
+        v = -u_air_b + omega_b.cross(pos) + w_w.cross(lever)
+        acc_rel = wd_w.cross(lever) + w_w.cross(w_w.cross(lever))
+        a_n = acc_rel.dot(n_ax) + v.dot(n_dot)
+        terms = aero.element_force_terms(v, a_n, w_span, t_ax, n_ax, elem[sid, p, k, L.ECHORD],
+                                         elem[sid, p, k, L.EDR], rho)
+        f = aero.combine_terms(terms, c_pa, c_d0, c_r, model)
+        force += f
+        torque += pos.cross(f)
+    out = ti.Matrix.zero(float, 2, 3)
+    for j in ti.static(range(3)):
+        out[0, j] = force[j]
+        out[1, j] = torque[j]
+    return out
+
+
+@ti.kernel
+def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.types.ndarray(),
+                 species_id: ti.types.ndarray(), free: ti.types.ndarray(),
+                 body: ti.types.ndarray(), pair: ti.types.ndarray(), coeff: ti.types.ndarray(),
+                 elem: ti.types.ndarray(), wind: ti.types.ndarray(), external: ti.types.ndarray(),
+                 variant: ti.i32, model: ti.i32, gravity: ti.f64):
+    """Advance all insects by one control interval (species' STEPS substeps).
+
+    state: (N, 13) position (world m), quaternion (w,x,y,z) body->world, velocity (world
+    m/s), angular velocity (body rad/s). wb: (N, 2, 7) wingbeat state per side (left,
+    right). diag: (N, 18) see layout. species_id: (N,) int32. free: (N,) int32, 0 holds
+    the body tethered (forces still computed). wind: (3,) world m/s. Species table: see
+    layout. external: (N, 6) extra force (world, N) and torque (body, N m) held constant
+    (perturbations, tests). variant: 0 fourier, 1 cosine kinematics. model: 0 qs,
+    1 qs_am, 2 full.
+    """
+    for i in range(state.shape[0]):
+        sid = species_id[i]
+        dt = body[sid, L.DT]
+        steps = ti.cast(body[sid, L.STEPS], ti.i32)
+        n_pairs = ti.cast(body[sid, L.N_PAIRS], ti.i32)
+        mass = body[sid, L.MASS]
+        inertia = ti.Vector([body[sid, L.IXX], body[sid, L.IYY], body[sid, L.IZZ]])
+        tau, gamma = body[sid, L.TAU], body[sid, L.GAMMA]
+        pos = ti.Vector([state[i, L.PX], state[i, L.PY], state[i, L.PZ]])
+        vel = ti.Vector([state[i, L.VX], state[i, L.VY], state[i, L.VZ]])
+        # rotational state x = (q_w, q_x, q_y, q_z, w_x, w_y, w_z)
+        x = ti.Vector([state[i, L.QW], state[i, L.QX], state[i, L.QY], state[i, L.QZ],
+                       state[i, L.WX], state[i, L.WY], state[i, L.WZ]])
+        sides = ti.Matrix.zero(float, 2, wingbeat.N_WB_STATE)
+        for sd in ti.static(range(2)):
+            for j in ti.static(range(wingbeat.N_WB_STATE)):
+                sides[sd, j] = wb[i, sd, j]
+        wind_w = ti.Vector([wind[0], wind[1], wind[2]])
+        g = ti.Vector([0.0, 0.0, -gravity])
+        f_ext = ti.Vector([external[i, 0], external[i, 1], external[i, 2]])
+        t_ext = ti.Vector([external[i, 3], external[i, 4], external[i, 5]])
+        mean_f = ti.Vector([0.0, 0.0, 0.0])
+        mean_t = ti.Vector([0.0, 0.0, 0.0])
+        acc = ti.Vector([0.0, 0.0, 0.0])
+        wdot = ti.Vector([0.0, 0.0, 0.0])
+        f_world = ti.Vector([0.0, 0.0, 0.0])
+        torque = ti.Vector([0.0, 0.0, 0.0])
+        for _ in range(steps):
+            rot = frames.quat_to_matrix(ti.Vector([x[0], x[1], x[2], x[3]]))
+            w = ti.Vector([x[4], x[5], x[6]])
+            u_air_b = rot.transpose() @ (wind_w - vel)
+            f_body = ti.Vector([0.0, 0.0, 0.0])
+            torque = ti.Vector([0.0, 0.0, 0.0])
+            for sd in ti.static(range(2)):
+                side_state = ti.Vector([sides[sd, j] for j in ti.static(range(wingbeat.N_WB_STATE))])
+                prof = wingbeat.command_profile(side_state, tau, gamma, variant)
+                for p in range(n_pairs):
+                    elements = ti.cast(pair[sid, p, L.N_ELEMS], ti.i32)
+                    loads = wing_loads(body, pair, coeff, elem, sid, p, sd, prof,
+                                       side_state[wingbeat.PHASE], w, u_air_b, variant, model,
+                                       elements)
+                    f_body += ti.Vector([loads[0, 0], loads[0, 1], loads[0, 2]])
+                    torque += ti.Vector([loads[1, 0], loads[1, 1], loads[1, 2]])
+            f_world = rot @ f_body
+            mean_f += f_world
+            mean_t += torque
+            if free[i] != 0:
+                acc = (f_world + f_ext) / mass + g
+                pos += vel * dt + 0.5 * acc * dt * dt
+                vel += acc * dt
+                dx = euler_rhs(x, torque + t_ext, inertia)
+                wdot = ti.Vector([dx[4], dx[5], dx[6]])
+                x = rotate_rk4(x, torque + t_ext, inertia, dt)
+            for sd in ti.static(range(2)):
+                side_state = ti.Vector([sides[sd, j] for j in ti.static(range(wingbeat.N_WB_STATE))])
+                side_state = wingbeat.advance_side(side_state, dt, tau, gamma, variant)
+                for j in ti.static(range(wingbeat.N_WB_STATE)):
+                    sides[sd, j] = side_state[j]
+        for j in ti.static(range(3)):
+            state[i, L.PX + j] = pos[j]
+            state[i, L.VX + j] = vel[j]
+            state[i, L.WX + j] = x[4 + j]
+            diag[i, L.AX + j] = acc[j]
+            diag[i, L.DWX + j] = wdot[j]
+            diag[i, L.FX + j] = f_world[j]
+            diag[i, L.TX + j] = torque[j]
+            diag[i, L.MFX + j] = mean_f[j] / ti.max(steps, 1)
+            diag[i, L.MTX + j] = mean_t[j] / ti.max(steps, 1)
+        for j in ti.static(range(4)):
+            state[i, L.QW + j] = x[j]
+        for sd in ti.static(range(2)):
+            for j in ti.static(range(wingbeat.N_WB_STATE)):
+                wb[i, sd, j] = sides[sd, j]

@@ -1,0 +1,147 @@
+"""Float64 NumPy reference of exactly the simulator step (kernels/step.py).
+
+Same recipe, same integrators, vectorised over insects and blade elements instead of
+parallel threads. Used by the tests (Taichi must agree to 1e-9 relative in float64) and
+as the benchmark baseline.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from taichi_insect import frames, kinematics
+from taichi_insect.kernels import layout as L
+
+GRAVITY = 9.80665
+
+
+def _euler_rhs(x, torque, inertia):
+    q, w = x[:, :4], x[:, 4:]
+    dq = 0.5 * frames.quat_multiply(q, np.concatenate([np.zeros((len(w), 1)), w], 1))
+    dw = (torque - np.cross(w, inertia * w)) / inertia
+    return np.concatenate([dq, dw], 1)
+
+
+def _rotate_rk4(x, torque, inertia, dt):
+    dt = dt[:, None]
+    k1 = _euler_rhs(x, torque, inertia)
+    k2 = _euler_rhs(x + 0.5 * dt * k1, torque, inertia)
+    k3 = _euler_rhs(x + 0.5 * dt * k2, torque, inertia)
+    k4 = _euler_rhs(x + dt * k3, torque, inertia)
+    xn = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    xn[:, :4] /= np.linalg.norm(xn[:, :4], axis=1, keepdims=True)
+    return xn
+
+
+def element_force_terms(v, a_n, w_span, t, n, chord, dr, rho):
+    """(..., 4, 3) force terms per unit coefficient: C_Pa, C_D0, added mass, C_r."""
+    v_n = (v * n).sum(-1, keepdims=True)
+    v_t = (v * t).sum(-1, keepdims=True)
+    speed = np.sqrt(v_n**2 + v_t**2)
+    q = -0.5 * rho * chord * dr * speed
+    f_pa = q * v_n * n
+    f_d0 = q * (v_n * n + v_t * t)
+    f_am = -0.25 * np.pi * rho * chord**2 * dr * a_n * n
+    f_rot = -rho * chord**2 * dr * w_span * v_t * n
+    return np.stack([f_pa, f_d0, f_am, f_rot], -2)
+
+
+def combine_terms(terms, c_pa, c_d0, c_r, model):
+    f = c_pa * terms[..., 0, :] + c_d0 * terms[..., 1, :]
+    if model >= 1:
+        f = f + terms[..., 2, :]
+    if model >= 2:
+        f = f + c_r * terms[..., 3, :]
+    return f
+
+
+def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, model):
+    """Force and torque (body frame, about the centre of mass) of one wing: (N, 3) each."""
+    body, pair, coeff, elem = table.body[sid], table.pair[sid, p], table.coeff[sid, p], table.elem[sid, p]
+    amp, amp_d, amp_dd, f, f_d = prof
+    scaled = body[:, L.SCALED0:L.SCALED0 + 3] > 0.5
+    ang = np.empty((len(sid), 3))
+    rate, acc = np.empty_like(ang), np.empty_like(ang)
+    for j in range(len(sid)):  # per-insect scaled mask (species-dependent)
+        a, r, c = kinematics.wing_angles(coeff[j], scaled[j], body[j, L.AMP_B], amp[j], amp_d[j],
+                                         amp_dd[j], phase[j], f[j], f_d[j], variant)
+        ang[j], rate[j], acc[j] = a, r, c
+    eta0 = pair[:, L.ETA0]
+    m = frames.wing_matrix(ang[:, 0], ang[:, 1], ang[:, 2], eta0, side)
+    w_w, wd_w = frames.wing_angular_motion(ang, rate, acc, eta0, side)
+    t_ax, s_ax, n_ax = m[:, 0], m[:, 1], m[:, 2]
+    mirror = 1.0 - 2.0 * side
+    hinge = pair[:, [L.HX, L.HY, L.HZ]] * np.array([1.0, mirror, 1.0])
+    w_span = ((w_w + omega_b) * s_ax).sum(-1)
+    n_dot = np.cross(w_w, n_ax)
+    lever = elem[..., L.EXMID, None] * t_ax[:, None] + elem[..., L.ER, None] * s_ax[:, None]
+    pos = hinge[:, None] + lever
+    v = -u_air_b[:, None] + np.cross(omega_b[:, None], pos) + np.cross(w_w[:, None], lever)
+    acc_rel = np.cross(wd_w[:, None], lever) + np.cross(w_w[:, None], np.cross(w_w[:, None], lever))
+    a_n = (acc_rel * n_ax[:, None]).sum(-1, keepdims=True) + (v * n_dot[:, None]).sum(-1, keepdims=True)
+    terms = element_force_terms(v, a_n, w_span[:, None, None], t_ax[:, None], n_ax[:, None],
+                                elem[..., L.ECHORD, None], elem[..., L.EDR, None],
+                                body[:, L.RHO, None, None])
+    cpa, cd0, cr = (body[:, k, None, None] for k in (L.C_PA, L.C_D0, L.C_R))
+    f_el = combine_terms(terms, cpa, cd0, cr, model)
+    active = (np.arange(elem.shape[1])[None] < pair[:, L.N_ELEMS, None])[..., None]
+    f_el = np.where(active, f_el, 0.0)
+    return f_el.sum(1), np.cross(pos, f_el).sum(1)
+
+
+def step(state, wb, diag, species_id, free, table, wind, external=None, variant=0, model=2,
+         gravity=GRAVITY):
+    """Advance copies of (state, wb, diag) by one control interval; returns the new arrays."""
+    state, wb, diag = (np.array(a, float, copy=True) for a in (state, wb, diag))
+    sid = np.asarray(species_id, int)
+    body = table.body[sid]
+    dt, steps = body[:, L.DT], body[:, L.STEPS].astype(int)
+    mass = body[:, L.MASS, None]
+    inertia = body[:, [L.IXX, L.IYY, L.IZZ]]
+    tau, gamma = body[:, L.TAU], body[:, L.GAMMA]
+    n_pairs = body[:, L.N_PAIRS].astype(int)
+    free = np.asarray(free) != 0
+    pos, vel = state[:, 0:3].copy(), state[:, 7:10].copy()
+    x = np.concatenate([state[:, 3:7], state[:, 10:13]], 1)
+    g = np.array([0.0, 0.0, -gravity])
+    n = len(sid)
+    external = np.zeros((n, 6)) if external is None else np.asarray(external, float)
+    f_ext, t_ext = external[:, :3], external[:, 3:]
+    mean_f, mean_t = np.zeros((n, 3)), np.zeros((n, 3))
+    acc, wdot, f_world, torque = (np.zeros((n, 3)) for _ in range(4))
+    for k in range(steps.max()):
+        live = k < steps
+        rot = frames.quat_to_matrix(x[:, :4])
+        w = x[:, 4:]
+        u_air_b = np.einsum("nji,nj->ni", rot, np.asarray(wind)[None] - vel)
+        f_body, tq = np.zeros((n, 3)), np.zeros((n, 3))
+        for side in (0, 1):
+            prof = kinematics.command_profile(wb[:, side], tau, gamma, variant)
+            for p in range(n_pairs.max()):
+                has = p < n_pairs
+                f, t = wing_loads(table, sid, p, side, prof, wb[:, side, kinematics.PHASE], w, u_air_b,
+                                  variant, model)
+                f_body += np.where(has[:, None], f, 0.0)
+                tq += np.where(has[:, None], t, 0.0)
+        fw = np.einsum("nij,nj->ni", rot, f_body)
+        upd = live[:, None]
+        f_world = np.where(upd, fw, f_world)
+        torque = np.where(upd, tq, torque)
+        mean_f += np.where(upd, fw, 0.0)
+        mean_t += np.where(upd, tq, 0.0)
+        move = (live & free)[:, None]
+        a = (fw + f_ext) / mass + g
+        acc = np.where(move, a, acc)
+        pos = np.where(move, pos + vel * dt[:, None] + 0.5 * a * dt[:, None] ** 2, pos)
+        vel = np.where(move, vel + a * dt[:, None], vel)
+        wdot = np.where(move, _euler_rhs(x, tq + t_ext, inertia)[:, 4:], wdot)
+        x = np.where(move, _rotate_rk4(x, tq + t_ext, inertia, dt), x)
+        for side in (0, 1):
+            adv = kinematics.advance(wb[:, side], dt, tau, gamma, variant)
+            wb[:, side] = np.where(live[:, None], adv, wb[:, side])
+    state[:, 0:3], state[:, 3:7], state[:, 7:10], state[:, 10:13] = pos, x[:, :4], vel, x[:, 4:]
+    diag[:, L.AX:L.AZ + 1], diag[:, L.DWX:L.DWZ + 1] = acc, wdot
+    diag[:, L.FX:L.FZ + 1], diag[:, L.TX:L.TZ + 1] = f_world, torque
+    diag[:, L.MFX:L.MFZ + 1] = mean_f / np.maximum(steps, 1)[:, None]
+    diag[:, L.MTX:L.MTZ + 1] = mean_t / np.maximum(steps, 1)[:, None]
+    return state, wb, diag

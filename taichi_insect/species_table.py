@@ -1,0 +1,78 @@
+"""Pack species into the flat parameter table the kernels read (see kernels/layout.py)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from taichi_insect.kernels import layout as L
+from taichi_insect.species import MAX_HARMONICS, Species
+
+N_COEFF = 2 * MAX_HARMONICS + 1
+
+
+@dataclass
+class SpeciesTable:
+    """NumPy float64 arrays, species index first (shapes in kernels/layout.py)."""
+
+    species: list
+    body: np.ndarray
+    pair: np.ndarray
+    coeff: np.ndarray
+    elem: np.ndarray
+
+    @classmethod
+    def build(cls, species: list[Species], control_wingbeats: float = 1.0,
+              blade_elements: int | None = None, substeps_per_wingbeat: int | None = None,
+              aero: dict | None = None) -> SpeciesTable:
+        """Tabulate species. control_wingbeats: control interval in baseline wingbeats.
+
+        blade_elements / substeps_per_wingbeat override the species' settings (tests of
+        convergence); aero overrides {"C_Pa", "C_D0", "C_r"} for every species.
+        """
+        s_count = len(species)
+        k_max = blade_elements or max(len(p.elements.r) for sp in species for p in sp.wing_pairs)
+        body = np.zeros((s_count, L.N_BODY))
+        pair = np.zeros((s_count, 2, L.N_PAIR))
+        coeff = np.zeros((s_count, 2, 3, N_COEFF))
+        elem = np.zeros((s_count, 2, k_max, L.N_ELEM))
+        for s, sp in enumerate(species):
+            subs = substeps_per_wingbeat or sp.substeps_per_wingbeat
+            inertia = np.diag(sp.inertia_kg_m2)
+            c = dict(C_Pa=sp.C_Pa, C_D0=sp.C_D0, C_r=sp.C_r) | (aero or {})
+            body[s, [L.MASS, L.IXX, L.IYY, L.IZZ]] = [sp.mass_kg, *inertia]
+            body[s, L.AMP_B] = sp.baseline_amplitude_rad
+            body[s, L.TAU], body[s, L.GAMMA] = sp.transition_fraction, sp.transition_gamma
+            body[s, [L.C_PA, L.C_D0, L.C_R]] = [c["C_Pa"], c["C_D0"], c["C_r"]]
+            body[s, L.RHO] = sp.air_density
+            body[s, L.DT] = 1.0 / (sp.baseline_frequency_hz * subs)
+            body[s, L.STEPS] = max(1, int(round(control_wingbeats * subs)))
+            body[s, L.N_PAIRS] = len(sp.wing_pairs)
+            body[s, L.SCALED0:L.SCALED0 + 3] = np.array(sp.amplitude_scaled, float)
+            body[s, L.F_BASE] = sp.baseline_frequency_hz
+            for p, wp in enumerate(sp.wing_pairs):
+                el = wp.planform.blade_elements(blade_elements) if blade_elements else wp.elements
+                k = len(el.r)
+                pair[s, p, [L.HX, L.HY, L.HZ]] = wp.hinge_left_m
+                pair[s, p, L.ETA0] = wp.stroke_plane_rad
+                pair[s, p, L.N_ELEMS] = k
+                pair[s, p, L.ACTIVE] = 1.0
+                coeff[s, p] = np.stack([wp.stroke.padded(), wp.deviation.padded(), wp.rotation.padded()])
+                elem[s, p, :k, L.ER] = el.r
+                elem[s, p, :k, L.EDR] = el.dr
+                elem[s, p, :k, L.ECHORD] = el.chord
+                elem[s, p, :k, L.EXMID] = el.x_mid
+        return cls(list(species), body, pair, coeff, elem)
+
+    def dt(self, s: int) -> float:
+        return float(self.body[s, L.DT])
+
+    def steps(self, s: int) -> int:
+        return int(self.body[s, L.STEPS])
+
+    def control_period(self, s: int) -> float:
+        return self.dt(s) * self.steps(s)
+
+    def amp_b(self, s: int) -> float:
+        return float(self.body[s, L.AMP_B])

@@ -1,0 +1,154 @@
+"""Simulator physics: reference agreement, invariants, symmetry, convergence, batching."""
+
+import numpy as np
+import pytest
+import torch
+
+from taichi_insect.frames import quat_to_matrix
+from taichi_insect.kernels import layout as L
+
+
+def make(ti64, names, ids, **kw):
+    from taichi_insect.simulator import Simulator
+
+    return Simulator(names, ids, **kw)
+
+
+def stir(sim, seed=0):
+    """Random but reproducible initial motion and commands."""
+    g = np.random.default_rng(seed)
+    n = sim.n
+    sim.reset(velocity=g.normal(0, 0.3, (n, 3)), phase=g.uniform(0, 1, n),
+              roll=g.normal(0, 0.2, n), yaw=g.uniform(-3, 3, n))
+    sim.state[:, L.WX:L.WZ + 1] = torch.as_tensor(g.normal(0, 2.0, (n, 3)), dtype=sim.dtype)
+    amp, freq = sim.trim_command()
+    sim.set_commands(amp * torch.as_tensor(g.uniform(0.8, 1.2, (n, 2)), dtype=sim.dtype),
+                     freq * torch.as_tensor(g.uniform(0.9, 1.1, (n, 2)), dtype=sim.dtype))
+
+
+@pytest.mark.parametrize("model", ["full", "qs", "qs_am"])
+@pytest.mark.parametrize("kinematics", ["fourier", "cosine"])
+def test_taichi_f64_matches_numpy_reference(ti64, model, kinematics):
+    sim = make(ti64, ["hoverfly", "morpho", "bumblebee"], [0, 1, 2, 0, 2], model=model,
+               kinematics=kinematics, wind=(0.3, -0.1, 0.05))
+    stir(sim)
+    sim.free[3] = 0
+    ref = sim.reference_step()
+    sim.advance()
+    for got, want in zip(sim.numpy_state(), ref):
+        scale = np.abs(want).max(0) + 1e-300
+        assert np.all(np.abs(got - want) <= 1e-9 * scale + 1e-300), np.abs(got - want).max()
+
+
+def test_float32_agrees_with_float64_within_stated_tolerance(ti64):
+    """f32 on the CPU: positions after one wingbeat within 1e-4 of the motion (stated)."""
+    from taichi_insect import backend
+
+    out = {}
+    for prec in ("f32", "f64"):
+        backend.ensure(precision=prec, arch="cpu")
+        sim = make(ti64, ["hoverfly"], [0, 0])
+        stir(sim)
+        p0 = sim.position.double().clone()
+        sim.advance()
+        out[prec] = (sim.position.double() - p0).numpy(), sim.numpy_state()[0]
+    backend.ensure(precision="f64", arch="cpu")
+    moved = np.abs(out["f64"][0]).max()
+    assert np.abs(out["f32"][0] - out["f64"][0]).max() < 1e-4 * moved + 1e-9
+    q32, q64 = out["f32"][1][:, 3:7], out["f64"][1][:, 3:7]
+    assert np.abs(q32 - q64).max() < 1e-4
+
+
+def test_free_fall(ti64):
+    sim = make(ti64, ["hoverfly"], [0], wings=False)
+    sim.reset(position=[[0.0, 0.0, 2.0]], velocity=[[0.1, 0.0, 0.0]])
+    t = 0.0
+    for _ in range(20):
+        sim.advance()
+        t += float(sim.control_period[0])
+    z = float(sim.position[0, 2])
+    assert z == pytest.approx(2.0 - 9.80665 * t**2 / 2, rel=1e-12)
+    assert float(sim.position[0, 0]) == pytest.approx(0.1 * t, rel=1e-12)
+
+
+def angular_momentum_and_energy(sim):
+    st = sim.numpy_state()[0]
+    inertia = sim.tables["body"][0, [L.IXX, L.IYY, L.IZZ]].numpy()
+    w = st[:, L.WX:L.WZ + 1]
+    rot = quat_to_matrix(st[:, L.QW:L.QZ + 1])
+    lw = np.einsum("nij,nj->ni", rot, inertia * w)
+    return lw[0], 0.5 * np.sum(inertia * w * w)
+
+
+def test_torque_free_rotation_conserves_momentum_and_energy(ti64):
+    """Asymmetric body (I = 1, 2, 3 x 1e-9), tumbling: 10^4 RK4 steps."""
+    sim = make(ti64, ["hoverfly"], [0], wings=False, gravity=0.0)
+    sim.tables["body"][0, [L.IXX, L.IYY, L.IZZ]] = torch.tensor([1e-9, 2e-9, 3e-9], dtype=sim.dtype)
+    sim.reset()
+    sim.state[0, L.WX:L.WZ + 1] = torch.tensor([30.0, 5.0, 20.0], dtype=sim.dtype)  # rad/s
+    l0, e0 = angular_momentum_and_energy(sim)
+    steps = int(sim.table.steps(0))
+    for _ in range(10_000 // steps + 1):
+        sim.advance()
+    l1, e1 = angular_momentum_and_energy(sim)
+    dt = sim.table.dt(0)
+    assert (10_000 // steps + 1) * steps >= 10_000 and dt * 30 < 0.01  # well resolved
+    assert np.abs(l1 - l0).max() / np.linalg.norm(l0) < 1e-6
+    assert abs(e1 - e0) / e0 < 1e-6
+    q = sim.quaternion[0].numpy()
+    assert abs(np.linalg.norm(q) - 1.0) < 1e-12
+
+
+def test_constant_torque_about_a_principal_axis(ti64):
+    sim = make(ti64, ["hoverfly"], [0], wings=False, gravity=0.0)
+    iyy = float(sim.tables["body"][0, L.IYY])
+    sim.external[0, 4] = 1e-9  # N m about body y
+    t = 0.0
+    for _ in range(5):
+        sim.advance()
+        t += float(sim.control_period[0])
+    w = sim.angular_velocity[0].numpy()
+    assert w[1] == pytest.approx(1e-9 * t / iyy, rel=1e-12)
+    assert abs(w[0]) < 1e-12 and abs(w[2]) < 1e-12
+
+
+@pytest.mark.parametrize("name", ["hoverfly", "morpho"])
+def test_mirrored_wings_give_no_side_force_roll_or_yaw(ti64, name):
+    sim = make(ti64, [name], [0], control_wingbeats=0.37)
+    sim.reset(tethered=[True])
+    for _ in range(4):
+        sim.advance()
+        f, tq = sim.diag[0, L.FX:L.FZ + 1].numpy(), sim.diag[0, L.TX:L.TZ + 1].numpy()
+        scale = np.abs(f).max()
+        assert abs(f[1]) < 1e-12 * scale
+        assert abs(tq[0]) < 1e-12 * scale * 0.01 and abs(tq[2]) < 1e-12 * scale * 0.01
+
+
+def test_halving_dt_changes_one_wingbeat_by_little(ti64):
+    """Step-size convergence: 32 -> 64 -> 128 substeps; differences shrink (first order)."""
+    ends = []
+    for subs in (32, 64, 128):
+        sim = make(ti64, ["hoverfly"], [0], substeps_per_wingbeat=subs)
+        stir(sim, seed=4)
+        p0 = sim.position.clone()
+        sim.advance()
+        ends.append(((sim.position - p0).numpy()[0], sim.numpy_state()[0][0, 3:13]))
+    d1 = np.abs(ends[1][0] - ends[0][0]).max()
+    d2 = np.abs(ends[2][0] - ends[1][0]).max()
+    moved = np.abs(ends[2][0]).max()
+    assert d2 < 0.7 * d1  # converging
+    assert d2 < 0.02 * moved  # stated bound: 2 % of the displacement over one wingbeat
+
+
+def test_batch_independence(ti64):
+    small = make(ti64, ["hoverfly", "morpho"], [0])
+    stir(small, seed=7)
+    big = make(ti64, ["hoverfly", "morpho"], np.r_[0, np.random.default_rng(1).integers(0, 2, 4095)])
+    stir(big, seed=8)
+    big.state[0] = small.state[0]
+    big.wingbeat[0] = small.wingbeat[0]
+    for _ in range(2):
+        small.advance()
+        big.advance()
+    assert torch.equal(small.state[0], big.state[0])
+    assert torch.equal(small.diag[0], big.diag[0])
