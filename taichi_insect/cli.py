@@ -105,6 +105,33 @@ def cmd_demo(args):
     return 0
 
 
+def cmd_trim(args):
+    from taichi_insect import backend, plausibility
+
+    backend.ensure(precision="f64")
+    result = plausibility.run(args.species, model=args.model, kinematics=args.kinematics)
+    text = "\n".join(f"{k:24s} {v}" for k, v in result.items())
+    _emit(args, result, text)
+    return 0
+
+
+def cmd_bench(args):
+    if args.what == "physics":
+        from taichi_insect import bench_physics
+
+        sizes = bench_physics.SIZES if not args.quick else (1, 64, 1024)
+        result = bench_physics.run(args.species, sizes=sizes,
+                                   reference_max=1024 if args.quick else bench_physics.REFERENCE_MAX)
+    elif args.what == "camera":
+        from taichi_insect.scenes import bench as camera_bench
+
+        result = camera_bench.run(quick=args.quick)
+    else:
+        raise SystemExit(f"bench: {args.what!r} is not available yet")
+    print(json.dumps(result, default=float) if args.json else json.dumps(result, indent=2, default=float))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="taichi-insect", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -136,6 +163,20 @@ def build_parser() -> argparse.ArgumentParser:
     wb.add_argument("--out", default="out/wingbeats")
     wb.add_argument("--json", action="store_true")
     wb.set_defaults(func=cmd_wingbeat)
+
+    tr = sub.add_parser("trim", help="trim frequency, free flight, glide and climb checks of a species")
+    tr.add_argument("species")
+    tr.add_argument("--model", choices=("full", "qs", "qs_am"), default="full")
+    tr.add_argument("--kinematics", choices=("fourier", "cosine"), default="fourier")
+    tr.add_argument("--json", action="store_true")
+    tr.set_defaults(func=cmd_trim)
+
+    bn = sub.add_parser("bench", help="benchmarks (print JSON)")
+    bn.add_argument("what", choices=("physics", "camera", "env"))
+    bn.add_argument("--species", default="hoverfly")
+    bn.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
+    bn.add_argument("--json", action="store_true")
+    bn.set_defaults(func=cmd_bench)
 
     dm = sub.add_parser("demo", help="the main job on built-in defaults (what `make demo` runs)")
     dm.add_argument("--out", default="out")

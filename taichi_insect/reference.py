@@ -60,12 +60,8 @@ def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, mode
     body, pair, coeff, elem = table.body[sid], table.pair[sid, p], table.coeff[sid, p], table.elem[sid, p]
     amp, amp_d, amp_dd, f, f_d = prof
     scaled = body[:, L.SCALED0:L.SCALED0 + 3] > 0.5
-    ang = np.empty((len(sid), 3))
-    rate, acc = np.empty_like(ang), np.empty_like(ang)
-    for j in range(len(sid)):  # per-insect scaled mask (species-dependent)
-        a, r, c = kinematics.wing_angles(coeff[j], scaled[j], body[j, L.AMP_B], amp[j], amp_d[j],
-                                         amp_dd[j], phase[j], f[j], f_d[j], variant)
-        ang[j], rate[j], acc[j] = a, r, c
+    ang, rate, acc = kinematics.wing_angles(coeff, scaled, body[:, L.AMP_B], amp, amp_d, amp_dd, phase,
+                                            f, f_d, variant)
     eta0 = pair[:, L.ETA0]
     m = frames.wing_matrix(ang[:, 0], ang[:, 1], ang[:, 2], eta0, side)
     w_w, wd_w = frames.wing_angular_motion(ang, rate, acc, eta0, side)

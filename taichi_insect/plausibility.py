@@ -1,0 +1,111 @@
+"""Physical plausibility checks of a species (`taichi-insect trim SPECIES`).
+
+- trim: tethered at the species' body pitch, baseline amplitude, find the wingbeat
+  frequency whose cycle-mean vertical force equals the weight (secant iterations; the
+  force scales close to f^2).
+- free flight from trim for 10 wingbeats, no control: body pitch oscillation within a
+  wingbeat (peak to peak, averaged over the beats) and the drift.
+- glide: wings held still (frequency 0) for 1 s: vertical velocity (must be downward).
+- climb: 10 % above the trim frequency: mean vertical velocity over the first wingbeats.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from taichi_insect.simulator import Simulator
+
+SAMPLES_PER_BEAT = 16
+
+
+def _mean_lift(species, freq, model, kinematics):
+    """Cycle-mean force (world, N) over exactly one wingbeat at `freq`, tethered."""
+    probe = Simulator([species], [0], model=model, kinematics=kinematics)
+    f_b = probe.species[0].baseline_frequency_hz
+    sim = Simulator(probe.species, [0], model=model, kinematics=kinematics, control_wingbeats=f_b / freq)
+    sim.reset(tethered=[True], frequency=torch.full((1, 2), float(freq), dtype=sim.dtype))
+    sim.advance()
+    return sim.mean_force[0].double().numpy()
+
+
+def trim_frequency(species, model="full", kinematics="fourier"):
+    sim = Simulator([species], [0], model=model, kinematics=kinematics)
+    weight = float(sim.weights()[0])
+    f = sim.species[0].baseline_frequency_hz
+    fz = _mean_lift(species, f, model, kinematics)[2]
+    for _ in range(6):
+        if fz <= 0:
+            raise ValueError(f"{species}: no upward force at {f:.3g} Hz; cannot trim")
+        f_new = f * math.sqrt(weight / fz)
+        fz_new = _mean_lift(species, f_new, model, kinematics)[2]
+        f, fz = f_new, fz_new
+        if abs(fz - weight) < 1e-6 * weight:
+            break
+    return f, _mean_lift(species, f, model, kinematics), weight
+
+
+def free_flight(species, freq, beats=10, model="full", kinematics="fourier", frequency_scale=1.0):
+    sp_f = freq * frequency_scale
+    sim = Simulator([species], [0], model=model, kinematics=kinematics,
+                    control_wingbeats=1.0 / SAMPLES_PER_BEAT)
+    sim.reset(frequency=torch.full((1, 2), sp_f, dtype=sim.dtype))
+    pitch, pos, vel = [], [], []
+    f_b = sim.species[0].baseline_frequency_hz
+    samples = int(round(beats * SAMPLES_PER_BEAT * f_b / sp_f))
+    for _ in range(samples):
+        sim.advance()
+        pitch.append(sim.body_angles()[0, 1])
+        pos.append(sim.position[0].double().numpy().copy())
+        vel.append(sim.velocity[0].double().numpy().copy())
+    return np.array(pitch), np.array(pos), np.array(vel), float(sim.time[0])
+
+
+def glide(species, seconds=1.0, model="full"):
+    sim = Simulator([species], [0], model=model, control_wingbeats=1.0)
+    sim.reset(frequency=torch.zeros((1, 2), dtype=sim.dtype))
+    while float(sim.time[0]) < seconds:
+        sim.advance()
+    return sim.velocity[0].double().numpy(), float(sim.time[0])
+
+
+def run(species, model="full", kinematics="fourier") -> dict:
+    f_trim, force, weight = trim_frequency(species, model, kinematics)
+    sim = Simulator([species], [0])
+    sp = sim.species[0]
+    lo, hi = sp.frequency_range_hz
+    mu, sd = sp.statistics["frequency_mean_hz"], sp.statistics["frequency_sd_hz"]
+    pitch, pos, vel, t = free_flight(species, f_trim, model=model, kinematics=kinematics)
+    finite = np.isfinite(pitch)
+    beats = np.array_split(pitch[finite], max(1, int(finite.sum()) // SAMPLES_PER_BEAT))
+    osc = float(np.degrees(np.mean([np.ptp(b) for b in beats if len(b) > 1])))
+    first = float(np.degrees(np.ptp(pitch[:SAMPLES_PER_BEAT])))
+    upright = np.abs(np.degrees(pitch)) < 89.0
+    tumbled_at = None if upright.all() else float(np.argmin(upright) / SAMPLES_PER_BEAT)
+    _, pos_c, vel_c, _ = free_flight(species, f_trim, beats=3, model=model, kinematics=kinematics,
+                                     frequency_scale=1.1)
+    gv, gt = glide(species, model=model)
+    return {
+        "species": sp.name,
+        "model": model,
+        "kinematics": kinematics,
+        "weight_N": weight,
+        "trim_frequency_hz": f_trim,
+        "trim_amplitude_deg": math.degrees(sp.baseline_amplitude_rad),
+        "cycle_mean_force_N": force.tolist(),
+        "frequency_range_hz": [lo, hi],
+        "trim_in_range": bool(lo <= f_trim <= hi),
+        "trim_z_score": (f_trim - mu) / sd,
+        "pitch_oscillation_deg": osc,
+        "pitch_oscillation_first_beat_deg": first,
+        "diverged": bool(not finite.all()),
+        "tumbled_after_wingbeats": tumbled_at,
+        "free_flight_seconds": t,
+        "drift_m": (pos[-1] - pos[0]).tolist(),
+        "mean_pitch_deg": float(np.degrees(pitch.mean())),
+        "glide_vz_m_s": float(gv[2]),
+        "glide_seconds": gt,
+        "climb_vz_m_s": float(vel_c[:, 2].mean()),
+    }
