@@ -25,7 +25,9 @@ def _mean_lift(species, freq, model, kinematics):
     """Cycle-mean force (world, N) over exactly one wingbeat at `freq`, tethered."""
     probe = Simulator([species], [0], model=model, kinematics=kinematics)
     f_b = probe.species[0].baseline_frequency_hz
-    sim = Simulator(probe.species, [0], model=model, kinematics=kinematics, control_wingbeats=f_b / freq)
+    # fine substeps so that the interval (a whole number of them) is one wingbeat within 0.1 %
+    sim = Simulator(probe.species, [0], model=model, kinematics=kinematics, control_wingbeats=f_b / freq,
+                    substeps_per_wingbeat=max(512, probe.species[0].substeps_per_wingbeat))
     sim.reset(tethered=[True], frequency=torch.full((1, 2), float(freq), dtype=sim.dtype))
     sim.advance()
     return sim.mean_force[0].double().numpy()
