@@ -10,7 +10,9 @@ Taichi fields become invalid, torch tensors are unaffected). Nothing here runs a
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +47,22 @@ class BackendConfig:
 _current: BackendConfig | None = None
 
 
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """Send what Taichi prints on import and init (its banner) to stderr, keeping stdout
+    for the commands' JSON output."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def _cuda_available() -> bool:
     try:
         import torch
@@ -65,7 +83,8 @@ def init(arch: str | None = None, precision: str = "f32", threads: int | None = 
          seed: int = 0, offline_cache_dir: str | None = None) -> BackendConfig:
     """Initialise Taichi once; return the configuration in force."""
     global _current
-    import taichi as ti
+    with _stdout_to_stderr():
+        import taichi as ti
 
     arch = (arch or os.environ.get(ARCH_ENV) or "auto").lower()
     if arch not in ARCHS:
@@ -93,7 +112,8 @@ def init(arch: str | None = None, precision: str = "f32", threads: int | None = 
     )
     if arch == "cpu":
         kwargs["cpu_max_num_threads"] = threads
-    ti.init(**kwargs)
+    with _stdout_to_stderr():
+        ti.init(**kwargs)
     _current = wanted
     return _current
 

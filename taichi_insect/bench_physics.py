@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from taichi_insect import backend
+from taichi_insect.kernels import layout as L
 from taichi_insect.simulator import Simulator
 
 SIZES = (1, 64, 1024, 4096, 16384, 65536)
@@ -62,7 +63,7 @@ def run(species="hoverfly", sizes=SIZES, reference_max=REFERENCE_MAX, precision=
         "precision": cfg.precision,
         "threads": cfg.threads,
         "substeps_per_step": steps,
-        "blade_elements_per_wing": int(sim.table.pair[0, 0, 3]),
+        "blade_elements_per_wing": int(sim.table.pair[0, 0, L.N_ELEMS]),
         "compile_and_first_step_s": compile_s,
         "bytes_of_state_per_insect": state_bytes,
         "rows": rows,
