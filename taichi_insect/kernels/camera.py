@@ -1,0 +1,82 @@
+"""The insect's depth camera: one launch over (insect, pixel), and the per-instance summary.
+
+Camera frame: mounted at `mount` (body frame, m, e.g. the head at +x half a body
+length) and aligned with the body: it looks along body +x, image rows run from body
++z (top row) to -z, columns from body +y (left column) to -y. Pinhole, square image,
+tan_half = tan(field of view / 2) for both axes. Depth is the distance along each ray
+(not the planar z-depth) divided by the range t_max, in [0, 1]; 1 means nothing within
+range. The instance-id image holds the obstacle index hit, GROUND or MISS.
+"""
+
+import taichi as ti
+
+from taichi_insect.kernels.raymarch import pose_of, trace
+
+
+@ti.kernel
+def render_depth(pose: ti.types.ndarray(), mount: ti.types.ndarray(), kinds: ti.types.ndarray(),
+                 params: ti.types.ndarray(), m_count: ti.i32, cell_start: ti.types.ndarray(),
+                 cell_items: ti.types.ndarray(), grid_f: ti.types.ndarray(), grid_n: ti.types.ndarray(),
+                 use_grid: ti.i32, ground_z: float, tan_half: float, t_min: float, t_max: float,
+                 tol: float, max_steps: ti.i32, depth: ti.types.ndarray(), ids: ti.types.ndarray()):
+    """Depth and instance-id images of N insects.
+
+    pose: (N, >= 7) world centre of mass (m) and body->world quaternion (w, x, y, z);
+    mount: (N, 3) camera position in the body frame (m); scene arguments as in
+    `taichi_insect.kernels.raymarch`; t_min, t_max: near and far range (m); tol: hit
+    tolerance (m). Writes depth: (N, 1, H, W) float32 in [0, 1] and ids: (N, H, W) int32.
+    """
+    for n, i, j in ti.ndrange(depth.shape[0], depth.shape[2], depth.shape[3]):
+        pos, rot = pose_of(pose, n)
+        o = pos + rot @ ti.Vector([mount[n, 0], mount[n, 1], mount[n, 2]])
+        h = depth.shape[2]
+        w = depth.shape[3]
+        sx = ((j + 0.5) / w * 2.0 - 1.0) * tan_half
+        sy = (1.0 - (i + 0.5) / h * 2.0) * tan_half
+        u = rot @ ti.Vector([1.0, -sx, sy])
+        u = u / u.norm()
+        t, oid = trace(o, u, t_min, t_max, kinds, params, m_count, cell_start, cell_items, grid_f,
+                       grid_n, use_grid, ground_z, max_steps, tol)
+        depth[n, 0, i, j] = ti.cast(ti.min(t, t_max) / t_max, ti.f32)
+        ids[n, i, j] = oid
+
+
+@ti.kernel
+def nearest_instances(depth: ti.types.ndarray(), ids: ti.types.ndarray(), near_ids: ti.types.ndarray(),
+                      near_depth: ti.types.ndarray()):
+    """Per insect, the O obstacle instances seen nearest and their minimum depths.
+
+    depth: (N, 1, H, W) normalised depth; ids: (N, H, W) int32. Writes near_ids: (N, O)
+    int32 (obstacle indices, MISS padding) and near_depth: (N, O) float32 (normalised
+    minimum depth of each, ascending; 1 padding). Exact top-O by streaming insertion:
+    an instance dropped from the list can come back with a smaller depth.
+    """
+    for n in range(depth.shape[0]):
+        o_count = near_ids.shape[1]
+        for k in range(o_count):
+            near_ids[n, k] = -1
+            near_depth[n, k] = ti.cast(1.0, ti.f32)
+        for i, j in ti.ndrange(depth.shape[2], depth.shape[3]):
+            oid = ids[n, i, j]
+            if oid >= 0:
+                d = depth[n, 0, i, j]
+                pos = -1
+                for k in range(o_count):
+                    if near_ids[n, k] == oid:
+                        pos = k
+                if pos < 0 and (near_ids[n, o_count - 1] < 0 or d < near_depth[n, o_count - 1]):
+                    pos = o_count - 1
+                    near_ids[n, pos] = oid
+                    near_depth[n, pos] = ti.cast(1.0 + d, ti.f32)
+                if pos >= 0 and d < near_depth[n, pos]:
+                    near_depth[n, pos] = d
+                    while pos > 0:
+                        if near_depth[n, pos] >= near_depth[n, pos - 1]:
+                            break
+                        tid = near_ids[n, pos - 1]
+                        td = near_depth[n, pos - 1]
+                        near_ids[n, pos - 1] = near_ids[n, pos]
+                        near_depth[n, pos - 1] = near_depth[n, pos]
+                        near_ids[n, pos] = tid
+                        near_depth[n, pos] = td
+                        pos -= 1

@@ -1,0 +1,136 @@
+"""`DepthCamera`: the insects' depth images over a scene, written in place into torch tensors.
+
+Usage:
+
+    cam = DepthCamera(scene, n_insects=64, resolution=64, fov_deg=90.0, range_m=5.0,
+                      mount_m=[species.body_length_m / 2, 0, 0])
+    depth = cam.render(position, quaternion)   # (N, 1, H, W) float32 in [0, 1], in place
+    near_ids, near_depth = cam.nearest()        # (N, O) of the last render
+
+position: (N, 3) world centre of mass (m); quaternion: (N, 4) (w, x, y, z) body->world.
+Or `cam.render_pose(state)` with a physics state (N, >= 7) whose first columns are
+px, py, pz, qw, qx, qy, qz (no copy when it is contiguous). Camera geometry and id
+codes: `taichi_insect.kernels.camera`. `accelerated=False` traces every ray against every
+obstacle (the reference the grid is tested against).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from taichi_insect import backend
+from taichi_insect.kernels import sdf_layout as L
+from taichi_insect.scenes.grid import build_grid
+
+
+class SceneArrays:
+    """The scene's obstacle table and grid as torch tensors on the backend's device.
+
+    kinds (max(M, 1),) int32 (a padding row of kind -1 when empty), params
+    (max(M, 1), N_PARAMS) backend float, cell_start, cell_items int32, grid_f (6,) float,
+    grid_n (3,) int32; m_count = M; ground_z (m).
+    """
+
+    def __init__(self, scene, device=None, **grid_options):
+        cfg = backend.ensure()
+        self.device = device or cfg.torch_device
+        self.dtype = cfg.torch_dtype
+        self.scene = scene
+        self.grid = build_grid(scene.boxes, scene.bounds_min, scene.bounds_max, **grid_options)
+        m = scene.n_obstacles
+        kinds = scene.kinds if m else np.full(1, -1, np.int32)
+        params = scene.params if m else np.zeros((1, L.N_PARAMS))
+        t = dict(device=self.device)
+        self.m_count = m
+        self.kinds = torch.as_tensor(kinds, dtype=torch.int32, **t).contiguous()
+        self.params = torch.as_tensor(params, dtype=self.dtype, **t).contiguous()
+        self.cell_start = torch.as_tensor(self.grid.cell_start, dtype=torch.int32, **t)
+        self.cell_items = torch.as_tensor(self.grid.cell_items, dtype=torch.int32, **t)
+        self.grid_f = torch.as_tensor(self.grid.meta, dtype=self.dtype, **t)
+        self.grid_n = torch.as_tensor(self.grid.dims, dtype=torch.int32, **t)
+        self.ground_z = float(scene.ground_height)
+
+    def args(self, accelerated: bool):
+        """The scene arguments of the raymarch kernels, in their order."""
+        return (self.kinds, self.params, self.m_count, self.cell_start, self.cell_items, self.grid_f,
+                self.grid_n, int(bool(accelerated)), self.ground_z)
+
+
+def pose_tensor(position, quaternion, dtype, device) -> torch.Tensor:
+    """(N, 7) contiguous pose [px, py, pz, qw, qx, qy, qz] from (N, 3) and (N, 4) arrays."""
+    p = torch.as_tensor(position, dtype=dtype, device=device).reshape(-1, 3)
+    q = torch.as_tensor(quaternion, dtype=dtype, device=device).reshape(-1, 4)
+    return torch.cat([p, q], dim=1).contiguous()
+
+
+class DepthCamera:
+    """Per-insect depth camera over one scene (see the module docstring).
+
+    n_insects: N; resolution: H = W pixels; fov_deg: full field of view of both image
+    axes (deg); range_m: far range (depth 1); near_m: rays start this far from the
+    camera (m); hit_tolerance_m: sphere-tracing hit distance (m); max_steps: step limit
+    per ray; nearest: O, the instances kept per insect; mount_m: (3,) or (N, 3) camera
+    position in the body frame (m); accelerated: use the uniform grid.
+    """
+
+    def __init__(self, scene, n_insects: int, resolution: int = 64, fov_deg: float = 90.0,
+                 range_m: float = 5.0, near_m: float = 0.0, hit_tolerance_m: float = 1e-4,
+                 max_steps: int = 192, nearest: int = 8, mount_m=(0.0, 0.0, 0.0), accelerated: bool = True,
+                 scene_arrays: SceneArrays | None = None):
+        if not 0.0 < fov_deg < 180.0:
+            raise ValueError(f"fov_deg must be in (0, 180), got {fov_deg}")
+        if not 0.0 <= near_m < range_m:
+            raise ValueError(f"need 0 <= near_m < range_m, got {near_m}, {range_m}")
+        if resolution < 1 or nearest < 1 or max_steps < 1:
+            raise ValueError("resolution, nearest and max_steps must be >= 1")
+        self.arrays = scene_arrays or SceneArrays(scene)
+        dev, dt = self.arrays.device, self.arrays.dtype
+        self.n = int(n_insects)
+        self.resolution = int(resolution)
+        self.tan_half = math.tan(math.radians(fov_deg) / 2.0)
+        self.range_m, self.near_m = float(range_m), float(near_m)
+        self.tol, self.max_steps = float(hit_tolerance_m), int(max_steps)
+        self.accelerated = bool(accelerated)
+        mount = torch.as_tensor(np.asarray(mount_m, float), dtype=dt, device=dev)
+        self.mount = mount.expand(self.n, 3).contiguous() if mount.ndim == 1 else mount.contiguous()
+        h = w = self.resolution
+        self.depth = torch.ones((self.n, 1, h, w), dtype=torch.float32, device=dev)
+        """(N, 1, H, W) float32 normalised depth of the last render (1 = nothing in range)."""
+        self.ids = torch.full((self.n, h, w), L.MISS, dtype=torch.int32, device=dev)
+        """(N, H, W) int32 instance ids of the last render (obstacle index, GROUND or MISS)."""
+        self.near_ids = torch.full((self.n, nearest), L.MISS, dtype=torch.int32, device=dev)
+        self.near_depth = torch.ones((self.n, nearest), dtype=torch.float32, device=dev)
+
+    def render_pose(self, pose: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+        """Render from pose (N, >= 7) [px, py, pz, qw, qx, qy, qz, ...]; returns the depth."""
+        from taichi_insect.kernels.camera import render_depth
+
+        if pose.shape[0] != self.n or pose.shape[1] < 7:
+            raise ValueError(f"pose must be ({self.n}, >= 7), got {tuple(pose.shape)}")
+        depth = self.depth if out is None else out
+        render_depth(pose.contiguous(), self.mount, *self.arrays.args(self.accelerated), self.tan_half,
+                     self.near_m, self.range_m, self.tol, self.max_steps, depth, self.ids)
+        self._last = depth
+        return depth
+
+    def render(self, position, quaternion, out: torch.Tensor | None = None) -> torch.Tensor:
+        """Render from position (N, 3) world m and quaternion (N, 4); returns the depth."""
+        return self.render_pose(pose_tensor(position, quaternion, self.arrays.dtype, self.arrays.device), out)
+
+    def nearest(self):
+        """(near_ids (N, O) int32, near_depth (N, O) float32) of the last render, nearest first."""
+        from taichi_insect.kernels.camera import nearest_instances
+
+        nearest_instances(getattr(self, "_last", self.depth), self.ids, self.near_ids, self.near_depth)
+        return self.near_ids, self.near_depth
+
+    def ray_directions_body(self) -> np.ndarray:
+        """(H, W, 3) unit ray directions in the body frame (the kernel's pixel model)."""
+        h = w = self.resolution
+        sx = ((np.arange(w) + 0.5) / w * 2.0 - 1.0) * self.tan_half
+        sy = (1.0 - (np.arange(h) + 0.5) / h * 2.0) * self.tan_half
+        d = np.stack(np.broadcast_arrays(1.0, -sx[None, :], sy[:, None]), axis=-1)
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
