@@ -66,27 +66,26 @@ def grid_cell(p, grid_f: ti.template(), grid_n: ti.template()):
 
 
 @ti.func
-def cell_distance(p, c, kinds: ti.template(), params: ti.template(), cell_start: ti.template(),
-                  cell_items: ti.template(), grid_n: ti.template()):
-    """(distance m, obstacle id) of the nearest obstacle listed in cell c (BIG, MISS if none)."""
-    lin = (c[0] * grid_n[1] + c[1]) * grid_n[2] + c[2]
+def candidates(p, kinds: ti.template(), params: ti.template(), m_count, cell_start: ti.template(),
+               cell_items: ti.template(), grid_f: ti.template(), grid_n: ti.template(), use_grid):
+    """(distance m, obstacle id) of the nearest candidate obstacle at p (BIG, MISS if none).
+
+    Candidates: all m_count obstacles (use_grid = 0), else those listed in p's cell.
+    One call site of `sdf_obstacle`, which keeps the compiled kernels small.
+    """
+    start = 0
+    end = m_count
+    if use_grid != 0:
+        c = grid_cell(p, grid_f, grid_n)
+        lin = (c[0] * grid_n[1] + c[1]) * grid_n[2] + c[2]
+        start = cell_start[lin]
+        end = cell_start[lin + 1]
     d = BIG
     oid = MISS
-    for k in range(cell_start[lin], cell_start[lin + 1]):
-        m = cell_items[k]
-        dm = sdf_obstacle(p, kinds, params, m)
-        if dm < d:
-            d = dm
-            oid = m
-    return d, oid
-
-
-@ti.func
-def all_distance(p, kinds: ti.template(), params: ti.template(), m_count):
-    """(distance m, obstacle id) of the nearest of all m_count obstacles (brute force)."""
-    d = BIG
-    oid = MISS
-    for m in range(m_count):
+    for k in range(start, end):
+        m = k
+        if use_grid != 0:
+            m = cell_items[k]
         dm = sdf_obstacle(p, kinds, params, m)
         if dm < d:
             d = dm
@@ -130,20 +129,22 @@ def trace(o, u, t_min, t_max, kinds: ti.template(), params: ti.template(), m_cou
         d = BIG
         oid = MISS
         t_next = t_end
-        if use_grid == 0:
-            d, oid = all_distance(p, kinds, params, m_count)
-        elif t < t_in:
-            t_next = ti.min(t_in, t_end)
-        elif t <= t_out:
-            c = grid_cell(p, grid_f, grid_n)
-            d, oid = cell_distance(p, c, kinds, params, cell_start, cell_items, grid_n)
-            t_exit = BIG
-            for k in ti.static(range(3)):
-                if u[k] > 1e-12:
-                    t_exit = ti.min(t_exit, (lo[k] + (c[k] + 1) * grid_f[3 + k] - o[k]) / u[k])
-                elif u[k] < -1e-12:
-                    t_exit = ti.min(t_exit, (lo[k] + c[k] * grid_f[3 + k] - o[k]) / u[k])
-            t_next = ti.min(t_exit, t_end)
+        inside = use_grid == 0
+        if use_grid != 0:
+            if t < t_in:
+                t_next = ti.min(t_in, t_end)
+            elif t <= t_out:
+                inside = True
+                c = grid_cell(p, grid_f, grid_n)
+                t_exit = BIG
+                for k in ti.static(range(3)):
+                    if u[k] > 1e-12:
+                        t_exit = ti.min(t_exit, (lo[k] + (c[k] + 1) * grid_f[3 + k] - o[k]) / u[k])
+                    elif u[k] < -1e-12:
+                        t_exit = ti.min(t_exit, (lo[k] + c[k] * grid_f[3 + k] - o[k]) / u[k])
+                t_next = ti.min(t_exit, t_end)
+        if inside:
+            d, oid = candidates(p, kinds, params, m_count, cell_start, cell_items, grid_f, grid_n, use_grid)
         if d < tol:
             hit_t = t
             hit_id = oid
@@ -160,10 +161,10 @@ def trace(o, u, t_min, t_max, kinds: ti.template(), params: ti.template(), m_cou
 @ti.func
 def scene_normal(p, oid, kinds: ti.template(), params: ti.template()):
     """Unit outward normal at p of obstacle oid (central differences, h = 1e-4 m)."""
-    h = 1e-4
     g = ti.Vector([0.0, 0.0, 0.0])
-    for k in ti.static(range(3)):
-        e = ti.Vector([0.0, 0.0, 0.0])
-        e[k] = h
-        g[k] = sdf_obstacle(p + e, kinds, params, oid) - sdf_obstacle(p - e, kinds, params, oid)
+    for k in range(6):
+        axis = k // 2
+        sign = 1.0 - 2.0 * (k % 2)
+        e = ti.Vector([ti.cast(axis == 0, float), ti.cast(axis == 1, float), ti.cast(axis == 2, float)]) * sign
+        g += sdf_obstacle(p + 1e-4 * e, kinds, params, oid) * e
     return g / ti.max(g.norm(), 1e-30)

@@ -21,28 +21,38 @@ REFINE = 16
 
 @ti.func
 def segment_gap(c, axis, half, r, kinds: ti.template(), params: ti.template(), m):
-    """Minimum over the segment c + s half axis, s in [-1, 1], of SDF_m - r (m)."""
+    """Minimum over the segment c + s half axis, s in [-1, 1], of SDF_m - r (m).
+
+    SAMPLES even samples, then REFINE ternary-search steps around the best one; a
+    single call site of `sdf_obstacle` keeps the kernel small.
+    """
     best = BIG
     best_s = 0.0
-    for k in ti.static(range(SAMPLES)):
-        s = -1.0 + 2.0 * k / (SAMPLES - 1)
+    lo = -1.0
+    hi = 1.0
+    g1 = 0.0
+    spacing = 2.0 / (SAMPLES - 1)
+    for it in range(SAMPLES + 2 * REFINE):
+        j = it - SAMPLES
+        s = -1.0 + spacing * it
+        if j == 0:
+            lo = ti.max(best_s - spacing, -1.0)
+            hi = ti.min(best_s + spacing, 1.0)
+        if j >= 0:
+            s = lo + (hi - lo) / 3.0
+            if j % 2 == 1:
+                s = hi - (hi - lo) / 3.0
         g = sdf_obstacle(c + s * half * axis, kinds, params, m)
         if g < best:
             best = g
             best_s = s
-    if half > 0.0:
-        lo = ti.max(best_s - 2.0 / (SAMPLES - 1), -1.0)
-        hi = ti.min(best_s + 2.0 / (SAMPLES - 1), 1.0)
-        for _ in range(REFINE):
-            s1 = lo + (hi - lo) / 3.0
-            s2 = hi - (hi - lo) / 3.0
-            g1 = sdf_obstacle(c + s1 * half * axis, kinds, params, m)
-            g2 = sdf_obstacle(c + s2 * half * axis, kinds, params, m)
-            best = ti.min(best, ti.min(g1, g2))
-            if g1 < g2:
-                hi = s2
+        if j >= 0:
+            if j % 2 == 0:
+                g1 = g
+            elif g1 < g:
+                hi = s
             else:
-                lo = s1
+                lo = lo + (hi - lo) / 3.0
     return best - r
 
 
@@ -72,33 +82,40 @@ def collide_bodies(pose: ti.types.ndarray(), semi_axes: ti.types.ndarray(), kind
         best_id = MISS
         if best < margin:
             best_id = GROUND
+        c0 = ti.Vector([0, 0, 0])
+        c1 = ti.Vector([0, 0, 0])
+        if use_grid != 0:
+            ext = ti.abs(axis) * half + r + margin
+            lo = ti.Vector([grid_f[0], grid_f[1], grid_f[2]])
+            hi = lo + ti.Vector([grid_f[3] * grid_n[0], grid_f[4] * grid_n[1], grid_f[5] * grid_n[2]])
+            c0 = grid_cell(pos - ext, grid_f, grid_n)
+            c1 = grid_cell(pos + ext, grid_f, grid_n)
+            for k in ti.static(range(3)):
+                if pos[k] + ext[k] < lo[k] or pos[k] - ext[k] > hi[k]:
+                    c1[0] = c0[0] - 1    # no cell: the body is outside the grid
+        ny = c1[1] - c0[1] + 1
+        nz = c1[2] - c0[2] + 1
+        cells = ti.max(c1[0] - c0[0] + 1, 0) * ny * nz
         if use_grid == 0:
-            for m in range(m_count):
+            cells = 1
+        for cell in range(cells):
+            start = 0
+            end = m_count
+            if use_grid != 0:
+                ix = c0[0] + cell // (ny * nz)
+                iy = c0[1] + (cell // nz) % ny
+                iz = c0[2] + cell % nz
+                lin = (ix * grid_n[1] + iy) * grid_n[2] + iz
+                start = cell_start[lin]
+                end = cell_start[lin + 1]
+            for k in range(start, end):
+                m = k
+                if use_grid != 0:
+                    m = cell_items[k]
                 g = segment_gap(pos, axis, half, r, kinds, params, m)
                 if g < best:
                     best = g
                     best_id = m
-        else:
-            ext = ti.abs(axis) * half + r + margin
-            lo = ti.Vector([grid_f[0], grid_f[1], grid_f[2]])
-            hi = lo + ti.Vector([grid_f[3] * grid_n[0], grid_f[4] * grid_n[1], grid_f[5] * grid_n[2]])
-            inside = True
-            for k in ti.static(range(3)):
-                if pos[k] + ext[k] < lo[k] or pos[k] - ext[k] > hi[k]:
-                    inside = False
-            if inside:
-                c0 = grid_cell(pos - ext, grid_f, grid_n)
-                c1 = grid_cell(pos + ext, grid_f, grid_n)
-                for ix in range(c0[0], c1[0] + 1):
-                    for iy in range(c0[1], c1[1] + 1):
-                        for iz in range(c0[2], c1[2] + 1):
-                            lin = (ix * grid_n[1] + iy) * grid_n[2] + iz
-                            for k in range(cell_start[lin], cell_start[lin + 1]):
-                                m = cell_items[k]
-                                g = segment_gap(pos, axis, half, r, kinds, params, m)
-                                if g < best:
-                                    best = g
-                                    best_id = m
         contact[n] = 1 if best <= 0.0 else 0
         penetration[n] = ti.max(-best, 0.0)
         clearance[n] = best

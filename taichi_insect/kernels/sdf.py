@@ -95,11 +95,10 @@ def sdf_tree(p, base, trunk_h, trunk_r, canopy_r, n_branch, branch_len, branch_r
     d = op_union(d, sdf_sphere(p, base + ti.Vector([0.0, 0.0, trunk_h]), canopy_r))
     root = base + ti.Vector([0.0, 0.0, BRANCH_HEIGHT * trunk_h])
     ce, se = ti.cos(BRANCH_ELEVATION), ti.sin(BRANCH_ELEVATION)
-    for k in ti.static(range(MAX_BRANCHES)):
-        if k < n_branch:
-            th = yaw + TWO_PI * k / n_branch
-            tip = root + branch_len * ti.Vector([ti.cos(th) * ce, ti.sin(th) * ce, se])
-            d = op_union(d, sdf_capsule(p, root, tip, branch_r))
+    for k in range(ti.min(n_branch, MAX_BRANCHES)):
+        th = yaw + TWO_PI * k / n_branch
+        tip = root + branch_len * ti.Vector([ti.cos(th) * ce, ti.sin(th) * ce, se])
+        d = op_union(d, sdf_capsule(p, root, tip, branch_r))
     return d
 
 
@@ -110,11 +109,10 @@ def sdf_flower(p, base, stem_h, stem_r, head_r, n_petal, petal_len, petal_r, yaw
     head = base + ti.Vector([0.0, 0.0, stem_h])
     d = op_union(d, sdf_sphere(p, head, head_r))
     ce, se = ti.cos(PETAL_ELEVATION), ti.sin(PETAL_ELEVATION)
-    for k in ti.static(range(MAX_PETALS)):
-        if k < n_petal:
-            th = yaw + TWO_PI * k / n_petal
-            tip = head + petal_len * ti.Vector([ti.cos(th) * ce, ti.sin(th) * ce, se])
-            d = op_union(d, sdf_capsule(p, head, tip, petal_r))
+    for k in range(ti.min(n_petal, MAX_PETALS)):
+        th = yaw + TWO_PI * k / n_petal
+        tip = head + petal_len * ti.Vector([ti.cos(th) * ce, ti.sin(th) * ce, se])
+        d = op_union(d, sdf_capsule(p, head, tip, petal_r))
     return d
 
 
