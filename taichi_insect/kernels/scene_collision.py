@@ -67,7 +67,7 @@ def collide_bodies(pose: ti.types.ndarray(), semi_axes: ti.types.ndarray(), kind
 
     pose: (N, >= 7) world centre of mass (m) and quaternion (w, x, y, z); semi_axes: (N, 3)
     body-frame ellipsoid semi-axes (m); margin: clearance query distance (m). Writes
-    contact (N,) int32 (1 when touching or penetrating), penetration (N,) m >= 0,
+    contact (N,) int32 (1 when penetrating: clearance < 0), penetration (N,) m >= 0,
     clearance (N,) m: signed gap to the nearest surface, exact below `margin` and
     reported as `margin` beyond it; nearest_id (N,) int32: obstacle index, GROUND, or MISS.
     """
@@ -116,7 +116,7 @@ def collide_bodies(pose: ti.types.ndarray(), semi_axes: ti.types.ndarray(), kind
                 if g < best:
                     best = g
                     best_id = m
-        contact[n] = 1 if best <= 0.0 else 0
+        contact[n] = 1 if best < 0.0 else 0
         penetration[n] = ti.max(-best, 0.0)
         clearance[n] = best
         nearest_id[n] = best_id

@@ -24,7 +24,7 @@ from taichi_insect.scenes.camera import SceneArrays, pose_tensor
 class Contacts:
     """Per-insect contact state (torch tensors, N rows).
 
-    contact: bool, touching or penetrating the ground or an obstacle; penetration_m:
+    contact: bool, overlapping the ground or an obstacle (clearance < 0); penetration_m:
     depth of the deepest overlap (m, >= 0); clearance_m: signed gap to the nearest
     surface (m), exact up to the collider's margin_m and clipped to it; nearest_id:
     int32 obstacle index, GROUND (-2) or MISS (-1, nothing within margin_m);

@@ -1,0 +1,129 @@
+"""Scene commands for `taichi-insect`: `render`, `scene list|show`, `bench-camera`.
+
+`add_commands(subparsers)` registers them on the main parser; `run_camera_bench(args)`
+is the handler of the camera benchmark (wired as `taichi-insect bench camera`), and
+`add_bench_arguments(parser)` adds its options. With `--json` a command prints exactly
+one JSON object on stdout; progress and Taichi's banner go to stderr.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import sys
+
+
+def _emit(args, result: dict, text: str):
+    if getattr(args, "json", False):
+        print(json.dumps(result, default=float))
+    else:
+        print(text)
+
+
+def _log(msg: str):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _init(precision: str = "f32"):
+    """Start Taichi with its banner on stderr, so stdout holds only the command's output."""
+    from taichi_insect import backend
+
+    sys.stdout.flush()
+    with contextlib.redirect_stdout(sys.stderr):
+        return backend.ensure(precision=precision)
+
+
+def run_scene(args) -> int:
+    from taichi_insect.scenes.scene import builtin_scene_names, load_scene
+
+    if args.action == "list":
+        rows = [load_scene(n).summary() for n in builtin_scene_names()]
+        text = "\n".join(f"{r['name']:10s} {r['n_obstacles']:6d} obstacles  {r['description']}" for r in rows)
+        _emit(args, {"scenes": rows}, text)
+        return 0
+    if not args.name:
+        raise SystemExit("scene show: give a scene NAME or PATH")
+    summary = load_scene(args.name).summary()
+    _emit(args, summary, "\n".join(f"{k:18s} {v}" for k, v in summary.items()))
+    return 0
+
+
+def run_render(args) -> int:
+    from pathlib import Path
+
+    from taichi_insect.scenes.poses import straight_flight
+    from taichi_insect.scenes.render import render_trajectory
+    from taichi_insect.scenes.scene import load_scene
+    from taichi_insect.species import load_species
+
+    if args.n < 1 or args.seconds <= 0 or args.fps <= 0:
+        raise ValueError("render: need -n >= 1, --seconds > 0 and --fps > 0")
+    scene = load_scene(args.scene)
+    species = load_species(args.species)
+    _init()
+    _log(f"render: {args.n} {species.name} open-loop in {scene.name} for {args.seconds} s -> {args.out}/")
+    shapes, traj = straight_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
+    result = render_trajectory(scene, shapes, traj, Path(args.out), width=args.width, height=args.height,
+                               fps=args.fps, view=args.view, trails=not args.no_trails,
+                               insect_scale=args.insect_scale)
+    result.update({"scene": scene.name, "species": species.name, "n": args.n, "seconds": args.seconds,
+                   "flight": "open-loop straight line at the species' mean speed (kinematic stand-in)"})
+    frames = result.pop("frames")
+    result["frames_dir"] = str(Path(args.out) / "frames")
+    result["first_frame"] = frames[0] if frames else None
+    _emit(args, result, f"wrote {len(frames)} frames, {result['video']}, {result['depth_mosaic']}")
+    return 0
+
+
+def add_bench_arguments(p):
+    p.add_argument("--insects", type=int, nargs="+", default=[64, 1024])
+    p.add_argument("--obstacles", type=int, nargs="+", default=[10, 100, 1000, 10000])
+    p.add_argument("--resolution", type=int, default=64)
+    p.add_argument("--min-time", type=float, default=0.5, help="seconds timed per configuration")
+    p.add_argument("--no-brute", action="store_true", help="skip the brute-force reference")
+    p.add_argument("--json", action="store_true")
+
+
+def run_camera_bench(args) -> int:
+    from taichi_insect.scenes.bench import camera_bench
+
+    _init("f32")
+    result = camera_bench(counts=tuple(args.obstacles), insects=tuple(args.insects), resolution=args.resolution,
+                          min_time_s=args.min_time, brute=not args.no_brute, log=_log)
+    lines = []
+    for r in result["rows"]:
+        acc = ", ".join(f"N={n}: {v:.3g}" for n, v in r["accelerated_rays_per_s"].items())
+        bf = (f"; brute {r['brute_force_rays_per_s']:.3g} on {r['brute_force_insects']} insects"
+              if "brute_force_rays_per_s" in r else "")
+        lines.append(f"{r['obstacles']:6d} obstacles: accelerated rays/s {acc}{bf}")
+    _emit(args, result, "\n".join(lines))
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    """Register `render`, `scene` and `bench-camera` on the main parser's subparsers."""
+    rp = subparsers.add_parser("render", help="fly insects open-loop in a scene; write PNG frames, MP4, mosaic")
+    rp.add_argument("--scene", default="pillars", help="built-in scene name or path to a TOML file")
+    rp.add_argument("--species", default="hoverfly", help="built-in species name or path")
+    rp.add_argument("-n", type=int, default=4, help="number of insects")
+    rp.add_argument("--seconds", type=float, default=1.0)
+    rp.add_argument("--fps", type=float, default=30.0)
+    rp.add_argument("--width", type=int, default=640)
+    rp.add_argument("--height", type=int, default=360)
+    rp.add_argument("--view", choices=("follow", "overview"), default="follow")
+    rp.add_argument("--insect-scale", type=float, default=1.0, help="draw insects enlarged (1 = true size)")
+    rp.add_argument("--no-trails", action="store_true")
+    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--out", default="out/render")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=run_render)
+
+    sp = subparsers.add_parser("scene", help="list built-in scenes or show one")
+    sp.add_argument("action", choices=("list", "show"))
+    sp.add_argument("name", nargs="?", help="scene name or path to a TOML file")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=run_scene)
+
+    bp = subparsers.add_parser("bench-camera", help="depth-camera rays/s vs obstacle count (grid and brute force)")
+    add_bench_arguments(bp)
+    bp.set_defaults(func=run_camera_bench)
