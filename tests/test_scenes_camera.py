@@ -36,7 +36,8 @@ POSES = {"ahead": (0.0, 0.0), "off_axis": (0.35, -0.25)}
 @pytest.mark.parametrize("pose", POSES)
 def test_sphere(ti64, pose):
     c = np.array([2.0, 0.3, 2.0])
-    scene = make_scene([{"kind": "sphere", "center_m": c.tolist(), "radius_m": 0.6}], *BOUNDS, ground_height=-20)
+    scene = make_scene([{"kind": "sphere", "center_m": c.tolist(), "radius_m": 0.6}], *BOUNDS,
+                       ground_height=-20)
     o = np.array([0.0, 0.0, 2.0])
     depth, ids, rays, _ = shoot(scene, o, ref.quat_yaw_pitch(*POSES[pose]))
     check_against(depth, ids, ref.ray_sphere(o, rays, c, 0.6), 0)
@@ -109,7 +110,8 @@ def random_scene(seed, count):
             obs.append({"kind": "oriented_cylinder" if k == 3 else "capsule", "start_m": [x, y, 1.5],
                         "end_m": [x + d[0], y + d[1], 1.5 + d[2]], "radius_m": 0.3 * s})
         elif k == 5:
-            obs.append({"kind": "tree", "base_m": [x, y, 0.0], "trunk_height_m": 1.5, "trunk_radius_m": 0.3 * s,
+            obs.append({"kind": "tree", "base_m": [x, y, 0.0], "trunk_height_m": 1.5,
+                        "trunk_radius_m": 0.3 * s,
                         "canopy_radius_m": s + 0.2, "branches": 3, "branch_length_m": 0.6,
                         "branch_radius_m": 0.05})
         else:
@@ -133,7 +135,8 @@ def test_grid_equals_brute_force(ti64, seed):
             cam = DepthCamera(scene, n, resolution=32, range_m=RANGE, hit_tolerance_m=TOL, accelerated=acc,
                               max_steps=steps)
             cam.render(pos, quat)
-            out[acc] = cam.depth.numpy().copy(), cam.ids.numpy().copy(), [t.numpy().copy() for t in cam.nearest()]
+            near = [t.numpy().copy() for t in cam.nearest()]
+            out[acc] = cam.depth.numpy().copy(), cam.ids.numpy().copy(), near
         (d1, i1, n1), (d0, i0, n0) = out[True], out[False]
         assert (i1 >= 0).mean() > 0.2
         np.testing.assert_array_equal(i1, i0)

@@ -46,7 +46,7 @@ def test_ground_contact(ti64):
     scene = make_scene([], [-1, -1, 0], [1, 1, 2], ground_height=0.2)
     level = [1.0, 0, 0, 0]
     nose_down = ref.quat_yaw_pitch(0.0, -np.pi / 2)
-    z = np.array([0.2 + AXES[2] + 0.001, 0.2 + AXES[2] - 0.0005, 0.2 + AXES[0] + 0.001, 0.2 + AXES[0] - 0.002])
+    z = 0.2 + np.array([AXES[2] + 0.001, AXES[2] - 0.0005, AXES[0] + 0.001, AXES[0] - 0.002])
     pos = np.column_stack([np.zeros(4), np.zeros(4), z])
     c = check(scene, pos, [level, level, nose_down, nose_down])
     np.testing.assert_allclose(c.clearance_m.numpy(), [0.001, -0.0005, 0.001, -0.002], atol=1e-9)

@@ -59,7 +59,8 @@ def test_hand_written_scene(tmp_path):
     (('kind = "sphere"', 'kind = "teapot"'), "obstacle[0].kind", "unknown obstacle kind"),
     (("radius_m = 0.2", "radius_m = -0.2"), "obstacle[0].radius_m", "out of range"),
     (("height_m = 1.0", "height_m = nan"), "obstacle[1].height_m", "not finite"),
-    (("base_m = [1.0, 0.0, 0.0]", "base_m = [1.95, 0.0, 0.0]"), "obstacle[1].base_m", "outside the scene bounds"),
+    (("base_m = [1.0, 0.0, 0.0]", "base_m = [1.95, 0.0, 0.0]"), "obstacle[1].base_m",
+     "outside the scene bounds"),
     (("radius_m = 0.2", "radius_m = 0.2\ncolour = 3"), "obstacle[0].colour", "unknown key"),
     (('name = "t"', 'name = "t'), None, "not valid TOML"),
 ])

@@ -29,7 +29,8 @@ def test_wing_matrix_conventions():
 
 
 def test_insect_at_known_pose_lands_at_projected_pixel(ti64, hoverfly):
-    scene = make_scene([{"kind": "sphere", "center_m": [0.5, 0.5, 0.3], "radius_m": 0.1}], [-1, -1, 0], [1, 1, 1])
+    scene = make_scene([{"kind": "sphere", "center_m": [0.5, 0.5, 0.3], "radius_m": 0.1}],
+                       [-1, -1, 0], [1, 1, 1])
     shapes = InsectShapes.from_species(hoverfly, 1)
     pos = np.array([0.1, -0.05, 0.4])
     pose = np.concatenate([pos, [1.0, 0, 0, 0]])[None]
@@ -55,8 +56,9 @@ def test_render_command_writes_files(ti64, tmp_path, capsys):
     parser = argparse.ArgumentParser()
     add_commands(parser.add_subparsers(dest="command"))
     out = tmp_path / "r"
-    args = parser.parse_args(["render", "--scene", "garden", "--species", "hoverfly", "-n", "3", "--seconds",
-                              "0.2", "--fps", "20", "--width", "80", "--height", "48", "--out", str(out), "--json"])
+    args = parser.parse_args(["render", "--scene", "garden", "--species", "hoverfly", "-n", "3",
+                              "--seconds", "0.2", "--fps", "20", "--width", "80", "--height", "48",
+                              "--out", str(out), "--json"])
     assert args.func(args) == 0
     result = json.loads(capsys.readouterr().out)
     frames = sorted((out / "frames").glob("*.png"))

@@ -165,6 +165,7 @@ def scene_normal(p, oid, kinds: ti.template(), params: ti.template()):
     for k in range(6):
         axis = k // 2
         sign = 1.0 - 2.0 * (k % 2)
-        e = ti.Vector([ti.cast(axis == 0, float), ti.cast(axis == 1, float), ti.cast(axis == 2, float)]) * sign
+        e = sign * ti.Vector([ti.cast(axis == 0, float), ti.cast(axis == 1, float),
+                              ti.cast(axis == 2, float)])
         g += sdf_obstacle(p + 1e-4 * e, kinds, params, oid) * e
     return g / ti.max(g.norm(), 1e-30)

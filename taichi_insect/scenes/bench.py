@@ -40,7 +40,8 @@ def bench_scene(count: int, density_per_m2: float = 0.25, seed: int = 0):
         else:
             obs.append({"kind": "cylinder", "base_m": [x, y, 0.0], "radius_m": s, "height_m": h})
     pad = 1.0
-    return make_scene(obs, [-half - pad, -half - pad, 0.0], [half + pad, half + pad, 5.0], name=f"bench{count}")
+    return make_scene(obs, [-half - pad, -half - pad, 0.0], [half + pad, half + pad, 5.0],
+                      name=f"bench{count}")
 
 
 def bench_poses(scene, n: int, seed: int = 1) -> torch.Tensor:
@@ -61,9 +62,11 @@ def brute_insects(count: int, n_max: int = 64) -> int:
     return int(np.clip(640 // max(count, 1), 1, n_max))
 
 
-def _rate(cam, pose, min_time_s: float) -> tuple[float, int]:
-    """(rays per second, repeats) of cam.render_pose after one warm-up call."""
-    cam.render_pose(pose)
+def _rate(cam, pose, min_time_s: float, warm_up: bool = True) -> tuple[float, int]:
+    """(rays per second, repeats) of cam.render_pose, after one warm-up call if asked (the
+    brute-force path shares the compiled kernel, so it needs none)."""
+    if warm_up:
+        cam.render_pose(pose)
     rays = cam.n * cam.resolution**2
     reps, start = 0, time.perf_counter()
     while True:
@@ -95,7 +98,7 @@ def camera_bench(counts=(10, 100, 1000, 10000), insects=(64, 1024), resolution: 
             nb = brute_insects(count)
             cam = DepthCamera(scene, nb, resolution=resolution, range_m=range_m, scene_arrays=arrays,
                               accelerated=False)
-            rate, reps = _rate(cam, bench_poses(scene, nb), min_time_s)
+            rate, reps = _rate(cam, bench_poses(scene, nb), min_time_s, warm_up=False)
             row["brute_force_rays_per_s"] = rate
             row["brute_force_insects"] = nb
             row["speedup_vs_brute"] = {k: v / rate for k, v in row["accelerated_rays_per_s"].items()}

@@ -88,7 +88,8 @@ def run_camera_bench(args) -> int:
     from taichi_insect.scenes.bench import camera_bench
 
     _init("f32")
-    result = camera_bench(counts=tuple(args.obstacles), insects=tuple(args.insects), resolution=args.resolution,
+    result = camera_bench(counts=tuple(args.obstacles), insects=tuple(args.insects),
+                          resolution=args.resolution,
                           min_time_s=args.min_time, brute=not args.no_brute, log=_log)
     lines = []
     for r in result["rows"]:
@@ -102,7 +103,7 @@ def run_camera_bench(args) -> int:
 
 def add_commands(subparsers) -> None:
     """Register `render`, `scene` and `bench-camera` on the main parser's subparsers."""
-    rp = subparsers.add_parser("render", help="fly insects open-loop in a scene; write PNG frames, MP4, mosaic")
+    rp = subparsers.add_parser("render", help="fly insects open-loop in a scene; write PNGs, MP4, mosaic")
     rp.add_argument("--scene", default="pillars", help="built-in scene name or path to a TOML file")
     rp.add_argument("--species", default="hoverfly", help="built-in species name or path")
     rp.add_argument("-n", type=int, default=4, help="number of insects")
@@ -124,6 +125,6 @@ def add_commands(subparsers) -> None:
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=run_scene)
 
-    bp = subparsers.add_parser("bench-camera", help="depth-camera rays/s vs obstacle count (grid and brute force)")
+    bp = subparsers.add_parser("bench-camera", help="depth-camera rays/s vs obstacle count")
     add_bench_arguments(bp)
     bp.set_defaults(func=run_camera_bench)

@@ -89,7 +89,8 @@ class Renderer:
 
     def __init__(self, scene, shapes, width: int = 640, height: int = 360, insect_scale: float = 1.0,
                  range_m: float = 40.0, light=(0.4, -0.3, 0.85), accelerated: bool = True,
-                 hit_tolerance_m: float = 1e-4, max_steps: int = 256, scene_arrays: SceneArrays | None = None):
+                 hit_tolerance_m: float = 1e-4, max_steps: int = 256,
+                 scene_arrays: SceneArrays | None = None):
         self.arrays = scene_arrays or SceneArrays(scene)
         self.width, self.height = int(width), int(height)
         self.scale, self.range_m = float(insect_scale), float(range_m)
@@ -136,7 +137,8 @@ def draw_trails(frame: Frame, view: ViewCamera, history: np.ndarray, colour=(40,
         ok &= dist <= frame.zbuf[row, col] * (1 + 1e-3) + 1e-3
         for a in range(len(px) - 1):
             if ok[a] and ok[a + 1]:
-                cv2.line(frame.image, (int(col[a]), int(row[a])), (int(col[a + 1]), int(row[a + 1])), colour, 1,
+                a0, a1 = (int(col[a]), int(row[a])), (int(col[a + 1]), int(row[a + 1]))
+                cv2.line(frame.image, a0, a1, colour, 1,
                          cv2.LINE_AA)
 
 
