@@ -96,3 +96,12 @@ def test_straight_flight_stops_on_contact(ti64, hoverfly):
     _, traj = straight_flight(scene, hoverfly, 1, 1.0, 20, speed_m_s=1.0)
     assert traj.contact[-1, 0] and traj.position_m[-1, 0, 0] < 0.3
     np.testing.assert_array_equal(traj.position_m[-1], traj.position_m[-2])
+
+
+def test_camera_bench_tiny(ti64):
+    from taichi_insect.scenes.bench import camera_bench
+
+    result = camera_bench(counts=(10, 40), insects=(2,), resolution=8, min_time_s=0.0)
+    text = json.dumps(result)
+    assert "brute_force_rays_per_s" in text
+    assert all(r["accelerated_rays_per_s"]["2"] > 0 for r in result["rows"])

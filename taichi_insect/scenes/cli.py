@@ -24,8 +24,9 @@ def _log(msg: str):
     print(msg, file=sys.stderr, flush=True)
 
 
-def _init(precision: str = "f32"):
-    """Start Taichi with its banner on stderr, so stdout holds only the command's output."""
+def _init(precision: str | None = None):
+    """Start Taichi (f32 unless already started) with its banner on stderr, so stdout
+    holds only the command's output."""
     from taichi_insect import backend
 
     sys.stdout.flush()
