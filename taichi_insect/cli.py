@@ -115,19 +115,12 @@ def cmd_trim(args):
     return 0
 
 
-def cmd_bench(args):
-    if args.what == "physics":
-        from taichi_insect import bench_physics
+def cmd_bench_physics(args):
+    from taichi_insect import bench_physics
 
-        sizes = bench_physics.SIZES if not args.quick else (1, 64, 1024)
-        result = bench_physics.run(args.species, sizes=sizes,
-                                   reference_max=1024 if args.quick else bench_physics.REFERENCE_MAX)
-    elif args.what == "camera":
-        from taichi_insect.scenes import bench as camera_bench
-
-        result = camera_bench.run(quick=args.quick)
-    else:
-        raise SystemExit(f"bench: {args.what!r} is not available yet")
+    sizes = bench_physics.SIZES if not args.quick else (1, 64, 1024)
+    result = bench_physics.run(args.species, sizes=sizes,
+                               reference_max=1024 if args.quick else bench_physics.REFERENCE_MAX)
     print(json.dumps(result, default=float) if args.json else json.dumps(result, indent=2, default=float))
     return 0
 
@@ -171,12 +164,19 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--json", action="store_true")
     tr.set_defaults(func=cmd_trim)
 
+    from taichi_insect.scenes import cli as scene_cli
+
     bn = sub.add_parser("bench", help="benchmarks (print JSON)")
-    bn.add_argument("what", choices=("physics", "camera", "env"))
-    bn.add_argument("--species", default="hoverfly")
-    bn.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
-    bn.add_argument("--json", action="store_true")
-    bn.set_defaults(func=cmd_bench)
+    bsub = bn.add_subparsers(dest="what", required=True)
+    bp = bsub.add_parser("physics", help="insect-substeps/s, Taichi vs the NumPy reference")
+    bp.add_argument("--species", default="hoverfly")
+    bp.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
+    bp.add_argument("--json", action="store_true")
+    bp.set_defaults(func=cmd_bench_physics)
+    bc = bsub.add_parser("camera", help="depth-camera rays/s vs obstacle count, grid vs brute force")
+    scene_cli.add_bench_arguments(bc)
+    bc.set_defaults(func=scene_cli.run_camera_bench)
+    scene_cli.add_commands(sub)
 
     dm = sub.add_parser("demo", help="the main job on built-in defaults (what `make demo` runs)")
     dm.add_argument("--out", default="out")

@@ -1,4 +1,4 @@
-"""Scene commands for `taichi-insect`: `render`, `scene list|show`, `bench-camera`.
+"""Scene commands for `taichi-insect`: `render`, `scene list|show`, `bench camera`.
 
 `add_commands(subparsers)` registers them on the main parser; `run_camera_bench(args)`
 is the handler of the camera benchmark (wired as `taichi-insect bench camera`), and
@@ -103,7 +103,8 @@ def run_camera_bench(args) -> int:
 
 
 def add_commands(subparsers) -> None:
-    """Register `render`, `scene` and `bench-camera` on the main parser's subparsers."""
+    """Register `render` and `scene` on the main parser's subparsers (`bench camera` is
+    registered by taichi_insect.cli with `add_bench_arguments` and `run_camera_bench`)."""
     rp = subparsers.add_parser("render", help="fly insects open-loop in a scene; write PNGs, MP4, mosaic")
     rp.add_argument("--scene", default="pillars", help="built-in scene name or path to a TOML file")
     rp.add_argument("--species", default="hoverfly", help="built-in species name or path")
@@ -125,7 +126,3 @@ def add_commands(subparsers) -> None:
     sp.add_argument("name", nargs="?", help="scene name or path to a TOML file")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=run_scene)
-
-    bp = subparsers.add_parser("bench-camera", help="depth-camera rays/s vs obstacle count")
-    add_bench_arguments(bp)
-    bp.set_defaults(func=run_camera_bench)
