@@ -55,8 +55,7 @@ def _stdout_to_stderr():
     saved = os.dup(1)
     try:
         os.dup2(2, 1)
-        with contextlib.redirect_stdout(sys.stderr):
-            yield
+        yield
     finally:
         sys.stdout.flush()
         os.dup2(saved, 1)

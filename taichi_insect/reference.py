@@ -55,8 +55,39 @@ def combine_terms(terms, c_pa, c_d0, c_r, model):
     return f
 
 
+def _skew(p):
+    z = np.zeros(p.shape[:-1])
+    return np.stack([np.stack([z, -p[..., 2], p[..., 1]], -1), np.stack([p[..., 2], z, -p[..., 0]], -1),
+                     np.stack([-p[..., 1], p[..., 0], z], -1)], -2)
+
+
+def qs_torque_jacobian(v, pos, m_qs, p_cn, chord, dr, rho):
+    """(..., 3, 3) d(pos x F_qs)/d(omega_body) per element (see kernels/aero.py)."""
+    k = 0.5 * rho * chord * dr
+    pv = np.einsum("...ij,...j->...i", p_cn, v)
+    speed = np.sqrt((v * pv).sum(-1))
+    mv = np.einsum("...ij,...j->...i", m_qs, v)
+    safe = np.where(speed > 0, speed, 1.0)
+    dfdv = -k[..., None, None] * (mv[..., :, None] * pv[..., None, :] / safe[..., None, None]
+                            + speed[..., None, None] * m_qs)
+    dfdv = np.where((speed > 0)[..., None, None], dfdv, 0.0)
+    px = _skew(pos)
+    return -(px @ dfdv @ px)
+
+
+def implicit_damping_torque(x, torque, t_ext, jac, inertia, dt):
+    """See kernels/step.py: tau + J dw with (I - dt J) dw = dt (tau + tau_ext - w x I w)."""
+    w = x[:, 4:]
+    lhs = np.einsum("ni,ij->nij", inertia, np.eye(3)) - dt[:, None, None] * jac
+    rhs = dt[:, None] * (torque + t_ext - np.cross(w, inertia * w))
+    return torque + np.einsum("nij,nj->ni", jac, np.linalg.solve(lhs, rhs[..., None])[..., 0])
+
+
 def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, model):
-    """Force and torque (body frame, about the centre of mass) of one wing: (N, 3) each."""
+    """Force, torque (body frame, about the centre of mass) and d torque / d omega of one wing.
+
+    Returns (N, 3), (N, 3), (N, 3, 3).
+    """
     body, pair, coeff, elem = table.body[sid], table.pair[sid, p], table.coeff[sid, p], table.elem[sid, p]
     amp, amp_d, amp_dd, f, f_d = prof
     scaled = body[:, L.SCALED0:L.SCALED0 + 3] > 0.5
@@ -82,7 +113,13 @@ def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, mode
     f_el = combine_terms(terms, cpa, cd0, cr, model)
     active = (np.arange(elem.shape[1])[None] < pair[:, L.N_ELEMS, None])[..., None]
     f_el = np.where(active, f_el, 0.0)
-    return f_el.sum(1), np.cross(pos, f_el).sum(1)
+    m_qs = ((cpa + cd0)[..., None] * (n_ax[:, :, None] * n_ax[:, None, :])[:, None]
+            + cd0[..., None] * (t_ax[:, :, None] * t_ax[:, None, :])[:, None])
+    p_cn = (n_ax[:, :, None] * n_ax[:, None, :] + t_ax[:, :, None] * t_ax[:, None, :])[:, None]
+    jac = qs_torque_jacobian(v, pos, m_qs, np.broadcast_to(p_cn, m_qs.shape), elem[..., L.ECHORD],
+                             elem[..., L.EDR], body[:, L.RHO, None])
+    jac = np.where(active[..., None], jac, 0.0)
+    return f_el.sum(1), np.cross(pos, f_el).sum(1), jac.sum(1)
 
 
 def step(state, wb, diag, species_id, free, table, wind, external=None, variant=0, model=2,
@@ -110,15 +147,16 @@ def step(state, wb, diag, species_id, free, table, wind, external=None, variant=
         rot = frames.quat_to_matrix(x[:, :4])
         w = x[:, 4:]
         u_air_b = np.einsum("nji,nj->ni", rot, np.asarray(wind)[None] - vel)
-        f_body, tq = np.zeros((n, 3)), np.zeros((n, 3))
+        f_body, tq, jac = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3))
         for side in (0, 1):
             prof = kinematics.command_profile(wb[:, side], tau, gamma, variant)
             for p in range(n_pairs.max()):
                 has = p < n_pairs
-                f, t = wing_loads(table, sid, p, side, prof, wb[:, side, kinematics.PHASE], w, u_air_b,
-                                  variant, model)
+                f, t, j = wing_loads(table, sid, p, side, prof, wb[:, side, kinematics.PHASE], w,
+                                     u_air_b, variant, model)
                 f_body += np.where(has[:, None], f, 0.0)
                 tq += np.where(has[:, None], t, 0.0)
+                jac += np.where(has[:, None, None], j, 0.0)
         fw = np.einsum("nij,nj->ni", rot, f_body)
         upd = live[:, None]
         f_world = np.where(upd, fw, f_world)
@@ -130,8 +168,9 @@ def step(state, wb, diag, species_id, free, table, wind, external=None, variant=
         acc = np.where(move, a, acc)
         pos = np.where(move, pos + vel * dt[:, None] + 0.5 * a * dt[:, None] ** 2, pos)
         vel = np.where(move, vel + a * dt[:, None], vel)
-        wdot = np.where(move, _euler_rhs(x, tq + t_ext, inertia)[:, 4:], wdot)
-        x = np.where(move, _rotate_rk4(x, tq + t_ext, inertia, dt), x)
+        t_eff = implicit_damping_torque(x, tq, t_ext, jac, inertia, dt)
+        wdot = np.where(move, _euler_rhs(x, t_eff + t_ext, inertia)[:, 4:], wdot)
+        x = np.where(move, _rotate_rk4(x, t_eff + t_ext, inertia, dt), x)
         for side in (0, 1):
             adv = kinematics.advance(wb[:, side], dt, tau, gamma, variant)
             wb[:, side] = np.where(live[:, None], adv, wb[:, side])

@@ -65,3 +65,26 @@ def combine_terms(terms, c_pa, c_d0, c_r, model):
     if model >= FULL:
         f += c_r * ti.Vector([terms[3, 0], terms[3, 1], terms[3, 2]])
     return f
+
+
+@ti.func
+def skew(p):
+    return ti.Matrix([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+
+
+@ti.func
+def qs_torque_jacobian(v, pos, m_qs, p_cn, chord, dr, rho):
+    """d(pos x F_qs)/d(omega_body) of one element (3x3, N m s).
+
+    F_qs = -k V M v with k = rho c dr / 2, M = (C_Pa + C_D0) n n^T + C_D0 t t^T and
+    V = |P v| (P projects on the chord-normal plane); the element velocity depends on
+    the body rate through v = ... + omega x pos, so dv/domega = -[pos]x.
+    """
+    k = 0.5 * rho * chord * dr
+    pv = p_cn @ v
+    speed = ti.sqrt(v.dot(pv))
+    dfdv = ti.Matrix.zero(float, 3, 3)
+    if speed > 0.0:
+        dfdv = -k * ((m_qs @ v).outer_product(pv) / speed + speed * m_qs)
+    px = skew(pos)
+    return -(px @ dfdv @ px)

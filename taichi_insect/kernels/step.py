@@ -7,7 +7,9 @@ Every insect reads the species table at its species id and writes only its own r
 so results do not depend on thread order or on the other insects.
 
 Integration per substep dt (species' 1 / (f_b * substeps_per_wingbeat)):
-- forces evaluated once at the start of the substep (explicit);
+- forces evaluated once at the start of the substep (explicit), except that the
+  quasi-steady torque's dependence on the body's angular velocity is taken implicitly
+  (linearised, see `implicit_damping_torque`);
 - translation: x += v dt + a dt^2 / 2, v += a dt (exact for constant acceleration);
 - rotation: classical RK4 of (q, omega) under the constant aerodynamic torque, with
   Euler's equations I dw/dt = tau - w x (I w) in body axes, q renormalised.
@@ -49,10 +51,29 @@ def rotate_rk4(x, torque, inertia, dt):
 
 
 @ti.func
+def implicit_damping_torque(x, torque, t_ext, jac, inertia, dt):
+    """Aerodynamic torque with its rotational damping taken implicitly (linearised).
+
+    Solves (I - dt J) dw = dt (tau + tau_ext - w x I w) with J = d tau / d w, and returns
+    tau + J dw: the torque the step would see at its end. With J = 0 this is tau itself,
+    so torque-free motion keeps RK4's accuracy; with strong damping (light bodies with
+    large wings, like the Morpho) the step stays stable at any dt.
+    """
+    w = ti.Vector([x[4], x[5], x[6]])
+    lhs = ti.Matrix([[inertia[0], 0.0, 0.0], [0.0, inertia[1], 0.0], [0.0, 0.0, inertia[2]]]) - dt * jac
+    rhs = dt * (torque + t_ext - w.cross(inertia * w))
+    return torque + jac @ (lhs.inverse() @ rhs)
+
+
+@ti.func
 def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), elem: ti.template(),
                sid, p, side, prof, phase, omega_b, u_air_b,
                variant, model, elements):
-    """Force and torque (body frame, about the centre of mass) of one wing: 2x3 matrix."""
+    """Loads of one wing (body frame, about the centre of mass): 5x3 matrix.
+
+    Row 0: force (N); row 1: torque (N m); rows 2-4: d torque / d omega_body (N m s) of
+    the quasi-steady terms, used to treat aerodynamic rotational damping implicitly.
+    """
     scaled = ti.Vector([body[sid, L.SCALED0], body[sid, L.SCALED0 + 1], body[sid, L.SCALED0 + 2]])
     ang = wingbeat.wing_angles(coeff, sid, p, scaled, body[sid, L.AMP_B], prof, phase, variant)
     a = ti.Vector([ang[0, 0], ang[0, 1], ang[0, 2]])
@@ -72,6 +93,9 @@ def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), e
     c_pa, c_d0, c_r = body[sid, L.C_PA], body[sid, L.C_D0], body[sid, L.C_R]
     force = ti.Vector([0.0, 0.0, 0.0])
     torque = ti.Vector([0.0, 0.0, 0.0])
+    jac = ti.Matrix.zero(float, 3, 3)
+    m_qs = (c_pa + c_d0) * n_ax.outer_product(n_ax) + c_d0 * t_ax.outer_product(t_ax)
+    p_cn = n_ax.outer_product(n_ax) + t_ax.outer_product(t_ax)
     for k in range(elements):
         lever = elem[sid, p, k, L.EXMID] * t_ax + elem[sid, p, k, L.ER] * s_ax
         pos = hinge + lever
@@ -83,10 +107,14 @@ def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), e
         f = aero.combine_terms(terms, c_pa, c_d0, c_r, model)
         force += f
         torque += pos.cross(f)
-    out = ti.Matrix.zero(float, 2, 3)
+        jac += aero.qs_torque_jacobian(v, pos, m_qs, p_cn, elem[sid, p, k, L.ECHORD],
+                                       elem[sid, p, k, L.EDR], rho)
+    out = ti.Matrix.zero(float, 5, 3)
     for j in ti.static(range(3)):
         out[0, j] = force[j]
         out[1, j] = torque[j]
+        for r in ti.static(range(3)):
+            out[2 + r, j] = jac[r, j]
     return out
 
 
@@ -139,6 +167,7 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
             u_air_b = rot.transpose() @ (wind_w - vel)
             f_body = ti.Vector([0.0, 0.0, 0.0])
             torque = ti.Vector([0.0, 0.0, 0.0])
+            jac = ti.Matrix.zero(float, 3, 3)
             for sd in ti.static(range(2)):
                 side_state = ti.Vector([sides[sd, j] for j in ti.static(range(wingbeat.N_WB_STATE))])
                 prof = wingbeat.command_profile(side_state, tau, gamma, variant)
@@ -149,6 +178,9 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
                                        elements)
                     f_body += ti.Vector([loads[0, 0], loads[0, 1], loads[0, 2]])
                     torque += ti.Vector([loads[1, 0], loads[1, 1], loads[1, 2]])
+                    for r in ti.static(range(3)):
+                        for j in ti.static(range(3)):
+                            jac[r, j] += loads[2 + r, j]
             f_world = rot @ f_body
             mean_f += f_world
             mean_t += torque
@@ -156,9 +188,10 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
                 acc = (f_world + f_ext) / mass + g
                 pos += vel * dt + 0.5 * acc * dt * dt
                 vel += acc * dt
-                dx = euler_rhs(x, torque + t_ext, inertia)
+                t_eff = implicit_damping_torque(x, torque, t_ext, jac, inertia, dt)
+                dx = euler_rhs(x, t_eff + t_ext, inertia)
                 wdot = ti.Vector([dx[4], dx[5], dx[6]])
-                x = rotate_rk4(x, torque + t_ext, inertia, dt)
+                x = rotate_rk4(x, t_eff + t_ext, inertia, dt)
             for sd in ti.static(range(2)):
                 side_state = ti.Vector([sides[sd, j] for j in ti.static(range(wingbeat.N_WB_STATE))])
                 side_state = wingbeat.advance_side(side_state, dt, tau, gamma, variant)

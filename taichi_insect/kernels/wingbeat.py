@@ -86,16 +86,23 @@ def advance_side(wb, dt, tau, gamma, variant):
 
 @ti.func
 def series_terms(coeffs: ti.template(), s, p, k, phase, variant):
-    """vec3 (G, dG/dphi, d2G/dphi2) of series k of species s, pair p (a0 excluded)."""
+    """vec3 (G, dG/dphi, d2G/dphi2) of series k of species s, pair p (a0 excluded).
+
+    cos and sin of the harmonics come from the angle-addition recurrence
+    (one sin and one cos per call instead of one per harmonic).
+    """
     g = ti.Vector([0.0, 0.0, 0.0])
+    c1 = ti.cos(TWO_PI * phase)
+    s1 = ti.sin(TWO_PI * phase)
+    c = c1
+    sn = s1
     for n in ti.static(range(MAX_HARMONICS)):
         if variant == FOURIER or n == 0:
             w = TWO_PI * (n + 1)
-            c = ti.cos(w * phase)
-            sn = ti.sin(w * phase)
             a = coeffs[s, p, k, 1 + n]
             b = coeffs[s, p, k, 1 + MAX_HARMONICS + n]
             g += ti.Vector([a * c + b * sn, w * (-a * sn + b * c), -w * w * (a * c + b * sn)])
+        c, sn = c * c1 - sn * s1, sn * c1 + c * s1
     return g
 
 
