@@ -152,3 +152,37 @@ def test_batch_independence(ti64):
         big.advance()
     assert torch.equal(small.state[0], big.state[0])
     assert torch.equal(small.diag[0], big.diag[0])
+
+
+def test_torque_jacobian_matches_finite_differences():
+    from taichi_insect import kinematics as K
+    from taichi_insect import reference
+    from taichi_insect.species import load_species
+    from taichi_insect.species_table import SpeciesTable
+
+    tb = SpeciesTable.build([load_species("morpho"), load_species("hoverfly")])
+    sid = np.array([0, 1])
+    wb = np.stack([K.initial_side_state(p, tb.amp_b(s), tb.species[s].baseline_frequency_hz)
+                   for s, p in zip(sid, (0.2, 0.6))])
+    prof = K.command_profile(wb, tb.body[sid, L.TAU], tb.body[sid, L.GAMMA])
+    w0 = np.array([[1.0, -2.0, 0.5], [3.0, 1.0, -1.0]])
+    u = np.array([[0.3, 0.1, -0.2]] * 2)
+    for side in (0, 1):
+        _, _, jac = reference.wing_loads(tb, sid, 0, side, prof, wb[:, K.PHASE], w0, u, 0, 0)
+        fd = np.zeros_like(jac)
+        for c in range(3):
+            dw = np.eye(3)[c] * 1e-6
+            tp = reference.wing_loads(tb, sid, 0, side, prof, wb[:, K.PHASE], w0 + dw, u, 0, 0)[1]
+            tm = reference.wing_loads(tb, sid, 0, side, prof, wb[:, K.PHASE], w0 - dw, u, 0, 0)[1]
+            fd[:, :, c] = (tp - tm) / 2e-6
+        assert np.abs(jac - fd).max() < 1e-6 * np.abs(fd).max()
+
+
+def test_light_body_with_large_wings_stays_finite_at_coarse_steps(ti64):
+    """The Morpho's rotational damping time (about 0.4 ms) is far below dt = 4.8 ms here."""
+    sim = make(ti64, ["morpho"], [0], substeps_per_wingbeat=32)
+    stir(sim, seed=2)
+    for _ in range(10):
+        sim.advance()
+    st = sim.numpy_state()[0]
+    assert np.isfinite(st).all() and np.abs(st[:, L.WX:L.WZ + 1]).max() < 1e3
