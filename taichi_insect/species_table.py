@@ -26,7 +26,8 @@ class SpeciesTable:
     def build(cls, species: list[Species], control_wingbeats: float = 1.0,
               blade_elements: int | None = None, substeps_per_wingbeat: int | None = None,
               aero: dict | None = None) -> SpeciesTable:
-        """Tabulate species. control_wingbeats: control interval in baseline wingbeats.
+        """Tabulate species. control_wingbeats: control interval in baseline wingbeats (one
+        number, or one per species).
 
         blade_elements / substeps_per_wingbeat override the species' settings (tests of
         convergence); aero overrides {"C_Pa", "C_D0", "C_r"} for every species.
@@ -37,6 +38,7 @@ class SpeciesTable:
         pair = np.zeros((s_count, 2, L.N_PAIR))
         coeff = np.zeros((s_count, 2, 3, N_COEFF))
         elem = np.zeros((s_count, 2, k_max, L.N_ELEM))
+        beats = np.broadcast_to(np.asarray(control_wingbeats, float), (s_count,))
         for s, sp in enumerate(species):
             subs = substeps_per_wingbeat or sp.substeps_per_wingbeat
             inertia = np.diag(sp.inertia_kg_m2)
@@ -47,7 +49,7 @@ class SpeciesTable:
             body[s, [L.C_PA, L.C_D0, L.C_R]] = [c["C_Pa"], c["C_D0"], c["C_r"]]
             body[s, L.RHO] = sp.air_density
             body[s, L.DT] = 1.0 / (sp.baseline_frequency_hz * subs)
-            body[s, L.STEPS] = max(1, int(round(control_wingbeats * subs)))
+            body[s, L.STEPS] = max(1, int(round(beats[s] * subs)))
             body[s, L.N_PAIRS] = len(sp.wing_pairs)
             body[s, L.SCALED0:L.SCALED0 + 3] = np.array(sp.amplitude_scaled, float)
             body[s, L.F_BASE] = sp.baseline_frequency_hz

@@ -1,0 +1,112 @@
+"""Environment configuration: a frozen dataclass, overridable from the CLI or a TOML file."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+TASKS = ("hover", "forward", "climb", "glide", "turn", "goal", "track", "avoid")
+LEVELS = {"beginner": ("hover", "forward", "climb", "glide", "turn", "goal"),
+          "intermediate": ("track",), "expert": ("avoid",)}
+
+# Control interval (baseline wingbeats) per species: tens to a few hundred decisions per
+# episode. Hoverfly 4 beats = 21.5 ms; Morpho 1 beat = 154 ms; bumblebee 4 beats = 26 ms.
+DEFAULT_CONTROL_WINGBEATS = {"hoverfly": 4.0, "morpho": 1.0, "bumblebee": 4.0}
+DEFAULT_EPISODE_S = {"hoverfly": 2.0, "morpho": 6.0, "bumblebee": 2.0}
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of `InsectVectorEnv` (SI units)."""
+
+    task: str = "goal"
+    """One of TASKS."""
+    species: tuple = ("hoverfly",)
+    """Species names or paths; sub-environment i flies species[i % len(species)]."""
+    num_envs: int = 64
+    """N, one insect per sub-environment, all in one scene."""
+    scene: str = "empty"
+    """Scene name or path (`avoid` defaults to `pillars` when this is `empty`)."""
+    stage: int = 1
+    """`avoid` stage: 1 = pillars (cylinders, cubes), 2 = garden (trees, flowers)."""
+    vision: bool | None = None
+    """Depth camera on (default: on for `avoid` only)."""
+    image_size: int = 32
+    """Depth image H = W (the paper uses 64; 32 keeps CPU training fast)."""
+    fov_deg: float = 90.0
+    """Camera field of view, both axes (deg)."""
+    depth_range_m: float = 3.0
+    """Camera far range (depth 1 = nothing within it), m."""
+    sensing_range_m: float = 1.0
+    """d_s of Eq 17 (m)."""
+    nearest_obstacles: int = 4
+    """O of Eq 17: obstacle instances taken from the depth image."""
+    control_wingbeats: dict = field(default_factory=lambda: dict(DEFAULT_CONTROL_WINGBEATS))
+    """Control interval per species in baseline wingbeats (others: 2)."""
+    episode_seconds: dict = field(default_factory=lambda: dict(DEFAULT_EPISODE_S))
+    """Time limit per species (s) (others: 2)."""
+    goal_radius_m: float = 0.5
+    """`goal`: goals uniform in a ball of this radius around the start (m)."""
+    goal_delta_m: float = 0.3
+    """delta of Eq 13 (m)."""
+    reward_weights: tuple = (1.0, 0.01, 0.01, 1e-5, 1.0)
+    """Initial (w_g, w_k, w_d, w_b, w_c) of Eq 12."""
+    max_speed_m_s: float = 20.0
+    """Divergence: |v| above this ends the episode (terminated) and resets the insect."""
+    max_rate_rad_s: float = 2000.0
+    """Divergence: |omega| above this (rad/s)."""
+    paper_state: bool = False
+    """`state` holds exactly the paper's tuple (d, body angles, v, a) instead of the extended one."""
+    model: str = "full"
+    """Aerodynamic model: full, qs, qs_am."""
+    kinematics: str = "fourier"
+    """Wingbeat model: fourier (Eqs 1-2) or cosine (ablation)."""
+    trajectory: str | None = None
+    """`track`: CSV path of a reference trajectory (default: the species' synthetic one)."""
+    seed: int = 0
+    """Default seed of reset()."""
+
+    def __post_init__(self):
+        if self.task not in TASKS:
+            raise ValueError(f"task {self.task!r} unknown; allowed: {', '.join(TASKS)}")
+        if self.num_envs < 1:
+            raise ValueError("num_envs must be >= 1")
+        if len(self.reward_weights) != 5 or any(w < 0 for w in self.reward_weights):
+            raise ValueError("reward_weights must be 5 non-negative numbers (w_g, w_k, w_d, w_b, w_c)")
+        if self.stage not in (1, 2):
+            raise ValueError("stage must be 1 or 2")
+        object.__setattr__(self, "species", tuple(self.species) if not isinstance(self.species, str)
+                           else (self.species,))
+
+    @property
+    def vision_on(self) -> bool:
+        return self.task == "avoid" if self.vision is None else bool(self.vision)
+
+    @property
+    def scene_name(self) -> str:
+        if self.task == "avoid" and self.scene == "empty":
+            return "pillars" if self.stage == 1 else "garden"
+        return self.scene
+
+    def replace(self, **overrides) -> EnvConfig:
+        names = {f.name for f in dataclasses.fields(self)}
+        bad = sorted(set(overrides) - names)
+        if bad:
+            raise ValueError(f"unknown setting {bad[0]!r}; allowed: {', '.join(sorted(names))}")
+        return dataclasses.replace(self, **overrides)
+
+    @classmethod
+    def from_toml(cls, path, **overrides) -> EnvConfig:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+        data = data.get("env", data)
+        for key in ("species", "reward_weights"):
+            if key in data:
+                data[key] = tuple(data[key])
+        return cls().replace(**{**data, **overrides})

@@ -1,0 +1,39 @@
+"""Reward terms of Lu et al. Eqs 13-17 (the weights of Eq 12 are applied by the caller).
+
+All inputs are (N, ...) torch tensors; returns (N, 5) raw terms
+[r_g, r_k, r_d, r_b, r_c]; the total of Eq 12 is w_g r_g - w_k r_k - w_d r_d - w_b r_b - w_c r_c.
+- r_g (Eq 13, dimensionless, in (0, 1]): exp(-|d|^2 / (2 delta^2)), d the displacement
+  to the target (m), delta in m.
+- r_k (Eq 14, dimensionless): ((A - mu_A) / sd_A)^2 + ((f - mu_f) / sd_f)^2 with the
+  commanded amplitude A (deg) and frequency f (Hz), averaged over the two sides.
+- r_d (Eq 15, m^2/s^2 + m^2/s^4): squared excursions of |v| (m/s) and |a| (m/s^2)
+  outside the species' measured ranges; a is the mean acceleration over the control
+  interval (velocity change / interval), which averages out the wingbeat.
+- r_b (Eq 16, rad^2/s^2 + rad^2/s^4): |w|^2 + |dw/dt|^2 + (roll rate)^2 + (roll
+  acceleration)^2, body angular velocity w (rad/s), dw/dt over the control interval.
+- r_c (Eq 17, dimensionless): sum over the O nearest detected obstacle instances of
+  max(0, (d_s - d_i) / d_s)^2, d_i each instance's minimum depth (m) in the image.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def reward_terms(d, amp_deg, freq_hz, stats, speed, accel, omega, omega_dot, near_m, d_s, delta):
+    """stats: dict of (N,) tensors mu_A, sd_A, mu_f, sd_f, v_min, v_max, a_min, a_max."""
+    r_g = torch.exp(-(d * d).sum(-1) / (2.0 * delta * delta))
+    r_k = (((amp_deg - stats["mu_A"][:, None]) / stats["sd_A"][:, None]) ** 2).mean(-1) \
+        + (((freq_hz - stats["mu_f"][:, None]) / stats["sd_f"][:, None]) ** 2).mean(-1)
+    a = accel.norm(dim=-1)
+
+    def outside(x, lo, hi):
+        return torch.clamp(x - hi, min=0.0) ** 2 + torch.clamp(lo - x, min=0.0) ** 2
+
+    r_d = outside(speed, stats["v_min"], stats["v_max"]) + outside(a, stats["a_min"], stats["a_max"])
+    r_b = (omega * omega).sum(-1) + (omega_dot * omega_dot).sum(-1) + omega[:, 0] ** 2 + omega_dot[:, 0] ** 2
+    if near_m is None:
+        r_c = torch.zeros_like(r_g)
+    else:
+        r_c = (torch.clamp((d_s - near_m) / d_s, min=0.0) ** 2).sum(-1)
+    return torch.stack([r_g, r_k, r_d, r_b, r_c], -1)

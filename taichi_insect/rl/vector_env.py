@@ -1,0 +1,328 @@
+"""`InsectVectorEnv`: N insects in one scene as a gymnasium 1.x VectorEnv on torch tensors.
+
+One `step` = apply actions -> physics (one Taichi launch for the control interval) ->
+collisions -> camera -> observations -> rewards -> dones -> same-step reset by mask.
+Observations, rewards and flags are torch tensors on the simulator's device, written in
+place (the same storage every step); no Python loop over insects.
+
+Observation (dict):
+- "state" (N, 19) float32: displacement to the target in the body frame (3, m), body
+  roll, pitch (nose up), yaw (3, rad), velocity in the body frame (3, m/s), mean
+  acceleration over the last control interval in the body frame (3, m/s^2), angular
+  velocity (3, body, rad/s), current commands A_l, A_r, f_l, f_r mapped to [-1, 1] (4).
+  With `paper_state` only the first 12 (the paper's (d, b, v, a)).
+- "depth" (N, 1, H, W) float32 in [0, 1] (1 = nothing within range), when vision is on.
+Action (N, 4) in [-1, 1]: A_l, A_r, f_l, f_r mapped linearly onto the species' allowed
+amplitude and frequency ranges (glide: frequency from 0, the wings may stop); latched at
+each side's next wingbeat and blended by Eq 2. Out-of-range actions are clipped and
+non-finite ones replaced by the trim command; both are counted in `info`.
+Termination: collision with an obstacle or the ground, leaving the scene bounds, or
+divergence (non-finite state, |v| > max_speed_m_s, |w| > max_rate_rad_s: counted);
+truncation: the species' time limit.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from taichi_insect.kernels import layout as L
+from taichi_insect.kinematics import AMP_CMD, FREQ_CMD
+from taichi_insect.rl import hashing, tasks, trajectories
+from taichi_insect.rl.config import EnvConfig
+from taichi_insect.rl.rewards import reward_terms
+from taichi_insect.simulator import Simulator
+
+STATE_DIM, PAPER_STATE_DIM = 19, 12
+TERM_NAMES = ("goal", "kinematic", "dynamics", "balance", "collision")
+
+
+@functools.lru_cache(maxsize=None)
+def trim_command(species_path: str, model: str, kinematics: str) -> tuple[float, float]:
+    """(amplitude rad, frequency Hz) that holds the species' weight, tethered (cached)."""
+    from taichi_insect import plausibility
+
+    f, _, _ = plausibility.trim_frequency(species_path, model, kinematics)
+    return float("nan"), f
+
+
+def euler_angles(q: torch.Tensor) -> torch.Tensor:
+    """(N, 3) roll, pitch (nose up), yaw from (N, 4) quaternions (w, x, y, z)."""
+    w, x, y, z = q.unbind(-1)
+    pitch = torch.asin(torch.clamp(2 * (x * z - w * y), -1.0, 1.0))
+    roll = torch.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+    yaw = torch.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    return torch.stack([roll, pitch, yaw], -1)
+
+
+def rotate_into_body(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """R(q)^T v for (N, 4) quaternions and (N, 3) world vectors."""
+    w, x, y, z = q.unbind(-1)
+    r = torch.stack([
+        torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        torch.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        torch.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
+    return torch.einsum("nji,nj->ni", r, v)
+
+
+class InsectVectorEnv(VectorEnv):
+    """See the module docstring. `config`: EnvConfig; overrides: its fields."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, config: EnvConfig | None = None, **overrides):
+        from taichi_insect.scenes.scene import load_scene
+
+        cfg = (config or EnvConfig()).replace(**overrides) if overrides else (config or EnvConfig())
+        self.config = cfg
+        n = cfg.num_envs
+        self.num_envs = n
+        names = list(cfg.species)
+        self.species_index = np.arange(n) % len(names)
+        beats = [cfg.control_wingbeats.get(s, 2.0) for s in names]
+        self.sim = Simulator(names, self.species_index, model=cfg.model, kinematics=cfg.kinematics,
+                             control_wingbeats=beats)
+        self.device, self.sim_dtype = self.sim.device, self.sim.dtype
+        self.scene = load_scene(cfg.scene_name)
+        sp = self.sim.species
+        idx = torch.as_tensor(self.species_index, device=self.device)
+        kw = dict(device=self.device, dtype=torch.float64)
+
+        def per_env(values):
+            return torch.tensor(values, **kw)[idx]
+
+        # action mapping (N, 2) per quantity
+        amp_lo = per_env([s.amplitude_range_rad[0] for s in sp])
+        amp_hi = per_env([s.amplitude_range_rad[1] for s in sp])
+        f_lo = per_env([0.0 if cfg.task == "glide" else s.frequency_range_hz[0] for s in sp])
+        f_hi = per_env([s.frequency_range_hz[1] for s in sp])
+        self.amp_lo, self.amp_span = amp_lo[:, None], (amp_hi - amp_lo)[:, None]
+        self.f_lo, self.f_span = f_lo[:, None], (f_hi - f_lo)[:, None]
+        trims = [trim_command(s.path, cfg.model, cfg.kinematics)[1] for s in sp]
+        trim_f = per_env([min(max(f, s.frequency_range_hz[0]), s.frequency_range_hz[1])
+                          for f, s in zip(trims, sp)])
+        trim_a = per_env([s.baseline_amplitude_rad for s in sp])
+        self.trim_action = torch.stack([2 * (trim_a - amp_lo) / (amp_hi - amp_lo) - 1] * 2
+                                       + [2 * (trim_f - f_lo) / (f_hi - f_lo) - 1] * 2, -1)
+        self.trim_action = torch.clamp(self.trim_action, -1.0, 1.0)
+        # statistics of Eqs 14-15
+        self.stats = {
+            "mu_A": per_env([s.statistics["amplitude_mean_deg"] for s in sp]),
+            "sd_A": per_env([s.statistics["amplitude_sd_deg"] for s in sp]),
+            "mu_f": per_env([s.statistics["frequency_mean_hz"] for s in sp]),
+            "sd_f": per_env([s.statistics["frequency_sd_hz"] for s in sp]),
+            "v_min": per_env([s.statistics["speed_range_m_s"][0] for s in sp]),
+            "v_max": per_env([s.statistics["speed_range_m_s"][1] for s in sp]),
+            "a_min": per_env([s.statistics["acceleration_range_m_s2"][0] for s in sp]),
+            "a_max": per_env([s.statistics["acceleration_range_m_s2"][1] for s in sp]),
+        }
+        self.period = self.sim.control_period.clone()
+        period_np = self.period.cpu().numpy()
+        limit = np.array([cfg.episode_seconds.get(s, 2.0) for s in names])[self.species_index]
+        self.max_steps = torch.as_tensor(np.maximum(1, np.round(limit / period_np)).astype(np.int64),
+                                         device=self.device)
+        self.t_max = int(self.max_steps.max())
+        self.speeds = np.array([tasks.cruise_speed(s) for s in sp])[self.species_index]
+        self.tracks = None
+        if cfg.task == "track":
+            loaded = {s.name: trajectories.load_trajectory(cfg.trajectory or trajectories.builtin_trajectory(s.name))
+                      for s in sp}
+            self.tracks = [loaded[sp[k].name] for k in self.species_index]
+        # sensors
+        self.camera = self.collider = None
+        from taichi_insect.scenes.camera import DepthCamera, SceneArrays
+        from taichi_insect.scenes.collision import SceneCollider
+
+        arrays = SceneArrays(self.scene)
+        mounts = np.array([[s.body_length_m / 2, 0.0, 0.0] for s in sp])[self.species_index]
+        semi = np.array([[s.body_length_m / 2, s.body_width_m / 2, s.body_depth_m / 2] for s in sp])
+        self.collider = SceneCollider(self.scene, semi[self.species_index], n, scene_arrays=arrays)
+        if cfg.vision_on:
+            self.camera = DepthCamera(self.scene, n, resolution=cfg.image_size, fov_deg=cfg.fov_deg,
+                                      range_m=cfg.depth_range_m, nearest=cfg.nearest_obstacles,
+                                      mount_m=mounts, scene_arrays=arrays)
+        # spaces
+        dim = PAPER_STATE_DIM if cfg.paper_state else STATE_DIM
+        spaces = {"state": gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)}
+        if self.camera is not None:
+            h = cfg.image_size
+            spaces["depth"] = gym.spaces.Box(0.0, 1.0, (1, h, h), np.float32)
+        self.single_observation_space = gym.spaces.Dict(spaces)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        # buffers (stable storage)
+        f32 = dict(device=self.device, dtype=torch.float32)
+        self.obs = {"state": torch.zeros(n, dim, **f32)}
+        if self.camera is not None:
+            self.obs["depth"] = self.camera.depth
+        self.rewards = torch.zeros(n, **f32)
+        self.terminated = torch.zeros(n, dtype=torch.bool, device=self.device)
+        self.truncated = torch.zeros(n, dtype=torch.bool, device=self.device)
+        self.terms = torch.zeros(n, 5, **f32)
+        self.weights = torch.tensor(cfg.reward_weights, **f32)
+        self.targets = torch.zeros(n, self.t_max + 1, 3, **kw)
+        self.steps = torch.zeros(n, dtype=torch.int64, device=self.device)
+        self.episode = torch.zeros(n, dtype=torch.int64, device=self.device)
+        self.seeds = torch.arange(n, dtype=torch.int64, device=self.device) + cfg.seed
+        self.prev_vel = torch.zeros(n, 3, **kw)
+        self.prev_omega = torch.zeros(n, 3, **kw)
+        self.accel = torch.zeros(n, 3, **kw)
+        self.omega_dot = torch.zeros(n, 3, **kw)
+        self.counts = {"clipped_actions": 0, "nonfinite_actions": 0, "diverged": 0, "collisions": 0,
+                       "out_of_bounds": 0, "episodes": 0}
+        self.final_obs = {k: torch.zeros_like(v) for k, v in self.obs.items()}
+
+    # ------------------------------------------------------------------ resets
+    def _reset_envs(self, mask: torch.Tensor, clock_offset: bool = False):
+        idx = torch.nonzero(mask).flatten()
+        if len(idx) == 0:
+            return
+        u = hashing.uniform(self.seeds[idx], self.episode[idx], 8).cpu().numpy()
+        spawn_boxes = self.scene.spawns if len(self.scene.spawns) else \
+            np.stack([[self.scene.bounds_min, self.scene.bounds_max]])
+        pick = np.minimum((u[:, 4] * len(spawn_boxes)).astype(int), len(spawn_boxes) - 1)
+        lo, hi = spawn_boxes[pick, 0], spawn_boxes[pick, 1]
+        start = lo + u[:, 5:8] * (hi - lo) + tasks.start_offset(self.config.task)
+        yaw = (u[:, 3] - 0.5) * 0.5 if self.config.task != "avoid" else np.zeros(len(idx))
+        sel = idx.cpu().numpy()
+        period = self.period.cpu().numpy()[sel]
+        times = np.arange(self.t_max + 1)[None] * period[:, None]
+        tracks = [self.tracks[i] for i in sel] if self.tracks is not None else None
+        tgt = tasks.target_paths(self.config.task, start, times, self.speeds[sel], u, self.scene,
+                                 self.config.goal_radius_m, tracks)
+        full = lambda a: np.broadcast_to(a, (self.num_envs,) + a.shape[1:]).copy()  # noqa: E731
+        pos, yw = np.zeros((self.num_envs, 3)), np.zeros(self.num_envs)
+        pos[sel], yw[sel] = start, yaw
+        phase = np.zeros(self.num_envs)
+        phase[sel] = u[:, 2]
+        velocity = np.zeros((self.num_envs, 3))
+        if self.config.task in ("forward", "climb", "glide", "turn", "track", "avoid"):
+            velocity[sel, 0] = 0.0
+        self.sim.reset(mask=mask, position=pos, yaw=yw, phase=phase, velocity=full(velocity))
+        self.targets[idx] = torch.as_tensor(tgt, dtype=self.targets.dtype, device=self.device)
+        if clock_offset:  # desynchronise the first episodes
+            self.steps[idx] = torch.as_tensor((u[:, 0] * self.max_steps[idx].cpu().numpy() * 0.5)
+                                              .astype(np.int64), device=self.device)
+        else:
+            self.steps[idx] = 0
+        self.prev_vel[idx] = self.sim.velocity[idx].double()
+        self.prev_omega[idx] = self.sim.angular_velocity[idx].double()
+        self.accel[idx] = 0.0
+        self.omega_dot[idx] = 0.0
+        self.episode[idx] += 1
+
+    def reset(self, *, seed=None, options=None):
+        """Reset all sub-environments (or options["reset_mask"]); seed i = seed + i."""
+        if seed is not None:
+            self.seeds = torch.arange(self.num_envs, dtype=torch.int64, device=self.device) + int(seed)
+            self.episode.zero_()
+        mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+        if options and "reset_mask" in options:
+            mask = torch.as_tensor(options["reset_mask"], dtype=torch.bool, device=self.device)
+        self._reset_envs(mask, clock_offset=bool(options and options.get("randomize_clocks", True))
+                         if options else True)
+        self._observe()
+        return self.obs, {}
+
+    # ------------------------------------------------------------------ step pieces
+    def _apply_actions(self, actions) -> torch.Tensor:
+        a = torch.as_tensor(actions, device=self.device).to(torch.float64).reshape(self.num_envs, 4)
+        bad = ~torch.isfinite(a).all(-1)
+        self.counts["nonfinite_actions"] += int(bad.sum())
+        a = torch.where(bad[:, None], self.trim_action, a)
+        clipped = (a.abs() > 1.0).any(-1)
+        self.counts["clipped_actions"] += int(clipped.sum())
+        a = a.clamp(-1.0, 1.0)
+        amp = self.amp_lo + (a[:, :2] + 1) * 0.5 * self.amp_span
+        freq = self.f_lo + (a[:, 2:] + 1) * 0.5 * self.f_span
+        self.sim.set_commands(amp.to(self.sim_dtype), freq.to(self.sim_dtype))
+        return a
+
+    def _dynamics_estimates(self):
+        v = self.sim.velocity.double()
+        w = self.sim.angular_velocity.double()
+        dt = self.period[:, None]
+        self.accel = (v - self.prev_vel) / dt
+        self.omega_dot = (w - self.prev_omega) / dt
+        self.prev_vel, self.prev_omega = v.clone(), w.clone()
+
+    def _target(self) -> torch.Tensor:
+        k = torch.clamp(self.steps, max=self.t_max)
+        return self.targets[torch.arange(self.num_envs, device=self.device), k]
+
+    def _observe(self):
+        q = self.sim.quaternion.double()
+        d = rotate_into_body(q, self._target() - self.sim.position.double())
+        parts = [d, euler_angles(q), rotate_into_body(q, self.sim.velocity.double()),
+                 rotate_into_body(q, self.accel)]
+        if not self.config.paper_state:
+            wb = self.sim.wingbeat.double()
+            cmd_a = 2 * (wb[..., AMP_CMD] - self.amp_lo) / self.amp_span - 1
+            cmd_f = 2 * (wb[..., FREQ_CMD] - self.f_lo) / self.f_span - 1
+            parts += [self.sim.angular_velocity.double(), cmd_a, cmd_f]
+        state = torch.cat(parts, -1)
+        self.obs["state"].copy_(torch.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0))
+        if self.camera is not None:
+            self.camera.render_pose(self.sim.state)
+
+    def _diverged(self) -> torch.Tensor:
+        st = self.sim.state
+        bad = ~torch.isfinite(st).all(-1)
+        bad |= self.sim.velocity.norm(dim=-1) > self.config.max_speed_m_s
+        bad |= self.sim.angular_velocity.norm(dim=-1) > self.config.max_rate_rad_s
+        return bad
+
+    # ------------------------------------------------------------------ the step
+    def step(self, actions):
+        self._apply_actions(actions)
+        self.sim.advance()
+        self.steps += 1
+        self._dynamics_estimates()
+        diverged = self._diverged()
+        if bool(diverged.any()):  # keep the batch finite: park diverged insects at the origin
+            self.sim.state[diverged] = torch.nan_to_num(self.sim.state[diverged], nan=0.0) * 0.0
+            self.sim.state[diverged, L.QW] = 1.0
+        contacts = self.collider.check_pose(self.sim.state)
+        self._observe()
+        near_m = None
+        if self.camera is not None:
+            _, near = self.camera.nearest()
+            near_m = near.double() * self.config.depth_range_m
+        wb = self.sim.wingbeat.double()
+        d = self._target() - self.sim.position.double()
+        terms = reward_terms(d, torch.rad2deg(wb[..., AMP_CMD]), wb[..., FREQ_CMD], self.stats,
+                             self.sim.velocity.double().norm(dim=-1), self.accel,
+                             self.sim.angular_velocity.double(), self.omega_dot, near_m,
+                             self.config.sensing_range_m, self.config.goal_delta_m)
+        terms = torch.where(diverged[:, None], torch.zeros_like(terms), torch.nan_to_num(terms))
+        self.terms.copy_(terms)
+        w = self.weights.double()
+        self.rewards.copy_(w[0] * terms[:, 0] - (w[1:] * terms[:, 1:]).sum(-1))
+        term = contacts.contact | contacts.out_of_bounds | diverged
+        self.terminated.copy_(term)
+        self.truncated.copy_((self.steps >= self.max_steps) & ~term)
+        done = self.terminated | self.truncated
+        self.counts["diverged"] += int(diverged.sum())
+        self.counts["collisions"] += int((contacts.contact & ~diverged).sum())
+        self.counts["out_of_bounds"] += int((contacts.out_of_bounds & ~diverged).sum())
+        info = {"reward_terms": self.terms, "counts": dict(self.counts), "diverged": diverged,
+                "collision": contacts.contact, "distance_m": d.norm(dim=-1).float()}
+        if bool(done.any()):
+            self.counts["episodes"] += int(done.sum())
+            for k, v in self.obs.items():
+                self.final_obs[k].copy_(v)
+            info["final_obs"] = self.final_obs
+            info["_final_obs"] = done.clone()
+            self._reset_envs(done)
+            self._observe()
+        return self.obs, self.rewards, self.terminated, self.truncated, info
+
+    def close_extras(self, **kwargs):
+        pass
