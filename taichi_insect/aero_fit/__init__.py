@@ -1,0 +1,11 @@
+"""Aerodynamic coefficient fitting on recorded forces (seed paper section V-B, Eq 9, Table II).
+
+- `dataset`: force cases (time, prescribed wing poses, measured forces and moments):
+  the WABBIT bumblebee CFD set and a documented CSV layout for a user's own data.
+- `prescribed`: blade-element forces of prescribed wing poses and rates (apart from the
+  wingbeat generator), as per-unit-coefficient basis forces.
+- `fit`: model variants, Eq 9 as a linear problem, least squares, metrics.
+- `pso`: seeded, bounded, batched particle swarm optimisation.
+- `report`: Table II analog (markdown), JSON, held-out CSV and PNG.
+- `cli`: the `fit-aero` command.
+"""

@@ -1,0 +1,78 @@
+"""`taichi-insect fit-aero`: fit C_Pa, C_D0, C_r on recorded forces (seed paper Eq 9, Table II).
+
+`add_commands(subparsers)` registers the command on the main parser. With `--json` it
+prints exactly one JSON object on stdout (progress goes to stderr).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+BUILTIN = {"bumblebee-cfd": Path(__file__).resolve().parents[2].parent / "shared" / "data" / "bumblebee_cfd"}
+
+
+def load_case(dataset: str, n_elements: int | None = None):
+    """A ForceCase from a built-in dataset name, a WABBIT case folder or a CSV file."""
+    from taichi_insect.aero_fit import dataset as ds
+    from taichi_insect.errors import DataFileError
+
+    if dataset in BUILTIN:
+        path = BUILTIN[dataset]
+        if not (path / "kinematics.t").exists():
+            raise DataFileError(str(path), None, "dataset absent: it lives in ../shared beside the checkout")
+        return ds.load_wabbit_case(path, n_elements or 40)
+    p = Path(dataset)
+    if p.is_dir():
+        return ds.load_wabbit_case(p, n_elements or 40)
+    return ds.load_csv_case(p, n_elements)
+
+
+def run_fit_aero(args) -> int:
+    from taichi_insect.aero_fit import fit, prescribed, report
+
+    case = load_case(args.dataset, args.elements)
+    print(f"fit-aero: {case.name}, {len(case.t)} samples, {len(case.wings)} wing(s)", file=sys.stderr)
+    basis_f, basis_m = prescribed.case_basis(case)
+    rows = fit.fit_all(case, basis_f, basis_m, args.particles, args.iterations, args.seed)
+    settings = {"particles": args.particles, "iterations": args.iterations, "seed": args.seed}
+    paths = report.write_all(args.out, case, rows, settings)
+    result = report.summary(case, rows, settings)
+    result["files"] = paths
+    if args.json:
+        print(json.dumps(result, default=float))
+    else:
+        print(report.table_markdown(case, rows))
+        print("\n".join(f"wrote {p}" for p in paths.values()))
+    return 0
+
+
+def add_commands(subparsers):
+    p = subparsers.add_parser("fit-aero", help="fit aerodynamic coefficients (PSO + least squares) to forces")
+    p.add_argument("--dataset", default="bumblebee-cfd",
+                   help="bumblebee-cfd (../shared/data/bumblebee_cfd), a WABBIT case folder, or a CSV "
+                        "in the layout of taichi_insect.aero_fit.dataset.CSV_LAYOUT")
+    p.add_argument("--out", default="out/aero_fit", help="output folder")
+    p.add_argument("--particles", type=int, default=100, help="PSO swarm size (paper: 100)")
+    p.add_argument("--iterations", type=int, default=500, help="PSO iterations (paper: 500)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--elements", type=int, default=None, help="blade elements per wing (default 40)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run_fit_aero)
+    return p
+
+
+def main(argv=None) -> int:
+    """Stand-alone entry (`python -m taichi_insect.aero_fit.cli ...`) until the main CLI registers it."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="fit-aero")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_commands(sub)
+    args = parser.parse_args(["fit-aero", *(argv if argv is not None else sys.argv[1:])])
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,335 @@
+"""Force cases for coefficient fitting: prescribed wing kinematics plus measured loads.
+
+A `ForceCase` holds, for one tethered insect, the time samples, the body orientation,
+the wind, the blade elements of the wing and, per wing, the recorded angles and the
+measured force (global frame) and moment (about the body centre, global frame).
+
+Two sources:
+- `load_wabbit_case(dir)`: the WABBIT bumblebee CFD set (../shared/data/bumblebee_cfd),
+  read from its own files: PARAMS.ini (hinges, body orientation, mean flow),
+  bumblebee_wing_shape.ini (Fourier outline), kinematics.t, forces_*wing.t,
+  moments_*wing.t. Non-dimensional (R = 1, f = 1, rho = 1).
+- `load_csv_case(path)`: a user's own data, layout documented in `CSV_LAYOUT`.
+
+Conventions (WABBIT, see frames.py): body orientation M_global->body = Rx(psi) Ry(beta)
+Rz(gamma) (passive); left wing body->wing = Ry(alpha) Rz(theta) Rx(phi) Ry(eta), right
+wing mirrored. In our names stroke = phi, deviation = theta, rotation = alpha.
+
+Moments in moments_{left,right}wing.t: columns 1-3 are the wing's aerodynamic moment
+about its hinge, global frame (verified: the aerodynamic power column of aero_power.t
+equals -(M_l . omega_l + M_r . omega_r) with correlation 1.0000, and moments.t equals
+moments_body.t + sum over wings of (M_hinge + x_hinge x F) to 2e-8). Columns 4-6 match
+neither the body-centre moment nor the hinge moment in the body or wing frame; they are
+not used. The moment about the body centre is built as M_hinge + x_hinge x F.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from taichi_insect import frames
+from taichi_insect.errors import DataFileError
+from taichi_insect.planform import BladeElements, Planform
+
+BOMBUS_SCALE = {"length_m": 0.0132, "frequency_hz": 152.0, "rho_kg_m3": 1.225}
+"""Bombus terrestris dimensions used to express non-dimensional loads in SI."""
+
+SIDES = {"left": 0, "right": 1}
+
+
+@dataclass
+class WingRecord:
+    """One wing's prescribed kinematics and measured loads (n samples).
+
+    side: 0 left, 1 right.
+    angles, rates, accs: (n, 3) stroke, deviation, rotation (rad, rad/T, rad/T^2).
+    hinge: (3,) hinge position in the body frame (length unit of the case).
+    force: (n, 3) measured aerodynamic force, global frame.
+    moment: (n, 3) measured moment about the body centre, global frame, or None.
+    """
+
+    side: int
+    angles: np.ndarray
+    rates: np.ndarray
+    accs: np.ndarray
+    hinge: np.ndarray
+    force: np.ndarray
+    moment: np.ndarray | None = None
+
+    @property
+    def name(self) -> str:
+        return "left" if self.side == 0 else "right"
+
+
+@dataclass
+class ForceCase:
+    """A tethered insect with prescribed wing motion and measured loads.
+
+    t: (n,) time; eta: (n,) stroke plane angle (rad); body_matrix: (n, 3, 3) passive
+    global->body rotation; wind: (3,) air velocity, global frame; elements: blade
+    elements of one wing (wing frame, case length unit); rho: fluid density;
+    scale: {"length_m", "frequency_hz", "rho_kg_m3"} to express loads in SI when the case
+    is non-dimensional (None when the case is already SI); train, test: (t0, t1) windows.
+    """
+
+    name: str
+    t: np.ndarray
+    eta: np.ndarray
+    body_matrix: np.ndarray
+    wind: np.ndarray
+    elements: BladeElements
+    rho: float
+    wings: list[WingRecord]
+    train: tuple[float, float]
+    test: tuple[float, float]
+    scale: dict | None = None
+    meta: dict = field(default_factory=dict)
+
+    def window(self, which: str) -> np.ndarray:
+        t0, t1 = self.train if which == "train" else self.test
+        return (self.t >= t0) & (self.t < t1)
+
+    def force_unit_N(self) -> float:
+        """SI force of one unit of the case's force (N)."""
+        if self.scale is None:
+            return 1.0
+        s = self.scale
+        return s["rho_kg_m3"] * s["length_m"] ** 4 * s["frequency_hz"] ** 2
+
+    def moment_unit_Nm(self) -> float:
+        if self.scale is None:
+            return 1.0
+        return self.force_unit_N() * self.scale["length_m"]
+
+
+def window_weights(t: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Trapezoid time weights of the samples inside `mask` (zero elsewhere), (n,)."""
+    w = np.zeros_like(t)
+    idx = np.flatnonzero(mask)
+    if len(idx) < 2:
+        return w
+    dt = np.diff(t[idx])
+    w[idx[:-1]] += 0.5 * dt
+    w[idx[1:]] += 0.5 * dt
+    return w
+
+
+def differentiate(t: np.ndarray, angles: np.ndarray):
+    """Rates and accelerations of (n, 3) angles on a non-uniform grid (2nd order)."""
+    rates = np.gradient(angles, t, axis=0)
+    return rates, np.gradient(rates, t, axis=0)
+
+
+# --------------------------------------------------------------------------- WABBIT case
+def _ini_values(path: Path) -> dict:
+    """key -> raw string of a WABBIT ini file (`key=value;`, comments after ';')."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DataFileError(str(path), None, f"cannot read file: {exc.strerror}") from None
+    out = {}
+    for line in text.splitlines():
+        m = re.match(r"\s*([A-Za-z0-9_]+)\s*=\s*([^;]*)", line)
+        if m and not line.lstrip().startswith((";", "%", "#", "[")):
+            out[m.group(1)] = m.group(2).strip()
+    return out
+
+
+def _floats(raw: str) -> np.ndarray:
+    return np.array([float(x) for x in raw.replace("(/", " ").replace("/)", " ").replace(",", " ").split()])
+
+
+def _need(d: dict, key: str, path: Path) -> str:
+    if key not in d or not d[key]:
+        raise DataFileError(str(path), key, "missing")
+    return d[key]
+
+
+def wabbit_planform(shape_ini: Path, length: float = 1.0) -> Planform:
+    """Planform from WABBIT's Fourier wing outline (r = a0/2 + sum a_n cos + b_n sin)."""
+    d = _ini_values(shape_ini)
+    a0 = float(_need(d, "a0_wings", shape_ini))
+    a = _floats(_need(d, "ai_wings", shape_ini))
+    b = _floats(_need(d, "bi_wings", shape_ini))
+    center = (float(_need(d, "x0w", shape_ini)), float(_need(d, "y0w", shape_ini)))
+    return Planform.from_fourier_outline(length, a0, a, b, center)
+
+
+def load_wabbit_case(directory, n_elements: int = 40, train=(1.0, 2.0), test=(2.0, 3.0)) -> ForceCase:
+    """The WABBIT CFD case in `directory` (PARAMS.ini, *.t files), non-dimensional."""
+    d = Path(directory)
+    params = _ini_values(d / "PARAMS.ini")
+    shape_file = _need(params, "WingShape", d / "PARAMS.ini").split("::")[-1]
+    planform = wabbit_planform(d / shape_file, 1.0)
+    kin = _load_table(d / "kinematics.t", 26)
+    t = kin[:, 0]
+    body_matrix = frames.rx(kin[:, 4]) @ frames.ry(kin[:, 5]) @ frames.rz(kin[:, 6])
+    wind = _floats(_need(params, "u_mean_set", d / "PARAMS.ini"))
+    wings = []
+    for name, side in SIDES.items():
+        hinge = _floats(_need(params, f"x_pivot_{name[0]}", d / "PARAMS.ini"))
+        c0 = 8 + 3 * side  # alpha, phi, theta
+        angles = np.stack([kin[:, c0 + 1], kin[:, c0 + 2], kin[:, c0]], -1)
+        rates, accs = differentiate(t, angles)
+        force = _load_table(d / f"forces_{name}wing.t", 4)[:, 1:]
+        m_hinge = _load_table(d / f"moments_{name}wing.t", 7)[:, 1:4]
+        hinge_g = np.einsum("nji,j->ni", body_matrix, hinge)
+        moment = m_hinge + np.cross(hinge_g, force)
+        if len(force) != len(t):
+            raise DataFileError(str(d / f"forces_{name}wing.t"), None, "row count differs from kinematics.t")
+        wings.append(WingRecord(side, angles, rates, accs, hinge, force, moment))
+    return ForceCase(name="bumblebee-cfd", t=t, eta=kin[:, 7], body_matrix=body_matrix, wind=wind,
+                     elements=planform.blade_elements(n_elements), rho=1.0, wings=wings,
+                     train=tuple(train), test=tuple(test), scale=dict(BOMBUS_SCALE),
+                     meta={"source": str(d), "recorded_omega": (kin[:, 14:17], kin[:, 17:20]),
+                           "planform": planform})
+
+
+def _load_table(path: Path, width: int) -> np.ndarray:
+    try:
+        data = np.loadtxt(path, comments="%")
+    except OSError as exc:
+        raise DataFileError(str(path), None, f"cannot read file: {exc}") from None
+    if data.ndim != 2 or data.shape[1] < width:
+        raise DataFileError(str(path), None, f"expected at least {width} columns")
+    return data
+
+
+# --------------------------------------------------------------------------- CSV case
+CSV_LAYOUT = """\
+taichi-insect force CSV (one tethered insect, prescribed wing angles, measured forces).
+
+Header lines start with '#' and hold `key = value` settings (vectors space-separated):
+  species = bumblebee          planform source: built-in species name or species TOML path
+  length = 1.0                 wing length the planform is scaled to (case length unit)
+  rho = 1.0                    fluid density (case unit)
+  wind = 1.246 0 0             air velocity, global frame
+  body_psi_beta_gamma = 0 -0.4276 3.1416   WABBIT body angles (rad): M_g->b = Rx Ry Rz, passive
+  hinge_left = 0.3 0.23 0.23   left hinge, body frame (the right one is mirrored in y)
+  train = 1 2                  fit window [t0, t1)
+  test = 2 3                   held-out window [t0, t1)
+  nondimensional = true        optional; with R, f, rho in SI below, MSE is also given in mN^2
+  scale = 0.0132 152 1.225     optional: wing length (m), frequency (Hz), air density (kg/m^3)
+  elements = 40                optional: blade elements per wing
+Then one comma-separated header row of column names and numeric rows. Columns:
+  time, eta (stroke plane, rad),
+  alpha_l, phi_l, theta_l (rotation, stroke, deviation of the left wing, rad),
+  fx_l, fy_l, fz_l (left wing force, global frame),
+  optional mx_l, my_l, mz_l (left wing moment about the body centre, global frame),
+  and the same with _r for a right wing (optional).
+Rates are obtained by differentiating the angles (non-uniform steps allowed).
+"""
+
+
+def load_csv_case(path, n_elements: int | None = None) -> ForceCase:
+    """A ForceCase from the CSV layout in `CSV_LAYOUT`."""
+    from taichi_insect.species import load_species
+
+    p = Path(path)
+    try:
+        lines = p.read_text().splitlines()
+    except OSError as exc:
+        raise DataFileError(str(p), None, f"cannot read file: {exc.strerror}") from None
+    meta, rows, header = {}, [], None
+    for k, line in enumerate(lines):
+        s = line.strip()
+        if not s:
+            continue
+        if s.startswith("#"):
+            if "=" in s:
+                key, val = s[1:].split("=", 1)
+                meta[key.strip()] = val.split("  ")[0].strip() if "  " in val.strip() else val.strip()
+            continue
+        if header is None:
+            header = [c.strip().lower() for c in s.split(",")]
+            continue
+        try:
+            rows.append([float(x) for x in s.split(",")])
+        except ValueError:
+            raise DataFileError(str(p), f"line {k + 1}", "not numeric") from None
+    if header is None or not rows:
+        raise DataFileError(str(p), None, "no header row or no data rows")
+    data = np.array(rows)
+    if data.shape[1] != len(header):
+        raise DataFileError(str(p), None, f"{len(header)} column names but {data.shape[1]} values per row")
+    col = {name: data[:, i] for i, name in enumerate(header)}
+    for need in ("time", "eta", "alpha_l", "phi_l", "theta_l", "fx_l", "fy_l", "fz_l"):
+        if need not in col:
+            raise DataFileError(str(p), need, "missing column (see CSV_LAYOUT)")
+
+    def vec(key, n, default=None):
+        if key not in meta:
+            if default is None:
+                raise DataFileError(str(p), key, "missing header setting (see CSV_LAYOUT)")
+            return np.asarray(default, float)
+        v = _floats(meta[key])
+        if len(v) != n:
+            raise DataFileError(str(p), key, f"expected {n} numbers")
+        return v
+
+    t = col["time"]
+    if np.any(np.diff(t) <= 0):
+        raise DataFileError(str(p), "time", "must increase strictly")
+    species = load_species(meta.get("species", "bumblebee"))
+    length = float(vec("length", 1, [species.wing_pairs[0].length_m])[0])
+    planform = _scaled_planform(species, length)
+    k_el = n_elements or int(vec("elements", 1, [40])[0])
+    ang = vec("body_psi_beta_gamma", 3, [0.0, 0.0, 0.0])
+    n = len(t)
+    body_matrix = frames.rx(np.full(n, ang[0])) @ frames.ry(np.full(n, ang[1])) @ frames.rz(np.full(n, ang[2]))
+    hinge_l = vec("hinge_left", 3)
+    wings = []
+    for side, sfx in ((0, "l"), (1, "r")):
+        if f"alpha_{sfx}" not in col:
+            continue
+        angles = np.stack([col[f"phi_{sfx}"], col[f"theta_{sfx}"], col[f"alpha_{sfx}"]], -1)
+        rates, accs = differentiate(t, angles)
+        force = np.stack([col[f"{c}_{sfx}"] for c in ("fx", "fy", "fz")], -1)
+        moment = (np.stack([col[f"{c}_{sfx}"] for c in ("mx", "my", "mz")], -1)
+                  if f"mx_{sfx}" in col else None)
+        hinge = hinge_l * np.array([1.0, 1.0 - 2.0 * side, 1.0])
+        wings.append(WingRecord(side, angles, rates, accs, hinge, force, moment))
+    half = 0.5 * (t[0] + t[-1])
+    train = tuple(vec("train", 2, [t[0], half]))
+    test = tuple(vec("test", 2, [half, t[-1] + 1e-12]))
+    scale = None
+    if "scale" in meta:
+        s = vec("scale", 3)
+        scale = {"length_m": s[0], "frequency_hz": s[1], "rho_kg_m3": s[2]}
+    return ForceCase(name=p.stem, t=t, eta=col["eta"], body_matrix=body_matrix, wind=vec("wind", 3, [0, 0, 0]),
+                     elements=planform.blade_elements(k_el), rho=float(vec("rho", 1, [1.225])[0]),
+                     wings=wings, train=train, test=test, scale=scale,
+                     meta={"source": str(p), "planform": planform})
+
+
+def _scaled_planform(species, length: float) -> Planform:
+    """The species' first wing planform scaled to wing length `length`."""
+    pf = species.wing_pairs[0].planform
+    k = length / pf.length
+    return Planform(pf.span * k, pf.x_le * k, pf.x_te * k, length)
+
+
+def write_csv_case(path, t, eta, wings: dict, settings: dict):
+    """Write a CSV in `CSV_LAYOUT` (used by tests and as an example).
+
+    wings: {"l": {"alpha", "phi", "theta", "fx", "fy", "fz"[, "mx", "my", "mz"]}, "r": ...}.
+    settings: header `key = value` pairs (values: str, number or sequence).
+    """
+    names, cols = ["time", "eta"], [t, eta]
+    for sfx, d in wings.items():
+        for key in ("alpha", "phi", "theta", "fx", "fy", "fz", "mx", "my", "mz"):
+            if key in d:
+                names.append(f"{key}_{sfx}")
+                cols.append(d[key])
+    with open(path, "w") as fh:
+        fh.write("# taichi-insect force CSV v1\n")
+        for k, v in settings.items():
+            v = " ".join(str(float(x)) for x in v) if isinstance(v, (list, tuple, np.ndarray)) else v
+            fh.write(f"# {k} = {v}\n")
+        fh.write(",".join(names) + "\n")
+        for row in np.stack(cols, -1):
+            fh.write(",".join(f"{x:.12g}" for x in row) + "\n")

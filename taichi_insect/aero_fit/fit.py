@@ -1,0 +1,194 @@
+"""Eq 9 of the seed paper as a linear problem; variants, least squares, PSO fit and metrics.
+
+Eq 9: MSE = sum over wings and samples of w_i |F_model(t_i) - F_ref(t_i)|^2 / (n_wings
+sum_i w_i), w_i the trapezoid time weight of sample i (non-uniform steps), |.| the
+Euclidean norm of the 3-component force. For fixed kinematics the model force is
+F = F_fixed + sum_j c_j B_j (B_j the per-unit-coefficient basis), so Eq 9 is a linear
+least-squares problem: its minimum has a closed form, and PSO must reach it.
+
+Variants (the columns of the basis in `prescribed.TERMS` order):
+- qs:    C_Pa, C_D0 fitted; no added mass, no rotational term (like Chen et al. 2022).
+- qs_am: plus added mass (Sedov plate, coefficient 1; like Walker & Taylor 2021).
+- full:  plus rotational circulation C_r (the seed paper's model).
+Diagnostic (not our model; reported apart): full_am_fitted, the added-mass term with
+its own coefficient C_am.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from taichi_insect.aero_fit.dataset import ForceCase, window_weights
+from taichi_insect.aero_fit.pso import pso
+
+
+@dataclass(frozen=True)
+class Variant:
+    """names: fitted coefficient names; fitted: basis columns with a coefficient;
+    fixed: basis columns added with coefficient 1; lo, hi: PSO bounds per coefficient."""
+
+    name: str
+    names: tuple
+    fitted: tuple
+    fixed: tuple
+    lo: tuple
+    hi: tuple
+
+
+VARIANTS = {
+    "qs": Variant("qs", ("C_Pa", "C_D0"), (0, 1), (), (0.0, 0.0), (10.0, 3.0)),
+    "qs_am": Variant("qs_am", ("C_Pa", "C_D0"), (0, 1), (2,), (0.0, 0.0), (10.0, 3.0)),
+    "full": Variant("full", ("C_Pa", "C_D0", "C_r"), (0, 1, 3), (2,), (0.0, 0.0, -5.0), (10.0, 3.0, 5.0)),
+}
+DIAGNOSTIC_VARIANTS = {
+    "full_am_fitted": Variant("full_am_fitted", ("C_Pa", "C_D0", "C_am", "C_r"), (0, 1, 2, 3), (),
+                              (0.0, 0.0, -3.0, -5.0), (10.0, 3.0, 3.0, 5.0)),
+}
+
+
+def dickinson_1999_in_our_form():
+    """Dickinson, Lehmann & Sane 1999 lift/drag fits mapped to C_l = C_Pa sin a cos a,
+    C_d = C_Pa sin^2 a + C_D0 by least squares over a in [0, 90] deg; C_r from the
+    theory of Sane & Dickinson 2002, C_rot = pi (0.75 - x0) with the axis at x0 = 0.2
+    chord (their Robofly wing; their measured value was 1.55)."""
+    a = np.radians(np.linspace(0.0, 90.0, 181))
+    cl = 0.225 + 1.58 * np.sin(np.radians(2.13 * np.degrees(a) - 7.20))
+    cd = 1.92 - 1.55 * np.cos(np.radians(2.04 * np.degrees(a) - 9.82))
+    s, c = np.sin(a), np.cos(a)
+    design = np.concatenate([np.stack([s * c, 0 * a], 1), np.stack([s * s, np.ones_like(a)], 1)])
+    (c_pa, c_d0), *_ = np.linalg.lstsq(design, np.concatenate([cl, cd]), rcond=None)
+    return {"C_Pa": float(c_pa), "C_D0": float(c_d0), "C_r": float(np.pi * (0.75 - 0.2))}
+
+
+PUBLISHED = {
+    "seed_paper": ({"C_Pa": 2.61, "C_D0": 0.09, "C_r": 0.41}, "Lu et al. (seed paper)"),
+    "dickinson_1999": (dickinson_1999_in_our_form(), "Dickinson et al. 1999 (+ Sane & Dickinson 2002 C_r)"),
+}
+
+
+class LinearProblem:
+    """Eq 9 over one window for one variant: rows = (wing, sample, component).
+
+    a: (m, k) fitted basis; y: (m,) reference minus the fixed terms; w: (m,) time weights;
+    norm: n_wings * sum of sample weights (the Eq 9 denominator).
+    """
+
+    def __init__(self, basis_f, case: ForceCase, variant: Variant, window: str):
+        mask = case.window(window)
+        wt = window_weights(case.t, mask)
+        idx = np.flatnonzero(mask)
+        ref = np.stack([w.force for w in case.wings])[:, idx]  # (W, n, 3)
+        b = basis_f[:, idx]  # (W, n, 4, 3)
+        fixed = b[:, :, list(variant.fixed)].sum(2) if variant.fixed else np.zeros_like(ref)
+        self.a = np.moveaxis(b[:, :, list(variant.fitted)], 2, -1).reshape(-1, len(variant.fitted))
+        self.y = (ref - fixed).reshape(-1)
+        self.w = np.repeat(np.tile(wt[idx], len(case.wings)), 3)
+        self.norm = len(case.wings) * wt[idx].sum()
+        self.variant = variant
+        # Eq 9 as a quadratic form: mse(c) = (c G c - 2 h.c + y0) / norm
+        self.gram = (self.a * self.w[:, None]).T @ self.a
+        self.h = (self.a * self.w[:, None]).T @ self.y
+        self.y0 = float((self.w * self.y * self.y).sum())
+
+    def mse(self, coeffs):
+        """Eq 9 for one (k,) or a batch (P, k) of coefficient vectors, from the Gram matrix
+        of the basis (one batched product for all particles; same value as `mse_direct`)."""
+        c = np.atleast_2d(np.asarray(coeffs, float))
+        out = (((c @ self.gram) * c).sum(1) - 2.0 * c @ self.h + self.y0) / self.norm
+        out = np.maximum(out, 0.0)
+        return out if np.ndim(coeffs) == 2 else float(out[0])
+
+    def mse_direct(self, coeffs):
+        """Eq 9 from the residuals of every sample: one (m, k) x (k, P) product."""
+        c = np.atleast_2d(np.asarray(coeffs, float))
+        r = self.a @ c.T - self.y[:, None]
+        out = (self.w[:, None] * r * r).sum(0) / self.norm
+        return out if np.ndim(coeffs) == 2 else float(out[0])
+
+    def least_squares(self):
+        sw = np.sqrt(self.w)
+        c, *_ = np.linalg.lstsq(self.a * sw[:, None], self.y * sw, rcond=None)
+        return c
+
+
+def coefficient_vector(variant: Variant, coeffs: dict):
+    return np.array([coeffs.get(n, 1.0 if n == "C_am" else 0.0) for n in variant.names])
+
+
+def predict(basis, variant: Variant, c):
+    """(W, n, 3) loads of a variant with fitted coefficients c (k,) from a (W, n, 4, 3) basis."""
+    out = np.einsum("wnkj,k->wnj", basis[:, :, list(variant.fitted)], np.asarray(c, float))
+    for j in variant.fixed:
+        out = out + basis[:, :, j]
+    return out
+
+
+def metrics(case: ForceCase, pred_f, pred_m, window: str) -> dict:
+    """Per-wing Eq 9 MSE, normalised error (L2 over the window) and R^2 per component."""
+    mask = case.window(window)
+    wt = window_weights(case.t, mask)[mask]
+    out = {"mse": [], "nerr": [], "r2": [], "mean_fz_model": [], "mean_fz_ref": [], "moment_nerr": []}
+    for i, w in enumerate(case.wings):
+        ref, p = w.force[mask], pred_f[i][mask]
+        err2 = ((p - ref) ** 2).sum(1)
+        out["mse"].append(float((wt * err2).sum() / wt.sum()))
+        out["nerr"].append(float(np.sqrt((wt * err2).sum() / (wt * (ref**2).sum(1)).sum())))
+        mean = (wt[:, None] * ref).sum(0) / wt.sum()
+        ss_res = (wt[:, None] * (p - ref) ** 2).sum(0)
+        ss_tot = (wt[:, None] * (ref - mean) ** 2).sum(0)
+        out["r2"].append((1.0 - ss_res / ss_tot).tolist())
+        out["mean_fz_model"].append(float((wt * p[:, 2]).sum() / wt.sum()))
+        out["mean_fz_ref"].append(float(mean[2]))
+        if w.moment is not None:
+            mref, mp = w.moment[mask], pred_m[i][mask]
+            out["moment_nerr"].append(float(np.sqrt((wt * ((mp - mref) ** 2).sum(1)).sum()
+                                                    / (wt * (mref**2).sum(1)).sum())))
+    out["mse_mean"] = float(np.mean(out["mse"]))
+    return out
+
+
+def fit_variant(case: ForceCase, basis_f, basis_m, variant: Variant, particles=100, iterations=500, seed=0):
+    """Least squares and PSO of one variant on the training window; metrics on both windows."""
+    train = LinearProblem(basis_f, case, variant, "train")
+    c_ls = train.least_squares()
+    res = pso(train.mse, variant.lo, variant.hi, particles=particles, iterations=iterations, seed=seed)
+    ls_mse, pso_mse = train.mse_direct(c_ls), train.mse_direct(res.best)
+    return _row(case, basis_f, basis_m, variant, res.best, {
+        "ls": dict(zip(variant.names, map(float, c_ls))),
+        "train_mse_ls": ls_mse, "train_mse_pso": pso_mse,
+        "pso_over_ls": pso_mse / ls_mse - 1.0,
+        "ls_inside_bounds": bool(np.all((c_ls >= variant.lo) & (c_ls <= variant.hi))),
+        "pso_history": res.history,
+    })
+
+
+def evaluate_fixed(case: ForceCase, basis_f, basis_m, coeffs: dict, variant: Variant = VARIANTS["full"]):
+    return _row(case, basis_f, basis_m, variant, coefficient_vector(variant, coeffs), {})
+
+
+def _row(case, basis_f, basis_m, variant, c, extra):
+    pf, pm = predict(basis_f, variant, c), predict(basis_m, variant, c)
+    unit = case.force_unit_N() * 1e3  # mN
+    tr, te = metrics(case, pf, pm, "train"), metrics(case, pf, pm, "test")
+    row = {"variant": variant.name, "coefficients": dict(zip(variant.names, map(float, c))),
+           "train_mse": tr["mse_mean"], "test_mse": te["mse_mean"],
+           "train_mse_mN2": tr["mse_mean"] * unit**2 if case.scale else None,
+           "test_mse_mN2": te["mse_mean"] * unit**2 if case.scale else None,
+           "train": tr, "test": te, "pred_force": pf, "pred_moment": pm}
+    row.update(extra)
+    return row
+
+
+def fit_all(case: ForceCase, basis_f, basis_m, particles=100, iterations=500, seed=0, diagnostics=True):
+    """Every variant (and diagnostic variant) fitted, plus the fixed published sets."""
+    rows = {name: fit_variant(case, basis_f, basis_m, v, particles, iterations, seed)
+            for name, v in VARIANTS.items()}
+    if diagnostics:
+        rows.update({name: fit_variant(case, basis_f, basis_m, v, particles, iterations, seed)
+                     for name, v in DIAGNOSTIC_VARIANTS.items()})
+    for name, (coeffs, source) in PUBLISHED.items():
+        rows[name] = evaluate_fixed(case, basis_f, basis_m, coeffs)
+        rows[name]["source"] = source
+    return rows

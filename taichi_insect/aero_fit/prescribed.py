@@ -1,0 +1,82 @@
+"""Blade-element loads of PRESCRIBED wing poses and rates (kept apart from the wingbeat generator).
+
+For each sample, the wing's body->wing matrix, angular velocity and acceleration relative
+to the body (body coordinates) and the air velocity seen by the tethered body give every
+element's relative velocity v, signed normal acceleration a_n and span angular velocity,
+built exactly as `reference.wing_loads` builds them; the force terms per unit coefficient
+come from `reference.element_force_terms` (Eqs 3-7). Because the total force is linear
+in (C_Pa, C_D0, C_r) with the added-mass term fixed, the per-unit-coefficient element
+terms, summed over the span, form a basis that fitting computes once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from taichi_insect import frames
+from taichi_insect.planform import BladeElements
+from taichi_insect.reference import element_force_terms
+
+TERMS = ("C_Pa", "C_D0", "added_mass", "C_r")
+"""Basis order: coefficient of C_Pa, of C_D0, added mass (coefficient 1), coefficient of C_r."""
+
+
+def wing_basis(wing_matrix, omega, omega_dot, hinge, u_air_b, elements: BladeElements, rho, omega_body=None):
+    """Force and moment basis of one wing for prescribed poses, body frame.
+
+    wing_matrix: (n, 3, 3) body->wing (rows = wing axes t, s, n in body coordinates).
+    omega, omega_dot: (n, 3) wing angular velocity / acceleration relative to the body,
+        body coordinates. hinge: (3,) body frame. u_air_b: (n, 3) air velocity relative to
+        the body centre, body coordinates. omega_body: (n, 3) body angular velocity (None:
+        tethered, zero).
+    Returns (force, moment), each (n, 4, 3) in body coordinates, moment about the body
+    origin, in the order of `TERMS`.
+    """
+    n = len(wing_matrix)
+    omega_body = np.zeros((n, 3)) if omega_body is None else omega_body
+    t_ax, s_ax, n_ax = wing_matrix[:, 0], wing_matrix[:, 1], wing_matrix[:, 2]
+    lever = elements.x_mid[None, :, None] * t_ax[:, None] + elements.r[None, :, None] * s_ax[:, None]
+    pos = np.asarray(hinge, float)[None, None] + lever
+    v = -u_air_b[:, None] + np.cross(omega_body[:, None], pos) + np.cross(omega[:, None], lever)
+    acc_rel = np.cross(omega_dot[:, None], lever) + np.cross(omega[:, None], np.cross(omega[:, None], lever))
+    n_dot = np.cross(omega, n_ax)
+    a_n = (acc_rel * n_ax[:, None]).sum(-1, keepdims=True) + (v * n_dot[:, None]).sum(-1, keepdims=True)
+    w_span = ((omega + omega_body) * s_ax).sum(-1)
+    terms = element_force_terms(v, a_n, w_span[:, None, None], t_ax[:, None], n_ax[:, None],
+                                elements.chord[None, :, None], elements.dr[None, :, None], rho)
+    force = terms.sum(1)
+    moment = np.cross(pos[:, :, None], terms).sum(1)
+    return force, moment
+
+
+def wing_pose(angles, rates, accs, eta, side):
+    """Body->wing matrix and angular motion (body coordinates) from recorded angles.
+
+    angles, rates, accs: (n, 3) stroke, deviation, rotation; eta: (n,) stroke plane (rad).
+    """
+    m = frames.wing_matrix(angles[:, 0], angles[:, 1], angles[:, 2], eta, side)
+    omega, omega_dot = frames.wing_angular_motion(angles, rates, accs, eta, side)
+    return m, omega, omega_dot
+
+
+def case_basis(case):
+    """Force and moment bases of every wing of a ForceCase, GLOBAL frame.
+
+    Returns (force, moment), each (n_wings, n, 4, 3); moments about the body centre.
+    """
+    u_air_b = np.einsum("nij,j->ni", case.body_matrix, case.wind)
+    fs, ms = [], []
+    for w in case.wings:
+        m, om, omd = wing_pose(w.angles, w.rates, w.accs, case.eta, w.side)
+        f, mo = wing_basis(m, om, omd, w.hinge, u_air_b, case.elements, case.rho)
+        fs.append(np.einsum("nji,nkj->nki", case.body_matrix, f))
+        ms.append(np.einsum("nji,nkj->nki", case.body_matrix, mo))
+    return np.stack(fs), np.stack(ms)
+
+
+def tip_path(case, side_index: int, tip_point=None):
+    """(n, 3) wing tip position in the body frame (tip = outermost element's half chord)."""
+    w = case.wings[side_index]
+    m, _, _ = wing_pose(w.angles, w.rates, w.accs, case.eta, w.side)
+    p = tip_point if tip_point is not None else np.array([case.elements.x_mid[-1], case.elements.r[-1], 0.0])
+    return w.hinge + np.einsum("nji,j->ni", m, p)

@@ -1,0 +1,132 @@
+"""Table II analog (markdown), JSON summary, held-out CSV and PNG of a fit-aero run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from taichi_insect.aero_fit.dataset import ForceCase
+
+MODEL_ROWS = ("qs", "qs_am", "full")
+FIXED_ROWS = ("seed_paper", "dickinson_1999")
+DIAG_ROWS = ("full_am_fitted",)
+
+
+def _fmt(x, p=3):
+    return "-" if x is None else f"{x:.{p}g}" if abs(x) < 1e-3 or abs(x) >= 1e4 else f"{x:.{p}f}"
+
+
+def summary(case: ForceCase, rows: dict, settings: dict) -> dict:
+    """JSON-ready summary (no time series)."""
+    out = {"dataset": case.name, "source": case.meta.get("source"), "train": case.train, "test": case.test,
+           "wings": [w.name for w in case.wings], "n_elements": int(len(case.elements.r)),
+           "force_unit_mN": case.force_unit_N() * 1e3 if case.scale else None, "settings": settings,
+           "variants": {}}
+    for name, r in rows.items():
+        d = {k: v for k, v in r.items() if k not in ("pred_force", "pred_moment", "pso_history")}
+        out["variants"][name] = d
+    return out
+
+
+def table_markdown(case: ForceCase, rows: dict) -> str:
+    wings = [w.name for w in case.wings]
+    head = ("| set | C_Pa | C_D0 | C_r | train MSE | held-out MSE | held-out MSE (mN^2) | "
+            + " | ".join(f"norm. error {w}" for w in wings)
+            + " | " + " | ".join(f"R^2 x/y/z {w}" for w in wings) + " | mean Fz model / CFD | PSO / LS - 1 |")
+    sep = "|" + "---|" * (head.count("|") - 1)
+    lines = [f"Table II analog: {case.name}, fit on t in [{case.train[0]:g}, {case.train[1]:g}), "
+             f"held out t in [{case.test[0]:g}, {case.test[1]:g}); MSE of Eq 9 (non-dimensional "
+             f"per wing, time-weighted), normalised error = L2 of |F_model - F_cfd| / L2 of |F_cfd| "
+             "over the held-out wingbeat.", "", head, sep]
+    for group in (MODEL_ROWS, FIXED_ROWS, DIAG_ROWS):
+        for name in group:
+            if name not in rows:
+                continue
+            r = rows[name]
+            c = r["coefficients"]
+            te = r["test"]
+            cr = c.get("C_r")
+            label = name + (f" (C_am = {c['C_am']:.3f})" if "C_am" in c else "")
+            if name in FIXED_ROWS:
+                label += " [fixed, full model]"
+            if name in DIAG_ROWS:
+                label += " [diagnostic, not our model]"
+            cells = [label, _fmt(c["C_Pa"]), _fmt(c["C_D0"]), "-" if cr is None else _fmt(cr),
+                     _fmt(r["train_mse"], 4), _fmt(r["test_mse"], 4), _fmt(r["test_mse_mN2"], 4)]
+            cells += [_fmt(x) for x in te["nerr"]]
+            cells += ["/".join(f"{v:.2f}" for v in r2) for r2 in te["r2"]]
+            cells.append(f"{np.mean(te['mean_fz_model']):.3f} / {np.mean(te['mean_fz_ref']):.3f}")
+            cells.append(f"{r['pso_over_ls']:.1e}" if "pso_over_ls" in r else "-")
+            lines.append("| " + " | ".join(cells) + " |")
+    mom = ", ".join(f"{n}: " + "/".join(f"{x:.3f}" for x in rows[n]["test"]["moment_nerr"])
+                    for n in (*MODEL_ROWS, *FIXED_ROWS, *DIAG_ROWS) if n in rows and rows[n]["test"]["moment_nerr"])
+    if mom:
+        lines += ["", f"Held-out normalised moment error (about the body centre, {'/'.join(wings)}): {mom}."]
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(path, case: ForceCase, rows: dict):
+    """Held-out time series: time, then per wing the reference and each set's Fx..Mz."""
+    mask = case.window("test")
+    names, cols = ["time"], [case.t[mask]]
+    comps = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+    for i, w in enumerate(case.wings):
+        ref = np.concatenate([w.force, w.moment if w.moment is not None else np.full_like(w.force, np.nan)], 1)
+        for j, c in enumerate(comps):
+            names.append(f"{w.name}_cfd_{c}")
+            cols.append(ref[mask, j])
+        for name, r in rows.items():
+            pred = np.concatenate([r["pred_force"][i], r["pred_moment"][i]], 1)
+            for j, c in enumerate(comps):
+                names.append(f"{w.name}_{name}_{c}")
+                cols.append(pred[mask, j])
+    np.savetxt(path, np.stack(cols, 1), delimiter=",", header=",".join(names), comments="", fmt="%.8g")
+
+
+def write_png(path, case: ForceCase, rows: dict):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mask = case.window("test")
+    t = case.t[mask]
+    comps = (("Fx", 0, False), ("Fz", 2, False), ("Mx", 0, True), ("My", 1, True), ("Mz", 2, True))
+    fig, axes = plt.subplots(len(comps), len(case.wings), figsize=(6 * len(case.wings), 11), sharex=True,
+                             squeeze=False)
+    for i, w in enumerate(case.wings):
+        for k, (label, j, is_m) in enumerate(comps):
+            ax = axes[k, i]
+            ref = w.moment if is_m else w.force
+            if ref is not None:
+                ax.plot(t, ref[mask, j], "k", lw=2, label="CFD")
+            for name in (*MODEL_ROWS, "seed_paper", *DIAG_ROWS):
+                if name in rows:
+                    pred = rows[name]["pred_moment" if is_m else "pred_force"][i]
+                    ax.plot(t, pred[mask, j], lw=1, ls="--" if name in DIAG_ROWS + ("seed_paper",) else "-",
+                            label=name)
+            ax.set_ylabel(label + (" (about body centre)" if is_m else ""))
+            ax.grid(alpha=0.3)
+            if k == 0:
+                ax.set_title(f"{w.name} wing, held-out wingbeat (global frame)")
+        axes[-1, i].set_xlabel("time (wingbeats)")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_all(out_dir, case: ForceCase, rows: dict, settings: dict) -> dict:
+    """Write table.md, fit.json, heldout.csv, heldout.png under out_dir; return the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = case.name
+    paths = {"markdown": out / f"{stem}_table2.md", "json": out / f"{stem}_fit.json",
+             "csv": out / f"{stem}_heldout.csv", "png": out / f"{stem}_heldout.png"}
+    paths["markdown"].write_text(table_markdown(case, rows))
+    paths["json"].write_text(json.dumps(summary(case, rows, settings), indent=1, default=float))
+    write_csv(paths["csv"], case, rows)
+    write_png(paths["png"], case, rows)
+    return {k: str(v) for k, v in paths.items()}
