@@ -280,7 +280,8 @@ def load_csv_case(path, n_elements: int | None = None) -> ForceCase:
     k_el = n_elements or int(vec("elements", 1, [40])[0])
     ang = vec("body_psi_beta_gamma", 3, [0.0, 0.0, 0.0])
     n = len(t)
-    body_matrix = frames.rx(np.full(n, ang[0])) @ frames.ry(np.full(n, ang[1])) @ frames.rz(np.full(n, ang[2]))
+    psi, beta, gamma = (np.full(n, a) for a in ang)
+    body_matrix = frames.rx(psi) @ frames.ry(beta) @ frames.rz(gamma)
     hinge_l = vec("hinge_left", 3)
     wings = []
     for side, sfx in ((0, "l"), (1, "r")):
@@ -300,7 +301,8 @@ def load_csv_case(path, n_elements: int | None = None) -> ForceCase:
     if "scale" in meta:
         s = vec("scale", 3)
         scale = {"length_m": s[0], "frequency_hz": s[1], "rho_kg_m3": s[2]}
-    return ForceCase(name=p.stem, t=t, eta=col["eta"], body_matrix=body_matrix, wind=vec("wind", 3, [0, 0, 0]),
+    return ForceCase(name=p.stem, t=t, eta=col["eta"], body_matrix=body_matrix,
+                     wind=vec("wind", 3, [0, 0, 0]),
                      elements=planform.blade_elements(k_el), rho=float(vec("rho", 1, [1.225])[0]),
                      wings=wings, train=train, test=test, scale=scale,
                      meta={"source": str(p), "planform": planform})

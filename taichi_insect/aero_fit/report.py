@@ -61,7 +61,8 @@ def table_markdown(case: ForceCase, rows: dict) -> str:
             cells.append(f"{r['pso_over_ls']:.1e}" if "pso_over_ls" in r else "-")
             lines.append("| " + " | ".join(cells) + " |")
     mom = ", ".join(f"{n}: " + "/".join(f"{x:.3f}" for x in rows[n]["test"]["moment_nerr"])
-                    for n in (*MODEL_ROWS, *FIXED_ROWS, *DIAG_ROWS) if n in rows and rows[n]["test"]["moment_nerr"])
+                    for n in (*MODEL_ROWS, *FIXED_ROWS, *DIAG_ROWS)
+                    if n in rows and rows[n]["test"]["moment_nerr"])
     if mom:
         lines += ["", f"Held-out normalised moment error (about the body centre, {'/'.join(wings)}): {mom}."]
     return "\n".join(lines) + "\n"
@@ -73,7 +74,8 @@ def write_csv(path, case: ForceCase, rows: dict):
     names, cols = ["time"], [case.t[mask]]
     comps = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
     for i, w in enumerate(case.wings):
-        ref = np.concatenate([w.force, w.moment if w.moment is not None else np.full_like(w.force, np.nan)], 1)
+        mom = w.moment if w.moment is not None else np.full_like(w.force, np.nan)
+        ref = np.concatenate([w.force, mom], 1)
         for j, c in enumerate(comps):
             names.append(f"{w.name}_cfd_{c}")
             cols.append(ref[mask, j])
