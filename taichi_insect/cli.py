@@ -177,6 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     scene_cli.add_bench_arguments(bc)
     bc.set_defaults(func=scene_cli.run_camera_bench)
     scene_cli.add_commands(sub)
+    from taichi_insect.aero_fit import cli as aero_cli
+
+    aero_cli.add_commands(sub)
 
     dm = sub.add_parser("demo", help="the main job on built-in defaults (what `make demo` runs)")
     dm.add_argument("--out", default="out")
