@@ -46,10 +46,10 @@ def element_force_terms(v, a_n, w_span, t, n, chord, dr, rho):
     return np.stack([f_pa, f_d0, f_am, f_rot], -2)
 
 
-def combine_terms(terms, c_pa, c_d0, c_r, model):
+def combine_terms(terms, c_pa, c_d0, c_r, model, c_am=1.0):
     f = c_pa * terms[..., 0, :] + c_d0 * terms[..., 1, :]
     if model >= 1:
-        f = f + terms[..., 2, :]
+        f = f + c_am * terms[..., 2, :]
     if model >= 2:
         f = f + c_r * terms[..., 3, :]
     return f
@@ -109,8 +109,8 @@ def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, mode
     terms = element_force_terms(v, a_n, w_span[:, None, None], t_ax[:, None], n_ax[:, None],
                                 elem[..., L.ECHORD, None], elem[..., L.EDR, None],
                                 body[:, L.RHO, None, None])
-    cpa, cd0, cr = (body[:, k, None, None] for k in (L.C_PA, L.C_D0, L.C_R))
-    f_el = combine_terms(terms, cpa, cd0, cr, model)
+    cpa, cd0, cr, cam = (body[:, k, None, None] for k in (L.C_PA, L.C_D0, L.C_R, L.C_AM))
+    f_el = combine_terms(terms, cpa, cd0, cr, model, cam)
     active = (np.arange(elem.shape[1])[None] < pair[:, L.N_ELEMS, None])[..., None]
     f_el = np.where(active, f_el, 0.0)
     m_qs = ((cpa + cd0)[..., None] * (n_ax[:, :, None] * n_ax[:, None, :])[:, None]

@@ -101,6 +101,7 @@ SCHEMA = {
         "C_Pa": Field("number", lo=0.0, hi=20.0),
         "C_D0": Field("number", lo=0.0, hi=5.0),
         "C_r": Field("number", lo=-20.0, hi=20.0),
+        "C_am": Field("number", lo=0.0, hi=5.0, required=False, default=1.0),
         "air_density_kg_m3": Field("number", lo=0.01, hi=2000.0, unit="kg/m^3",
                                    required=False, default=1.225),
     },
@@ -187,6 +188,7 @@ class Species:
     C_Pa: float = 0.0
     C_D0: float = 0.0
     C_r: float = 0.0
+    C_am: float = 1.0
     air_density: float = 1.225
     statistics: dict = field(default_factory=dict)
 
@@ -241,7 +243,7 @@ class Species:
             "baseline_amplitude_deg": math.degrees(self.baseline_amplitude_rad),
             "amplitude_range_deg": [math.degrees(a) for a in self.amplitude_range_rad],
             "frequency_range_hz": list(self.frequency_range_hz),
-            "aerodynamics": {"C_Pa": self.C_Pa, "C_D0": self.C_D0, "C_r": self.C_r},
+            "aerodynamics": {"C_Pa": self.C_Pa, "C_D0": self.C_D0, "C_r": self.C_r, "C_am": self.C_am},
             "blade_elements": [len(p.elements.r) for p in self.wing_pairs],
         }
 
@@ -381,6 +383,7 @@ def load_species(name_or_path) -> Species:
         C_Pa=aero["C_Pa"],
         C_D0=aero["C_D0"],
         C_r=aero["C_r"],
+        C_am=aero["C_am"],
         air_density=aero["air_density_kg_m3"],
         statistics=stats,
     )

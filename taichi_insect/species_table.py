@@ -30,7 +30,7 @@ class SpeciesTable:
         number, or one per species).
 
         blade_elements / substeps_per_wingbeat override the species' settings (tests of
-        convergence); aero overrides {"C_Pa", "C_D0", "C_r"} for every species.
+        convergence); aero overrides {"C_Pa", "C_D0", "C_r", "C_am"} for every species.
         """
         s_count = len(species)
         k_max = blade_elements or max(len(p.elements.r) for sp in species for p in sp.wing_pairs)

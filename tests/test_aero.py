@@ -82,3 +82,11 @@ def test_element_sum_converges_to_the_integral(shape):
     errs = [abs(revolving_sum(pl, k) - exact) / exact for k in (4, 8, 16, 32, 64)]
     assert all(b < a for a, b in zip(errs, errs[1:])), errs
     assert errs[-1] < (1e-3 if shape == "rectangle" else 5e-3)
+
+
+def test_added_mass_coefficient_scales_only_the_added_mass():
+    v = np.array([1.0, 0.2, -0.5])
+    terms = element_force_terms(v, np.array([7.0]), np.array([3.0]), T, N, C, DR, RHO)
+    full = combine_terms(terms, CPA, CD0, CR, 2)
+    half = combine_terms(terms, CPA, CD0, CR, 2, c_am=0.5)
+    assert np.allclose(full - half, 0.5 * terms[2])

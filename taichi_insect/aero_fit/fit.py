@@ -10,8 +10,9 @@ Variants (the columns of the basis in `prescribed.TERMS` order):
 - qs:    C_Pa, C_D0 fitted; no added mass, no rotational term (like Chen et al. 2022).
 - qs_am: plus added mass (Sedov plate, coefficient 1; like Walker & Taylor 2021).
 - full:  plus rotational circulation C_r (the seed paper's model).
-Diagnostic (not our model; reported apart): full_am_fitted, the added-mass term with
-its own coefficient C_am.
+Also reported: full_am_fitted, the full model with the added-mass term's coefficient
+C_am fitted too (the simulator and species files carry C_am, default 1 = Sedov plate);
+on the bumblebee CFD it is the best set and the one the bumblebee species uses.
 """
 
 from __future__ import annotations

@@ -52,7 +52,7 @@ def table_markdown(case: ForceCase, rows: dict) -> str:
             if name in FIXED_ROWS:
                 label += " [fixed, full model]"
             if name in DIAG_ROWS:
-                label += " [diagnostic, not our model]"
+                label += " [full model, C_am fitted too]"
             cells = [label, _fmt(c["C_Pa"]), _fmt(c["C_D0"]), "-" if cr is None else _fmt(cr),
                      _fmt(r["train_mse"], 4), _fmt(r["test_mse"], 4), _fmt(r["test_mse_mN2"], 4)]
             cells += [_fmt(x) for x in te["nerr"]]

@@ -9,8 +9,9 @@ edge), s (span) and n (normal):
   side opposing v_n. Summed, this is exactly a normal force (C_Pa + C_D0) q sin(a)
   against v_n plus a chordwise force C_D0 q cos(a) against v_t, q = 1/2 rho c V^2 dr:
       F_qs = -1/2 rho c dr V [ (C_Pa + C_D0) v_n n + C_D0 v_t t ].
-- Added mass (Eq 6, Sedov flat plate): F_am = -(pi/4) rho c^2 dr a_n n with a_n the
-  SIGNED rate of change of the normal velocity (the printed |.| drops the sign).
+- Added mass (Eq 6, Sedov flat plate): F_am = -C_am (pi/4) rho c^2 dr a_n n with a_n the
+  SIGNED rate of change of the normal velocity (the printed |.| drops the sign); C_am = 1
+  is the potential-flow value, a species may carry a fitted one (see fit-aero).
 - Rotational circulation (Eq 7; Sane & Dickinson 2002): circulation C_r w_s c^2 from the
   wing's angular velocity w_s about its span axis; its Kutta-Joukowski force rho V Gamma
   is perpendicular to the flow, and its component along the wing normal is
@@ -56,12 +57,13 @@ def element_force_terms(v, a_n, w_span, t, n, chord, dr, rho):
 
 
 @ti.func
-def combine_terms(terms, c_pa, c_d0, c_r, model):
-    """Total element force (vec3) of a model variant: qs, qs_am (+ added mass), full (+ rot)."""
+def combine_terms(terms, c_pa, c_d0, c_r, c_am, model):
+    """Total element force (vec3) of a model variant: qs, qs_am (+ c_am x added mass),
+    full (+ rotational circulation)."""
     f = c_pa * ti.Vector([terms[0, 0], terms[0, 1], terms[0, 2]]) \
         + c_d0 * ti.Vector([terms[1, 0], terms[1, 1], terms[1, 2]])
     if model >= QS_AM:
-        f += ti.Vector([terms[2, 0], terms[2, 1], terms[2, 2]])
+        f += c_am * ti.Vector([terms[2, 0], terms[2, 1], terms[2, 2]])
     if model >= FULL:
         f += c_r * ti.Vector([terms[3, 0], terms[3, 1], terms[3, 2]])
     return f

@@ -16,7 +16,8 @@ Species table (float arrays, species index first):
 MASS, IXX, IYY, IZZ, AMP_B, TAU, GAMMA, C_PA, C_D0, C_R, RHO, DT, STEPS, N_PAIRS = range(14)
 SCALED0 = 14  # 14, 15, 16: stroke, deviation, rotation scale with A / A_b (1) or not (0)
 F_BASE = 17   # baseline frequency (Hz)
-N_BODY = 18
+C_AM = 18     # added-mass coefficient (1 = Sedov flat plate)
+N_BODY = 19
 
 # pair columns
 HX, HY, HZ, ETA0, N_ELEMS, ACTIVE = range(6)

@@ -90,7 +90,7 @@ def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), e
     w_span = (w_w + omega_b).dot(s_ax)
     n_dot = w_w.cross(n_ax)
     rho = body[sid, L.RHO]
-    c_pa, c_d0, c_r = body[sid, L.C_PA], body[sid, L.C_D0], body[sid, L.C_R]
+    c_pa, c_d0, c_r, c_am = body[sid, L.C_PA], body[sid, L.C_D0], body[sid, L.C_R], body[sid, L.C_AM]
     force = ti.Vector([0.0, 0.0, 0.0])
     torque = ti.Vector([0.0, 0.0, 0.0])
     jac = ti.Matrix.zero(float, 3, 3)
@@ -104,7 +104,7 @@ def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), e
         a_n = acc_rel.dot(n_ax) + v.dot(n_dot)
         terms = aero.element_force_terms(v, a_n, w_span, t_ax, n_ax, elem[sid, p, k, L.ECHORD],
                                          elem[sid, p, k, L.EDR], rho)
-        f = aero.combine_terms(terms, c_pa, c_d0, c_r, model)
+        f = aero.combine_terms(terms, c_pa, c_d0, c_r, c_am, model)
         force += f
         torque += pos.cross(f)
         jac += aero.qs_torque_jacobian(v, pos, m_qs, p_cn, elem[sid, p, k, L.ECHORD],

@@ -24,7 +24,6 @@ truncation: the species' time limit.
 from __future__ import annotations
 
 import functools
-import math
 
 import gymnasium as gym
 import numpy as np
@@ -131,8 +130,8 @@ class InsectVectorEnv(VectorEnv):
         self.speeds = np.array([tasks.cruise_speed(s) for s in sp])[self.species_index]
         self.tracks = None
         if cfg.task == "track":
-            loaded = {s.name: trajectories.load_trajectory(cfg.trajectory or trajectories.builtin_trajectory(s.name))
-                      for s in sp}
+            loaded = {s.name: trajectories.load_trajectory(
+                cfg.trajectory or trajectories.builtin_trajectory(s.name)) for s in sp}
             self.tracks = [loaded[sp[k].name] for k in self.species_index]
         # sensors
         self.camera = self.collider = None
