@@ -1,0 +1,171 @@
+"""The vectorized environment: gymnasium contract, seeding, autoreset, robustness, rewards."""
+
+import math
+
+import pytest
+import torch
+
+from taichi_insect.rl.config import TASKS
+
+
+@pytest.fixture(scope="module")
+def f32():
+    from taichi_insect import backend
+
+    cfg = backend.ensure(precision="f32", arch="cpu")
+    yield cfg
+    backend.ensure(precision="f64", arch="cpu")
+
+
+def make(**kw):
+    from taichi_insect.rl import make as make_env
+
+    task = kw.pop("task", "goal")
+    return make_env(task, **kw)
+
+
+def test_spaces_dtypes_shapes_and_stable_storage(f32):
+    env = make(task="avoid", num_envs=3, species=("hoverfly", "morpho"), image_size=16)
+    assert env.single_action_space.shape == (4,)
+    assert env.single_observation_space["state"].shape == (19,)
+    assert env.single_observation_space["depth"].shape == (1, 16, 16)
+    assert env.observation_space["depth"].shape == (3, 1, 16, 16)
+    obs, _ = env.reset(seed=0)
+    ptrs = {k: v.data_ptr() for k, v in obs.items()}
+    for _ in range(5):
+        obs, rew, term, trunc, info = env.step(torch.zeros(3, 4))
+    assert {k: v.data_ptr() for k, v in obs.items()} == ptrs
+    assert obs["state"].dtype == torch.float32 and obs["depth"].dtype == torch.float32
+    assert rew.shape == (3,) and term.dtype == torch.bool and trunc.dtype == torch.bool
+    assert info["reward_terms"].shape == (3, 5)
+    assert obs["depth"].min() >= 0 and obs["depth"].max() <= 1
+    assert make(num_envs=2, paper_state=True).single_observation_space["state"].shape == (12,)
+
+
+@pytest.mark.parametrize("env_id", ["TaichiInsect/Hover-v0", "TaichiInsect/Goal-v0", "TaichiInsect/Avoid-v0"])
+def test_registered_single_insect_envs_pass_the_checker(f32, env_id):
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import taichi_insect.rl.single_env  # noqa: F401  (registers the ids)
+
+    with pytest.warns(UserWarning):  # the checker warns about unbounded Box limits only
+        check_env(gym.make(env_id, image_size=16).unwrapped, skip_render_check=True)
+
+
+def rollout(env, seed, steps=12):
+    obs, _ = env.reset(seed=seed)
+    g = torch.Generator().manual_seed(5)
+    trace = [obs["state"].clone()]
+    for _ in range(steps):
+        obs, rew, *_ = env.step(torch.rand(env.num_envs, 4, generator=g) * 2 - 1)
+        trace.append(torch.cat([obs["state"], rew[:, None]], 1).clone())
+    return trace
+
+
+def test_same_seed_same_trajectories_different_seed_differs(f32):
+    a = rollout(make(num_envs=4, species=("hoverfly", "morpho")), seed=3)
+    b = rollout(make(num_envs=4, species=("hoverfly", "morpho")), seed=3)
+    c = rollout(make(num_envs=4, species=("hoverfly", "morpho")), seed=4)
+    assert all(torch.equal(x, y) for x, y in zip(a, b))
+    assert not all(torch.equal(x, y) for x, y in zip(a, c))
+
+
+def test_sub_environment_i_is_seeded_from_seed_plus_i(f32):
+    """Env 1 of a batch seeded 10 starts like env 0 of a batch seeded 11."""
+    one = make(num_envs=2)
+    one.reset(seed=10)
+    two = make(num_envs=1)
+    two.reset(seed=11)
+    assert torch.equal(one.sim.position[1], two.sim.position[0])
+    assert torch.equal(one.targets[1], two.targets[0])
+
+
+def test_same_step_autoreset_with_final_observations(f32):
+    env = make(task="hover", num_envs=3, episode_seconds={"hoverfly": 3 * 0.0215})
+    assert int(env.max_steps[0]) == 3
+    env.reset(seed=0, options={"randomize_clocks": False})
+    dones = []
+    for step in range(1, 8):
+        before = env.obs["state"].clone()
+        obs, rew, term, trunc, info = env.step(env.trim_action.clone())
+        done = term | trunc
+        dones.append(done.clone())
+        if step % 3 == 0:
+            assert trunc.all() and not term.any()
+            assert info["_final_obs"].all()
+            # the final observation is the last one of the old episode, the returned one
+            # starts the new episode (counters back to zero, target = new start)
+            assert not torch.equal(info["final_obs"]["state"], obs["state"])
+            assert (env.steps == 0).all()
+            assert torch.allclose(obs["state"][:, :3], torch.zeros(3, 3), atol=1e-6)
+        else:
+            assert not done.any() and "final_obs" not in info
+        assert before.data_ptr() != 0
+    assert info["counts"]["episodes"] == 6
+
+
+def test_crash_is_terminated_not_truncated(f32):
+    env = make(task="hover", num_envs=2)
+    env.reset(seed=0)
+    env.sim.state[1, 2] = -0.01  # below the ground
+    _, _, term, trunc, info = env.step(env.trim_action.clone())
+    assert bool(term[1]) and not bool(trunc[1]) and not bool(term[0])
+    assert info["counts"]["out_of_bounds"] + info["counts"]["collisions"] >= 1
+
+
+def test_diverged_insect_is_reset_and_counted_without_poisoning_the_batch(f32):
+    env = make(task="hover", num_envs=3)
+    env.reset(seed=0)
+    env.sim.state[2, 7:10] = float("nan")
+    obs, rew, term, trunc, info = env.step(env.trim_action.clone())
+    assert info["diverged"].tolist() == [False, False, True] and bool(term[2])
+    assert info["counts"]["diverged"] == 1
+    assert torch.isfinite(obs["state"]).all() and torch.isfinite(rew).all()
+    assert torch.isfinite(env.sim.state).all()
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_thousand_steps_of_random_extreme_and_nan_actions(f32, task):
+    env = make(task=task, num_envs=2, species=("hoverfly", "morpho"), image_size=8)
+    env.reset(seed=1)
+    g = torch.Generator().manual_seed(0)
+    nan_rows = clipped_rows = 0
+    for i in range(1000):
+        kind = i % 5
+        if kind == 0:
+            a = torch.rand(2, 4, generator=g) * 2 - 1
+        elif kind == 1:
+            a = -torch.ones(2, 4)
+        elif kind == 2:
+            a = torch.ones(2, 4)
+        elif kind == 3:
+            a = torch.full((2, 4), float("nan"))
+            a[1] = 0.5
+            nan_rows += 1
+        else:
+            a = torch.tensor([[3.0, -7.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+            clipped_rows += 1
+        obs, rew, term, trunc, info = env.step(a)
+        for v in obs.values():
+            assert torch.isfinite(v).all()
+        assert torch.isfinite(rew).all() and torch.isfinite(info["reward_terms"]).all()
+    assert info["counts"]["nonfinite_actions"] == nan_rows
+    assert info["counts"]["clipped_actions"] == clipped_rows
+
+
+def test_reward_terms_against_hand_computation():
+    from taichi_insect.rl.rewards import reward_terms
+
+    t = lambda x: torch.tensor(x, dtype=torch.float64)  # noqa: E731
+    stats = {k: t([v]) for k, v in dict(mu_A=100.0, sd_A=20.0, mu_f=180.0, sd_f=40.0, v_min=0.2,
+                                        v_max=1.0, a_min=0.0, a_max=5.0).items()}
+    terms = reward_terms(d=t([[0.3, 0.0, 0.4]]), amp_deg=t([[120.0, 80.0]]), freq_hz=t([[220.0, 180.0]]),
+                         stats=stats, speed=t([1.5]), accel=t([[0.0, 6.0, 8.0]]),
+                         omega=t([[2.0, 1.0, 0.0]]), omega_dot=t([[10.0, 0.0, 0.0]]),
+                         near_m=t([[0.25, 0.5, 3.0]]), d_s=1.0, delta=0.5)[0].numpy()
+    assert terms[0] == pytest.approx(math.exp(-0.25 / (2 * 0.25)))
+    assert terms[1] == pytest.approx((1.0 + 1.0) / 2 + (1.0 + 0.0) / 2)
+    assert terms[2] == pytest.approx(0.5**2 + (10.0 - 5.0) ** 2)
+    assert terms[3] == pytest.approx(5.0 + 100.0 + 4.0 + 100.0)
+    assert terms[4] == pytest.approx(0.75**2 + 0.5**2)
