@@ -125,6 +125,15 @@ def cmd_bench_physics(args):
     return 0
 
 
+def cmd_bench_env(args):
+    from taichi_insect.rl import bench_env
+
+    result = bench_env.run(sizes=(1, 64) if args.quick else bench_env.SIZES,
+                           sync_envs=8 if args.quick else 64, min_seconds=0.3 if args.quick else 1.0)
+    print(json.dumps(result, default=float) if args.json else json.dumps(result, indent=2, default=float))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="taichi-insect", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -176,6 +185,10 @@ def build_parser() -> argparse.ArgumentParser:
     bc = bsub.add_parser("camera", help="depth-camera rays/s vs obstacle count, grid vs brute force")
     scene_cli.add_bench_arguments(bc)
     bc.set_defaults(func=scene_cli.run_camera_bench)
+    be = bsub.add_parser("env", help="environment steps/s: native vector env vs SyncVectorEnv")
+    be.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
+    be.add_argument("--json", action="store_true")
+    be.set_defaults(func=cmd_bench_env)
     scene_cli.add_commands(sub)
     from taichi_insect.aero_fit import cli as aero_cli
 

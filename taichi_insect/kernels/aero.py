@@ -70,23 +70,26 @@ def combine_terms(terms, c_pa, c_d0, c_r, c_am, model):
 
 
 @ti.func
-def skew(p):
-    return ti.Matrix([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
-
-
-@ti.func
-def qs_torque_jacobian(v, pos, m_qs, p_cn, chord, dr, rho):
+def qs_torque_jacobian(v, pos, t, n, c_pa, c_d0, chord, dr, rho):
     """d(pos x F_qs)/d(omega_body) of one element (3x3, N m s).
 
-    F_qs = -k V M v with k = rho c dr / 2, M = (C_Pa + C_D0) n n^T + C_D0 t t^T and
-    V = |P v| (P projects on the chord-normal plane); the element velocity depends on
-    the body rate through v = ... + omega x pos, so dv/domega = -[pos]x.
+    F_qs = -k V M v with k = rho c dr / 2, M = (C_Pa + C_D0) n n^T + C_D0 t t^T and V the
+    speed in the chord-normal plane; v depends on the body rate through omega x pos. With
+    [p]x (a b^T) [p]x = -(p x a)(p x b)^T this is
+    -k [ (p x Mv)(p x Pv)^T / V + V ((C_Pa + C_D0) (p x n)(p x n)^T + C_D0 (p x t)(p x t)^T) ],
+    P v the projection of v on the chord-normal plane.
     """
-    k = 0.5 * rho * chord * dr
-    pv = p_cn @ v
-    speed = ti.sqrt(v.dot(pv))
-    dfdv = ti.Matrix.zero(float, 3, 3)
+    v_n = v.dot(n)
+    v_t = v.dot(t)
+    speed = ti.sqrt(v_n * v_n + v_t * v_t)
+    out = ti.Matrix.zero(float, 3, 3)
     if speed > 0.0:
-        dfdv = -k * ((m_qs @ v).outer_product(pv) / speed + speed * m_qs)
-    px = skew(pos)
-    return -(px @ dfdv @ px)
+        k = 0.5 * rho * chord * dr
+        a_n = c_pa + c_d0
+        pn = pos.cross(n)
+        pt = pos.cross(t)
+        p_mv = a_n * v_n * pn + c_d0 * v_t * pt
+        p_pv = v_n * pn + v_t * pt
+        out = -k * (p_mv.outer_product(p_pv) / speed
+                    + speed * (a_n * pn.outer_product(pn) + c_d0 * pt.outer_product(pt)))
+    return out

@@ -94,8 +94,6 @@ def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), e
     force = ti.Vector([0.0, 0.0, 0.0])
     torque = ti.Vector([0.0, 0.0, 0.0])
     jac = ti.Matrix.zero(float, 3, 3)
-    m_qs = (c_pa + c_d0) * n_ax.outer_product(n_ax) + c_d0 * t_ax.outer_product(t_ax)
-    p_cn = n_ax.outer_product(n_ax) + t_ax.outer_product(t_ax)
     for k in range(elements):
         lever = elem[sid, p, k, L.EXMID] * t_ax + elem[sid, p, k, L.ER] * s_ax
         pos = hinge + lever
@@ -107,7 +105,7 @@ def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), e
         f = aero.combine_terms(terms, c_pa, c_d0, c_r, c_am, model)
         force += f
         torque += pos.cross(f)
-        jac += aero.qs_torque_jacobian(v, pos, m_qs, p_cn, elem[sid, p, k, L.ECHORD],
+        jac += aero.qs_torque_jacobian(v, pos, t_ax, n_ax, c_pa, c_d0, elem[sid, p, k, L.ECHORD],
                                        elem[sid, p, k, L.EDR], rho)
     out = ti.Matrix.zero(float, 5, 3)
     for j in ti.static(range(3)):
