@@ -42,7 +42,8 @@ class SpeciesTable:
         for s, sp in enumerate(species):
             subs = substeps_per_wingbeat or sp.substeps_per_wingbeat
             inertia = np.diag(sp.inertia_kg_m2)
-            c = dict(C_Pa=sp.C_Pa, C_D0=sp.C_D0, C_r=sp.C_r) | (aero or {})
+            c = dict(C_Pa=sp.C_Pa, C_D0=sp.C_D0, C_r=sp.C_r, C_am=sp.C_am) | (aero or {})
+            body[s, L.C_AM] = c["C_am"]
             body[s, [L.MASS, L.IXX, L.IYY, L.IZZ]] = [sp.mass_kg, *inertia]
             body[s, L.AMP_B] = sp.baseline_amplitude_rad
             body[s, L.TAU], body[s, L.GAMMA] = sp.transition_fraction, sp.transition_gamma

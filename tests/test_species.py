@@ -171,3 +171,16 @@ def test_cli_species_show_json_and_bad_file_exit_code(tmp_path):
     bad = broken(tmp_path, r"^mass_kg = .*$", "mass_kg = -1.0")
     res = subprocess.run(run + ["show", str(bad)], capture_output=True, text=True)
     assert res.returncode == 2 and "body.mass_kg" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_species_table_carries_every_aerodynamic_coefficient():
+    from taichi_insect.kernels import layout as L
+    from taichi_insect.species_table import SpeciesTable
+
+    species = [load_species(n) for n in ("hoverfly", "bumblebee")]
+    table = SpeciesTable.build(species)
+    for row, sp in zip(table.body, species):
+        assert [row[L.C_PA], row[L.C_D0], row[L.C_R], row[L.C_AM]] == [sp.C_Pa, sp.C_D0, sp.C_r, sp.C_am]
+    assert species[0].C_am == 1.0 and species[1].C_am == pytest.approx(0.338)
+    over = SpeciesTable.build(species, aero={"C_am": 0.5})
+    assert (over.body[:, L.C_AM] == 0.5).all()

@@ -62,13 +62,19 @@ def run_render(args) -> int:
     scene = load_scene(args.scene)
     species = load_species(args.species)
     _init()
-    _log(f"render: {args.n} {species.name} open-loop in {scene.name} for {args.seconds} s -> {args.out}/")
-    shapes, traj = straight_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
+    _log(f"render: {args.n} {species.name} ({args.motion}) in {scene.name} for {args.seconds} s -> {args.out}/")
+    if args.motion == "physics":
+        from taichi_insect.scenes.flight import simulated_flight
+
+        shapes, traj, flight = simulated_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
+    else:
+        shapes, traj = straight_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
+        flight = {"flight": "open-loop straight line at the species' mean speed (kinematic stand-in)"}
     result = render_trajectory(scene, shapes, traj, Path(args.out), width=args.width, height=args.height,
                                fps=args.fps, view=args.view, trails=not args.no_trails,
                                insect_scale=args.insect_scale)
     result.update({"scene": scene.name, "species": species.name, "n": args.n, "seconds": args.seconds,
-                   "flight": "open-loop straight line at the species' mean speed (kinematic stand-in)"})
+                   **flight})
     frames = result.pop("frames")
     result["frames_dir"] = str(Path(args.out) / "frames")
     result["first_frame"] = frames[0] if frames else None
@@ -117,6 +123,8 @@ def add_commands(subparsers) -> None:
     rp.add_argument("--insect-scale", type=float, default=1.0, help="draw insects enlarged (1 = true size)")
     rp.add_argument("--no-trails", action="store_true")
     rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--motion", choices=("physics", "kinematic"), default="physics",
+                    help="physics: the simulator flies them open-loop at trim; kinematic: straight lines")
     rp.add_argument("--out", default="out/render")
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=run_render)
