@@ -62,11 +62,13 @@ def run_render(args) -> int:
     scene = load_scene(args.scene)
     species = load_species(args.species)
     _init()
-    _log(f"render: {args.n} {species.name} ({args.motion}) in {scene.name} for {args.seconds} s -> {args.out}/")
+    _log(f"render: {args.n} {species.name} ({args.motion}) in {scene.name} for {args.seconds} s "
+         f"-> {args.out}/")
     if args.motion == "physics":
         from taichi_insect.scenes.flight import simulated_flight
 
-        shapes, traj, flight = simulated_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
+        shapes, traj, flight = simulated_flight(scene, species, args.n, args.seconds, args.fps,
+                                                seed=args.seed)
     else:
         shapes, traj = straight_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
         flight = {"flight": "open-loop straight line at the species' mean speed (kinematic stand-in)"}
