@@ -5,7 +5,8 @@
   force scales close to f^2).
 - free flight from trim for 10 wingbeats, no control: body pitch oscillation within a
   wingbeat (peak to peak, averaged over the beats) and the drift.
-- glide: wings held still (frequency 0) for 1 s: vertical velocity (must be downward).
+- glide: wings held still at mid-stroke (frequency 0) for 1 s: vertical velocity (must
+  be downward: no ascent without flapping).
 - climb: 10 % above the trim frequency: mean vertical velocity over the first wingbeats.
 """
 
@@ -67,7 +68,8 @@ def free_flight(species, freq, beats=10, model="full", kinematics="fourier", fre
 
 def glide(species, seconds=1.0, model="full"):
     sim = Simulator([species], [0], model=model, control_wingbeats=1.0)
-    sim.reset(frequency=torch.zeros((1, 2), dtype=sim.dtype))
+    # wings held at the mid-stroke pose of the baseline cycle (phase 0.25), spread
+    sim.reset(frequency=torch.zeros((1, 2), dtype=sim.dtype), phase=[0.25])
     while float(sim.time[0]) < seconds:
         sim.advance()
     return sim.velocity[0].double().numpy(), float(sim.time[0])
