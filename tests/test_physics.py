@@ -186,3 +186,37 @@ def test_light_body_with_large_wings_stays_finite_at_coarse_steps(ti64):
         sim.advance()
     st = sim.numpy_state()[0]
     assert np.isfinite(st).all() and np.abs(st[:, L.WX:L.WZ + 1]).max() < 1e3
+
+
+def test_torque_is_the_sum_of_r_cross_f(ti64):
+    """One blade element per wing, quasi-steady forces rebuilt outside the simulator."""
+    from taichi_insect import frames, kinematics
+    from taichi_insect.reference import combine_terms, element_force_terms
+    from taichi_insect.scenes.poses import wing_matrix
+
+    sim = make(ti64, ["hoverfly"], [0], model="qs", blade_elements=1, control_wingbeats=1 / 32)
+    sim.reset(tethered=[True], phase=[0.37], pitch=[0.0])
+    sim.advance()
+    sp = sim.species[0]
+    wp = sp.wing_pairs[0]
+    el = wp.planform.blade_elements(1)
+    coeffs = np.stack([wp.stroke.padded(), wp.deviation.padded(), wp.rotation.padded()])
+    a = np.asarray
+    ang, rate, acc = kinematics.wing_angles(coeffs, a(sp.amplitude_scaled), a(sp.baseline_amplitude_rad),
+                                            a(sp.baseline_amplitude_rad), a(0.0), a(0.0), a(0.37),
+                                            a(sp.baseline_frequency_hz), a(0.0))
+    force = np.zeros(3)
+    torque = np.zeros(3)
+    for side in (0, 1):
+        m = wing_matrix(*ang, wp.stroke_plane_rad, right=bool(side))
+        omega, _ = frames.wing_angular_motion(ang, rate, acc, wp.stroke_plane_rad, side)
+        hinge = wp.hinge_left_m * np.array([1, 1 - 2 * side, 1])
+        lever = el.x_mid[0] * m[0] + el.r[0] * m[1]
+        v = np.cross(omega, lever)
+        terms = element_force_terms(v, np.zeros(1), np.zeros(1), m[0], m[2], el.chord[0], el.dr[0], 1.225)
+        f = combine_terms(terms, sp.C_Pa, sp.C_D0, sp.C_r, 0)
+        force += f
+        torque += np.cross(hinge + lever, f)
+    diag = sim.numpy_state()[2][0]
+    assert np.allclose(diag[L.FX:L.FZ + 1], force, rtol=1e-9, atol=1e-15)  # body = world at zero pitch
+    assert np.allclose(diag[L.TX:L.TZ + 1], torque, rtol=1e-9, atol=1e-18)
