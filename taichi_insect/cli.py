@@ -94,14 +94,10 @@ def cmd_wingbeat(args):
 
 
 def cmd_demo(args):
-    from taichi_insect.species import builtin_species_names
-    from taichi_insect.wingbeat_demo import plot_species_wingbeats
+    from taichi_insect import demo
 
-    out = Path(args.out)
-    names = builtin_species_names()
-    _log(f"demo: baseline and modulated wingbeats of {', '.join(names)} -> {out}/")
-    result = plot_species_wingbeats(names, out / "wingbeats")
-    _emit(args, result, "wrote:\n" + "\n".join(result["png"]))
+    result = demo.run(args.out, insects=args.insects, seconds=args.seconds)
+    _emit(args, result, f"wrote {Path(args.out) / 'demo.json'} (and figures under {args.out}/)")
     return 0
 
 
@@ -196,6 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     dm = sub.add_parser("demo", help="the main job on built-in defaults (what `make demo` runs)")
     dm.add_argument("--out", default="out")
+    dm.add_argument("--insects", type=int, default=16, help="insects per species in the render")
+    dm.add_argument("--seconds", type=float, default=1.0, help="seconds of rendered flight")
     dm.add_argument("--json", action="store_true")
     dm.set_defaults(func=cmd_demo)
     return p
