@@ -50,7 +50,8 @@ class EnvConfig:
     control_wingbeats: dict = field(default_factory=lambda: dict(DEFAULT_CONTROL_WINGBEATS))
     """Control interval per species in baseline wingbeats (others: 2)."""
     episode_seconds: dict = field(default_factory=lambda: dict(DEFAULT_EPISODE_S))
-    """Time limit per species (s) (others: 2)."""
+    """Time limit per species (s) (others: 2); `avoid` extends it to 1.5 x the course length
+    over the species' top speed."""
     goal_radius_m: float = 0.5
     """`goal`: goals uniform in a ball of this radius around the start (m)."""
     goal_delta_m: float = 0.3

@@ -124,6 +124,11 @@ class InsectVectorEnv(VectorEnv):
         self.period = self.sim.control_period.clone()
         period_np = self.period.cpu().numpy()
         limit = np.array([cfg.episode_seconds.get(s, 2.0) for s in names])[self.species_index]
+        if cfg.task == "avoid" and len(self.scene.goals) and len(self.scene.spawns):
+            # long enough to cross the course at the species' top speed, with a margin
+            span = np.linalg.norm(self.scene.goals[0, :3] - self.scene.spawns[:, :, :].mean((0, 1)))
+            v_max = np.array([s.statistics["speed_range_m_s"][1] for s in sp])[self.species_index]
+            limit = np.maximum(limit, 1.5 * span / np.maximum(v_max, 1e-6))
         self.max_steps = torch.as_tensor(np.maximum(1, np.round(limit / period_np)).astype(np.int64),
                                          device=self.device)
         self.t_max = int(self.max_steps.max())
