@@ -1,0 +1,77 @@
+"""Checkpoints: atomic writes, `torch.load(weights_only=True)`-safe content, clear errors.
+
+A checkpoint is a dict of plain tensors, dicts, lists, strings and numbers, tagged with
+FORMAT and VERSION. It holds the model (actor, critic, normaliser buffers), the optimisers,
+the reward weights, every RNG state (torch, numpy, python), the environment snapshot
+(envs.get_state), the episode tracker, the iteration and step counters and the configs.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from taichi_insect.errors import DataFileError
+
+FORMAT, VERSION = "taichi_insect.ppo_checkpoint", 1
+
+
+def rng_state() -> dict:
+    kind, keys, pos, has_gauss, cached = np.random.get_state()
+    numpy_state = {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
+                   "has_gauss": int(has_gauss), "cached": float(cached)}
+    return {"torch": torch.get_rng_state(), "numpy": numpy_state,
+            "python": [list(x) if isinstance(x, tuple) else x for x in random.getstate()]}
+
+
+def set_rng_state(state: dict):
+    torch.set_rng_state(state["torch"])
+    n = state["numpy"]
+    keys = n["keys"].numpy().astype(np.uint32)
+    np.random.set_state((n["kind"], keys, n["pos"], n["has_gauss"], n["cached"]))
+    version, internal, gauss = state["python"]
+    random.setstate((version, tuple(internal), gauss))
+
+
+def save(path, payload: dict):
+    """Write atomically: a temporary file beside `path`, fsync, then os.replace."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as fh:
+        torch.save({"format": FORMAT, "version": VERSION, **payload}, fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def resolve(path) -> Path:
+    """A checkpoint file, or a run directory (its checkpoints/latest.pt)."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "checkpoints" / "latest.pt"
+    if not p.exists():
+        raise DataFileError(p, None, "no such checkpoint (give a .pt file or a run directory)")
+    return p
+
+
+def load(path) -> dict:
+    p = resolve(path)
+    try:
+        data = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as exc:  # truncated zip, wrong pickle, random bytes
+        raise DataFileError(p, None, f"not a readable taichi-insect checkpoint (truncated or corrupt?): "
+                            f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise DataFileError(p, "format", f"not a taichi-insect PPO checkpoint (expected format {FORMAT!r})")
+    if data.get("version") != VERSION:
+        raise DataFileError(p, "version", f"checkpoint version {data.get('version')!r}; this code reads "
+                            f"{VERSION}")
+    for key in ("model", "ppo_config", "env", "iteration", "global_step"):
+        if key not in data:
+            raise DataFileError(p, key, "missing from the checkpoint")
+    return data

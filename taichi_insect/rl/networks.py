@@ -1,0 +1,136 @@
+"""Actor-critic of Lu et al. Fig 9 and the running observation normaliser.
+
+Actor and critic are separate networks of the same architecture: an optional visual
+encoder (depth image (B, 1, H, W) in [0, 1] -> three conv layers -> dense, ReLU) whose
+features are concatenated AFTER the normalised state vector (B, S), then a tanh MLP trunk;
+the actor ends in the Gaussian mean (B, A) with a state-independent log-SD parameter (A,),
+the critic in one linear output. Without a depth image the encoder is absent. Orthogonal
+init (gain sqrt 2 hidden, 0.01 actor head, 1 critic head; biases 0) as in CleanRL.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.distributions import Normal
+
+SQRT2 = math.sqrt(2.0)
+
+
+def layer_init(layer, std=SQRT2, bias=0.0):
+    nn.init.orthogonal_(layer.weight, std)
+    nn.init.constant_(layer.bias, bias)
+    return layer
+
+
+class RunningNorm(nn.Module):
+    """Running mean / variance of the state vector (parallel Welford); saved as buffers."""
+
+    def __init__(self, dim: int, clip: float = 10.0, eps: float = 1e-8):
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim, dtype=torch.float64))
+        self.register_buffer("var", torch.ones(dim, dtype=torch.float64))
+        self.register_buffer("count", torch.tensor(1e-4, dtype=torch.float64))
+        self.clip, self.eps = float(clip), float(eps)
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor):
+        x = x.double().reshape(-1, self.mean.shape[0])
+        b_mean, b_var, b = x.mean(0), x.var(0, unbiased=False), x.shape[0]
+        delta, tot = b_mean - self.mean, self.count + b
+        m2 = self.var * self.count + b_var * b + delta * delta * self.count * b / tot
+        self.mean += delta * b / tot
+        self.var.copy_(m2 / tot)
+        self.count.copy_(tot)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y = (x.double() - self.mean) / torch.sqrt(self.var + self.eps)
+        return torch.clamp(y, -self.clip, self.clip).to(x.dtype)
+
+
+class DepthEncoder(nn.Module):
+    """(B, 1, H, W) -> (B, out_dim): conv 5x5/2, conv 3x3/2, conv 3x3/2 (ReLU), flatten, dense."""
+
+    def __init__(self, image_size: int, channels=(16, 32, 32), out_dim: int = 64):
+        super().__init__()
+        c1, c2, c3 = channels
+        self.conv = nn.Sequential(
+            layer_init(nn.Conv2d(1, c1, 5, stride=2, padding=2)), nn.ReLU(),
+            layer_init(nn.Conv2d(c1, c2, 3, stride=2, padding=1)), nn.ReLU(),
+            layer_init(nn.Conv2d(c2, c3, 3, stride=2, padding=1)), nn.ReLU(), nn.Flatten())
+        with torch.no_grad():
+            flat = self.conv(torch.zeros(1, 1, image_size, image_size)).shape[1]
+        self.dense = nn.Sequential(layer_init(nn.Linear(flat, out_dim)), nn.ReLU())
+
+    def forward(self, depth):
+        return self.dense(self.conv(depth))
+
+
+class Tower(nn.Module):
+    """Encoder (optional) + trunk + linear head: one actor or critic network."""
+
+    def __init__(self, state_dim, out_dim, hidden, image_size=None, channels=(16, 32, 32),
+                 encoder_dim=64, head_std=1.0):
+        super().__init__()
+        self.encoder = DepthEncoder(image_size, channels, encoder_dim) if image_size else None
+        width = state_dim + (encoder_dim if self.encoder is not None else 0)
+        layers = []
+        for h in hidden:
+            layers += [layer_init(nn.Linear(width, h)), nn.Tanh()]
+            width = h
+        self.trunk = nn.Sequential(*layers)
+        self.head = layer_init(nn.Linear(width, out_dim), std=head_std)
+
+    def forward(self, state, depth=None):
+        x = state if self.encoder is None else torch.cat([state, self.encoder(depth)], -1)
+        return self.head(self.trunk(x))
+
+
+class ActorCritic(nn.Module):
+    """`get_value(obs)` (B,); `get_action_and_value(obs, action=None)` -> action, log-prob,
+    entropy, value. obs: dict with "state" (B, S) already normalised and optional "depth"."""
+
+    def __init__(self, state_dim: int, action_dim: int, hidden=(128, 128), image_size=None,
+                 channels=(16, 32, 32), encoder_dim=64, init_log_std=-0.5):
+        super().__init__()
+        kw = dict(hidden=hidden, image_size=image_size, channels=channels, encoder_dim=encoder_dim)
+        self.critic = Tower(state_dim, 1, head_std=1.0, **kw)
+        self.actor = Tower(state_dim, action_dim, head_std=0.01, **kw)
+        self.actor_logstd = nn.Parameter(torch.full((action_dim,), float(init_log_std)))
+
+    def get_value(self, obs):
+        return self.critic(obs["state"], obs.get("depth")).squeeze(-1)
+
+    def action_mean(self, obs):
+        return self.actor(obs["state"], obs.get("depth"))
+
+    def get_action_and_value(self, obs, action=None):
+        mean = self.action_mean(obs)
+        dist = Normal(mean, self.actor_logstd.expand_as(mean).exp())
+        if action is None:
+            action = dist.sample()
+        return action, dist.log_prob(action).sum(-1), dist.entropy().sum(-1), self.get_value(obs)
+
+
+def warm_start(model: nn.Module, source: dict) -> list[str]:
+    """Copy `source` (a state dict) into `model` where names match; a 2-D weight whose input
+    width grew (a depth encoder added after the state) gets the old columns and zeros for the
+    new ones, so the warm-started policy acts as before. Returns the names left at their init."""
+    own = model.state_dict()
+    fresh = []
+    for name, value in own.items():
+        src = source.get(name)
+        if src is None:
+            fresh.append(name)
+        elif src.shape == value.shape:
+            value.copy_(src)
+        elif value.ndim == 2 and src.ndim == 2 and src.shape[0] == value.shape[0] \
+                and src.shape[1] < value.shape[1]:
+            value.zero_()
+            value[:, :src.shape[1]] = src
+        else:
+            fresh.append(name)
+    model.load_state_dict(own)
+    return fresh

@@ -1,0 +1,100 @@
+"""PPO hyperparameters: a frozen dataclass, apart from the environment settings (EnvConfig)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+LR_SCHEDULES = ("anneal", "constant", "adaptive_kl")
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Settings of the PPO trainer (CleanRL's `ppo_continuous_action` names where they exist)."""
+
+    seed: int = 1
+    """Seed of torch, numpy, python `random` and of the environments' reset."""
+    total_timesteps: int = 1_000_000
+    """Environment steps of the whole run (one env step of N insects counts N)."""
+    num_steps: int = 64
+    """Control steps per environment per rollout; the rollout buffer is (num_steps, num_envs, ...)."""
+    gamma: float = 0.99
+    """Discount factor per control step."""
+    gae_lambda: float = 0.95
+    """lambda of GAE(lambda)."""
+    num_minibatches: int = 4
+    """Minibatches per epoch; minibatch size = num_steps * num_envs / num_minibatches."""
+    update_epochs: int = 4
+    """Passes over the rollout per update."""
+    learning_rate: float = 3e-4
+    """Adam learning rate of the networks (start value of the schedule)."""
+    lr_schedule: str = "anneal"
+    """anneal (linear to 0 over the run), constant, or adaptive_kl (x/÷ 1.5 toward desired_kl)."""
+    desired_kl: float = 0.01
+    """adaptive_kl: target approximate KL per update."""
+    target_kl: float | None = None
+    """Early stop of the epochs when the approximate KL exceeds this (None: never)."""
+    norm_adv: bool = True
+    """Normalise advantages per minibatch (zero mean, unit SD)."""
+    clip_coef: float = 0.2
+    """Surrogate clipping epsilon."""
+    clip_vloss: bool = False
+    """Clip the value loss around the rollout's values (CleanRL's default) instead of plain MSE.
+    Off by default: returns here are O(10-100) and the clip (clip_coef per update) then keeps the
+    critic from following them (explained variance stayed ~0 on the point-mass task)."""
+    ent_coef: float = 0.0
+    """Entropy bonus coefficient."""
+    vf_coef: float = 0.5
+    """Value loss coefficient."""
+    max_grad_norm: float = 0.5
+    """Global gradient-norm clip over actor and critic."""
+    hidden: tuple = (128, 128)
+    """Widths of the fully connected trunk (tanh) of the actor and of the critic."""
+    conv_channels: tuple = (16, 32, 32)
+    """Channels of the encoder's three conv layers (Fig 9); used only with a depth image."""
+    encoder_dim: int = 64
+    """Width of the encoder's dense layer (its output, concatenated after the state)."""
+    init_log_std: float = -0.5
+    """Initial state-independent log SD of the Gaussian actor (actions live in [-1, 1])."""
+    reward_clip: float | None = 10.0
+    """The PPO update clips each step's weighted reward to [-reward_clip, reward_clip] (None: off).
+    A tumbling insect pays r_b ~ 1e8 rad^2/s^4 (w_b r_b ~ 80 per step) against r_g <= 1; the clip
+    keeps value targets in range. Logged returns are unclipped."""
+    obs_clip: float = 10.0
+    """Normalised state vector clipped to [-obs_clip, obs_clip]."""
+    learn_reward_weights: bool = True
+    """Learn the Eq 12 weights (see reward_weights.py for the objective); off: fixed weights."""
+    weights_lr: float = 1e-3
+    """Adam learning rate of the reward-weight parameters (one step per iteration)."""
+    weights_reg: float = 1.0
+    """L2 coefficient pulling each weight toward its initial value (in units of that value)."""
+    save_every: int = 10
+    """Checkpoint every this many iterations (and at the end): a killed run loses at most this."""
+    threads: int | None = 1
+    """torch CPU threads (None: torch's default). 1 is the fastest for these small networks on a
+    2-core CPU (measured: a (2048, 128) tanh takes 0.2 ms on 1 thread, 6 ms on 2) and leaves the
+    cores to Taichi's physics threads."""
+
+    def __post_init__(self):
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule {self.lr_schedule!r} unknown; allowed: {', '.join(LR_SCHEDULES)}")
+        if self.num_steps < 1 or self.num_minibatches < 1 or self.update_epochs < 1:
+            raise ValueError("num_steps, num_minibatches and update_epochs must be >= 1")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        object.__setattr__(self, "conv_channels", tuple(int(c) for c in self.conv_channels))
+        if len(self.conv_channels) != 3:
+            raise ValueError("conv_channels must give the three conv layers' channels")
+
+    def replace(self, **overrides) -> PPOConfig:
+        names = {f.name for f in dataclasses.fields(self)}
+        bad = sorted(set(overrides) - names)
+        if bad:
+            raise ValueError(f"unknown PPO setting {bad[0]!r}; allowed: {', '.join(sorted(names))}")
+        return dataclasses.replace(self, **overrides)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PPOConfig:
+        return cls().replace(**data)

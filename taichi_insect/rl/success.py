@@ -1,0 +1,85 @@
+"""Per-episode bookkeeping and the success definitions used in training logs and `eval`.
+
+With L the species' body length and the distance d (m) to the task's target at each control
+step (info["distance_m"]):
+- goal: d < 2 L at some step and the episode reached the time limit (not terminated:
+  no crash, no leaving the scene, no divergence). Time to goal: first step with d < 2 L.
+- avoid: goal success with no collision (a collision terminates, so it is also a goal failure;
+  collisions are counted apart).
+- hover: d < L at every step of the second half of the episode, reaching the time limit.
+- forward, climb, glide, turn, track (moving targets): mean d over the second half < 2 L,
+  reaching the time limit.
+- altitude (the point-mass stand-in): as hover.
+"""
+
+from __future__ import annotations
+
+import torch
+
+REACH_TASKS = ("goal", "avoid")
+HOLD_TASKS = ("hover", "altitude")
+
+
+class EpisodeTracker:
+    """Running sums per sub-environment; `step` returns the finished episodes' records."""
+
+    FIELDS = ("ret", "terms", "length", "reached", "first_reach", "hold_ok", "track_sum", "track_n",
+              "collided")
+
+    def __init__(self, num_envs, task, body_length, max_steps, period):
+        n = num_envs
+        self.task = task
+        self.body_length = body_length.double().cpu()
+        self.max_steps, self.period = max_steps.cpu(), period.double().cpu()
+        self.ret = torch.zeros(n, dtype=torch.float64)
+        self.terms = torch.zeros(n, 5, dtype=torch.float64)
+        self.length = torch.zeros(n, dtype=torch.int64)
+        self.reached = torch.zeros(n, dtype=torch.bool)
+        self.first_reach = torch.full((n,), -1, dtype=torch.int64)
+        self.hold_ok = torch.ones(n, dtype=torch.bool)
+        self.track_sum = torch.zeros(n, dtype=torch.float64)
+        self.track_n = torch.zeros(n, dtype=torch.int64)
+        self.collided = torch.zeros(n, dtype=torch.bool)
+
+    def step(self, reward, terms, distance, collision, terminated, truncated) -> dict | None:
+        """All (N,) (terms (N, 5)) tensors of one env step; None when no episode ended."""
+        reward, terms, d = reward.double().cpu(), terms.double().cpu(), distance.double().cpu()
+        terminated, truncated = terminated.cpu(), truncated.cpu()
+        self.length += 1
+        self.ret += reward
+        self.terms += terms
+        near = d < 2 * self.body_length
+        self.first_reach = torch.where(~self.reached & near, self.length, self.first_reach)
+        self.reached |= near
+        late = self.length * 2 > self.max_steps
+        self.hold_ok &= ~(late & (d >= self.body_length))
+        self.track_sum += torch.where(late, d, torch.zeros_like(d))
+        self.track_n += late.long()
+        self.collided |= collision.cpu()
+        done = terminated | truncated
+        if not bool(done.any()):
+            return None
+        if self.task in REACH_TASKS:
+            success = self.reached & truncated & ~self.collided
+        elif self.task in HOLD_TASKS:
+            success = self.hold_ok & truncated
+        else:
+            mean_d = self.track_sum / self.track_n.clamp(min=1)
+            success = truncated & (self.track_n > 0) & (mean_d < 2 * self.body_length)
+        nan = torch.full_like(d, float("nan"))
+        ttg = torch.where(self.reached, self.first_reach.double() * self.period, nan)
+        rec = {"return": self.ret[done].clone(), "terms": self.terms[done].clone(),
+               "length": self.length[done].clone(), "success": success[done].clone(),
+               "collision": self.collided[done].clone(), "terminated": terminated[done].clone(),
+               "time_to_goal_s": ttg[done].clone(), "index": torch.nonzero(done).flatten()}
+        self.ret[done], self.terms[done], self.length[done] = 0.0, 0.0, 0
+        self.reached[done], self.first_reach[done], self.hold_ok[done] = False, -1, True
+        self.track_sum[done], self.track_n[done], self.collided[done] = 0.0, 0, False
+        return rec
+
+    def state_dict(self) -> dict:
+        return {k: getattr(self, k).clone() for k in self.FIELDS}
+
+    def load_state_dict(self, state: dict):
+        for k in self.FIELDS:
+            getattr(self, k).copy_(state[k])
