@@ -29,7 +29,7 @@ class PointMassAltitudeEnv:
     """See the module docstring. Tensors on the CPU."""
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
-    task = "hover"
+    task = "altitude"
 
     def __init__(self, num_envs: int = 16, seed: int = 0, **_ignored):
         n = self.num_envs = int(num_envs)

@@ -60,6 +60,11 @@ class PPOConfig:
     """The PPO update clips each step's weighted reward to [-reward_clip, reward_clip] (None: off).
     A tumbling insect pays r_b ~ 1e8 rad^2/s^4 (w_b r_b ~ 80 per step) against r_g <= 1; the clip
     keeps value targets in range. Logged returns are unclipped."""
+    alive_bonus: float = 0.0
+    """Added to the reward of every step that does not terminate (0: Eq 12 exactly). A deviation
+    from the paper, off by default: with the env's weights the per-step reward at trim is
+    negative (w_d r_d ~ 0.44 + w_b r_b ~ 0.09 against w_g r_g ~ 0.30 for a hoverfly), so without
+    it crashing early maximises the return. Logged returns exclude it."""
     obs_clip: float = 10.0
     """Normalised state vector clipped to [-obs_clip, obs_clip]."""
     learn_reward_weights: bool = True

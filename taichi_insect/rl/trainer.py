@@ -200,6 +200,8 @@ class Trainer:
         ppo, model = self.ppo, self.model
         with torch.no_grad():
             rewards = self.reward_weights.rewards(ro["terms"])
+            if ppo.alive_bonus:
+                rewards = rewards + ppo.alive_bonus * (~ro["terminated"]).to(rewards.dtype)
             if ppo.reward_clip is not None:
                 rewards = rewards.clamp(-ppo.reward_clip, ppo.reward_clip)
             nv = next_values(ro["values"], ro["last_value"], ro["final_values"], ro["terminated"],
@@ -329,7 +331,7 @@ class Trainer:
                        **self._episode_row(ro["episodes"], ro), **stats, **weights_before,
                        "weights/objective": objective}
                 self.logger.log(row)
-                if self.iteration % self.ppo.save_every == 0 or self.iteration == self.num_iterations:
+                if self.iteration % self.ppo.save_every == 0 or self.iteration == stop:
                     self.save()
                 if bar is not None:
                     bar.update(1)

@@ -1,0 +1,122 @@
+"""`eval`: a trained policy's success rate, collision rate, time to goal, return and wing commands.
+
+K episodes = K sub-environments each flying its first episode from an aligned clock, with
+the deterministic policy (the Gaussian mean, clipped to [-1, 1]). Success as defined in
+success.py. Returns are reported under the policy's learned reward weights (the ones it was
+trained with at the checkpoint) and under the configured initial weights. Commanded amplitude
+(deg, both sides) and frequency (Hz) are averaged over every control step of every episode,
+per species, next to the species' measured mean and SD.
+"""
+
+from __future__ import annotations
+
+import time
+
+import torch
+
+from taichi_insect.rl import checkpoint as ckpt
+from taichi_insect.rl import envs
+from taichi_insect.rl.ppo_config import PPOConfig
+from taichi_insect.rl.reward_weights import RewardWeights
+from taichi_insect.rl.success import EpisodeTracker
+
+
+def load_policy(path, env):
+    """(data, model, norm, reward_weights) of a checkpoint, built for `env`'s spaces."""
+    from taichi_insect.rl.trainer import build_policy
+
+    data = ckpt.load(path)
+    ppo = PPOConfig.from_dict(data["ppo_config"])
+    model, norm = build_policy(env, ppo)
+    try:
+        model.load_state_dict(data["model"])
+    except RuntimeError as exc:
+        raise ValueError(f"{ckpt.resolve(path)}: the policy does not fit this environment's spaces "
+                         f"({str(exc).splitlines()[0]})") from None
+    norm.load_state_dict(data["normalizer"])
+    rw = RewardWeights(data["reward_weights"]["w0"])
+    rw.load_state_dict(data["reward_weights"])
+    model.eval()
+    return data, model, norm, rw
+
+
+def checkpoint_env(path, task=None, **overrides):
+    data = ckpt.load(path)
+    env_kw = {k: tuple(v) if isinstance(v, list) else v for k, v in data["env"].items()}
+    env_kw.update(overrides)
+    return envs.make_env(task or data["task"], **env_kw), data
+
+
+def _mean_sd(x: torch.Tensor) -> tuple[float, float]:
+    return (float(x.mean()), float(x.std())) if x.numel() > 1 else (float("nan"), float("nan"))
+
+
+def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = None, **overrides) -> dict:
+    t0 = time.perf_counter()
+    env, _ = checkpoint_env(path, task, num_envs=int(episodes), seed=int(seed), **overrides)
+    data, model, norm, rw = load_policy(path, env)
+    n = env.num_envs
+    with torch.no_grad():
+        env.weights.copy_(rw.weights().to(env.weights.dtype))
+    obs, _ = env.reset(seed=int(seed), options={"randomize_clocks": False})
+    tracker = EpisodeTracker(n, envs.task_of(env), envs.body_length(env), env.max_steps,
+                             envs.control_period(env))
+    active = torch.ones(n, dtype=torch.bool)
+    results = {}
+    names = envs.species_names(env)
+    cmd_amp, cmd_freq = {s: [] for s in set(names)}, {s: [] for s in set(names)}
+    species_of = torch.tensor([sorted(set(names)).index(s) for s in names])
+    w0 = rw.w0
+    with torch.no_grad():
+        for _ in range(int(env.max_steps.max()) + 2):
+            o = {"state": norm(obs["state"].float())}
+            if "depth" in obs:
+                o["depth"] = obs["depth"]
+            action = model.action_mean(o).clamp(-1.0, 1.0)
+            if not envs.is_toy(env):
+                amp = torch.rad2deg(env.amp_lo + (action[:, :2].double() + 1) * 0.5 * env.amp_span).cpu()
+                freq = (env.f_lo + (action[:, 2:].double() + 1) * 0.5 * env.f_span).cpu()
+                for k, s in enumerate(sorted(set(names))):
+                    sel = active & (species_of == k)
+                    cmd_amp[s].append(amp[sel].flatten())
+                    cmd_freq[s].append(freq[sel].flatten())
+            obs, reward, term, trunc, info = env.step(action)
+            rec = tracker.step(reward, info["reward_terms"], info["distance_m"],
+                               info.get("collision", torch.zeros_like(term)), term, trunc)
+            if rec is not None:
+                first = active[rec["index"]]
+                for key, val in rec.items():
+                    if key != "index":
+                        results.setdefault(key, []).append(val[first])
+                results.setdefault("index", []).append(rec["index"][first])
+                active[rec["index"]] = False
+            if not bool(active.any()):
+                break
+    cat = {k: torch.cat(v) for k, v in results.items()}
+    ret0 = (cat["terms"] * (rw.signs.double() * w0.double())).sum(-1)
+    ttg = cat["time_to_goal_s"][cat["success"]]
+    out = {"checkpoint": str(ckpt.resolve(path)), "task": envs.task_of(env),
+           "episodes": int(len(cat["return"])),
+           "iteration": int(data["iteration"]), "global_step": int(data["global_step"]), "seed": int(seed),
+           "success_rate": float(cat["success"].double().mean()),
+           "collision_rate": float(cat["collision"].double().mean()),
+           "termination_rate": float(cat["terminated"].double().mean()),
+           "time_to_goal_s": float(ttg.mean()) if len(ttg) else float("nan"),
+           "mean_return": float(cat["return"].mean()), "mean_return_initial_weights": float(ret0.mean()),
+           "mean_length_steps": float(cat["length"].double().mean()),
+           "reward_weights": rw.as_dict(), "kinematics": {}}
+    if not envs.is_toy(env):
+        for sp in env.sim.species:
+            if not cmd_amp.get(sp.name):
+                continue
+            a_m, a_sd = _mean_sd(torch.cat(cmd_amp[sp.name]))
+            f_m, f_sd = _mean_sd(torch.cat(cmd_freq[sp.name]))
+            st = sp.statistics
+            out["kinematics"][sp.name] = {
+                "amplitude_mean_deg": a_m, "amplitude_sd_deg": a_sd, "frequency_mean_hz": f_m,
+                "frequency_sd_hz": f_sd, "measured_amplitude_mean_deg": st["amplitude_mean_deg"],
+                "measured_amplitude_sd_deg": st["amplitude_sd_deg"],
+                "measured_frequency_mean_hz": st["frequency_mean_hz"],
+                "measured_frequency_sd_hz": st["frequency_sd_hz"]}
+    out["wall_s"] = time.perf_counter() - t0
+    return out

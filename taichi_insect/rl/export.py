@@ -1,0 +1,81 @@
+"""`export`: the deterministic policy as TorchScript (and ONNX when the `onnx` package is
+installed) with the observation normalisation folded in.
+
+Inputs: state (B, S) float32, the env's raw "state" observation; with vision also depth
+(B, 1, H, W) float32 in [0, 1]. Output: action (B, A) in [-1, 1] (the Gaussian mean, clipped),
+mapped by the env onto the species' amplitude and frequency ranges. A JSON file beside the
+model records shapes, the action mapping and the checkpoint's counters.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from taichi_insect.rl.evaluate import checkpoint_env, load_policy
+
+
+class _Normalise(nn.Module):
+    def __init__(self, norm):
+        super().__init__()
+        self.register_buffer("mean", norm.mean.float().clone())
+        self.register_buffer("inv_std", (1.0 / torch.sqrt(norm.var + norm.eps)).float().clone())
+        self.clip = norm.clip
+
+    def forward(self, state):
+        return torch.clamp((state - self.mean) * self.inv_std, -self.clip, self.clip)
+
+
+class StatePolicy(nn.Module):
+    def __init__(self, model, norm):
+        super().__init__()
+        self.norm, self.actor = _Normalise(norm), copy.deepcopy(model.actor)
+
+    def forward(self, state):
+        return torch.clamp(self.actor(self.norm(state)), -1.0, 1.0)
+
+
+class VisionPolicy(StatePolicy):
+    def forward(self, state, depth):
+        return torch.clamp(self.actor(self.norm(state), depth), -1.0, 1.0)
+
+
+def export(path, out_dir) -> dict:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    env, _ = checkpoint_env(path, num_envs=2)
+    data, model, norm, _ = load_policy(path, env)
+    space = env.single_observation_space
+    vision = "depth" in space.spaces
+    policy = (VisionPolicy if vision else StatePolicy)(model, norm).eval()
+    example = (torch.zeros((2,) + space["state"].shape),)
+    if vision:
+        example += (torch.ones((2,) + space["depth"].shape),)
+    with torch.no_grad():
+        scripted = torch.jit.trace(policy, example)
+    ts_path = out / "policy.ts.pt"
+    scripted.save(str(ts_path))
+    result = {"torchscript": str(ts_path), "inputs": {"state": list(space["state"].shape)},
+              "action_dim": int(env.single_action_space.shape[0]), "task": data["task"],
+              "iteration": int(data["iteration"]), "global_step": int(data["global_step"]),
+              "action_mapping": "A_l, A_r, f_l, f_r in [-1, 1] -> linear onto the species' amplitude "
+                                "and frequency ranges (see InsectVectorEnv)"}
+    if vision:
+        result["inputs"]["depth"] = list(space["depth"].shape)
+    try:
+        import onnx  # noqa: F401
+    except ImportError:
+        result["onnx"] = ("not written: the `onnx` package is not installed "
+                          "(pip install onnx, then rerun export)")
+    else:
+        onnx_path = out / "policy.onnx"
+        names = ["state", "depth"][:len(example)]
+        torch.onnx.export(policy, example, str(onnx_path), input_names=names, output_names=["action"],
+                          dynamic_axes={k: {0: "batch"} for k in names + ["action"]})
+        result["onnx"] = str(onnx_path)
+    (out / "policy.json").write_text(json.dumps(result, indent=2))
+    return result

@@ -1,0 +1,95 @@
+"""Checkpoints: round trip, exact resume after an interruption, clear errors on bad files."""
+
+import csv
+
+import pytest
+import torch
+
+from taichi_insect.errors import DataFileError
+from taichi_insect.rl import checkpoint as ckpt
+from taichi_insect.rl.ppo_config import PPOConfig
+from taichi_insect.rl.trainer import Trainer
+
+PPO = PPOConfig(seed=3, total_timesteps=6 * 8 * 16, num_steps=16, save_every=2, num_minibatches=2,
+                update_epochs=2)
+ENV = {"num_envs": 8}
+
+
+def rows(run_dir):
+    with open(run_dir / "scalars.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def params(trainer):
+    out = {f"model.{k}": v for k, v in trainer.model.state_dict().items()}
+    out.update({f"norm.{k}": v for k, v in trainer.norm.state_dict().items()})
+    out["w"] = trainer.reward_weights.weights().detach()
+    return out
+
+
+def test_checkpoint_round_trip_loads_with_weights_only(tmp_path):
+    tr = Trainer(tmp_path / "a", PPO, "altitude", ENV, progress=False)
+    tr.train(until_iteration=2)
+    path = tmp_path / "a" / "checkpoints" / "latest.pt"
+    data = torch.load(path, weights_only=True)
+    assert data["format"] == ckpt.FORMAT and data["iteration"] == 2 and data["global_step"] == 2 * 8 * 16
+    for key in ("model", "optimizer", "normalizer", "reward_weights", "weights_optimizer", "rng", "env_state",
+                "tracker", "ppo_config", "env"):
+        assert key in data
+    again = Trainer.resume(tmp_path / "a", progress=False)
+    assert (again.iteration, again.global_step) == (2, tr.global_step)
+    for k, v in params(tr).items():
+        assert torch.equal(v, params(again)[k]), k
+    assert torch.equal(again.env.obs["state"], tr.env.obs["state"])
+    assert not list((tmp_path / "a" / "checkpoints").glob(".*tmp*"))  # atomic write left no temp file
+
+
+def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
+    full = Trainer(tmp_path / "full", PPO, "altitude", ENV, progress=False)
+    full.train()
+    # the killed run: dies inside iteration 5, after checkpoints at 2 and 4 and log rows 1-4
+    killed = Trainer(tmp_path / "killed", PPO, "altitude", ENV, progress=False)
+    real_update = Trainer.update
+
+    def dying_update(self, ro):
+        if self.iteration == 5:
+            raise KeyboardInterrupt
+        return real_update(self, ro)
+
+    monkeypatch.setattr(Trainer, "update", dying_update)
+    with pytest.raises(KeyboardInterrupt):
+        killed.train()
+    monkeypatch.setattr(Trainer, "update", real_update)
+    assert torch.load(tmp_path / "killed" / "checkpoints" / "latest.pt", weights_only=True)["iteration"] == 4
+    resumed = Trainer.resume(tmp_path / "killed", progress=False)
+    assert (resumed.iteration, resumed.global_step) == (4, 4 * 8 * 16)
+    resumed.train()
+    assert (resumed.iteration, resumed.global_step) == (full.iteration, full.global_step) == (6, 6 * 8 * 16)
+    for k, v in params(full).items():
+        assert torch.equal(v, params(resumed)[k]), k
+    a, b = rows(tmp_path / "full"), rows(tmp_path / "killed")
+    assert [r["iteration"] for r in b] == [str(i) for i in range(1, 7)]
+    for ra, rb in zip(a, b):
+        for key in ("global_step", "losses/value_loss", "losses/approx_kl", "charts/episodic_return",
+                    "weights/w_g"):
+            assert ra[key] == rb[key], (key, ra["iteration"])
+
+
+def test_truncated_foreign_and_missing_checkpoints_give_clear_errors(tmp_path):
+    tr = Trainer(tmp_path / "a", PPO, "altitude", ENV, progress=False)
+    tr.train(until_iteration=1)
+    good = (tmp_path / "a" / "checkpoints" / "latest.pt").read_bytes()
+    cut = tmp_path / "cut.pt"
+    cut.write_bytes(good[: len(good) // 2])
+    with pytest.raises(DataFileError, match=r"cut\.pt.*truncated or corrupt"):
+        ckpt.load(cut)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"state_dict": torch.zeros(2)}, foreign)
+    with pytest.raises(DataFileError, match=r"foreign\.pt.*not a taichi-insect PPO checkpoint"):
+        ckpt.load(foreign)
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"hello world" * 10)
+    with pytest.raises(DataFileError, match=r"junk\.pt"):
+        Trainer.resume(junk)
+    with pytest.raises(DataFileError, match="no such checkpoint"):
+        ckpt.load(tmp_path / "nowhere")

@@ -1,0 +1,35 @@
+"""Learning smoke test: PPO on the 1-D point-mass altitude hold clearly beats random."""
+
+import torch
+
+from taichi_insect.rl.evaluate import evaluate
+from taichi_insect.rl.point_mass import PointMassAltitudeEnv
+from taichi_insect.rl.ppo_config import PPOConfig
+from taichi_insect.rl.success import EpisodeTracker
+from taichi_insect.rl.trainer import Trainer
+
+
+def random_policy(episodes=64, seed=12345):
+    env = PointMassAltitudeEnv(episodes, seed=seed)
+    env.reset(seed=seed)
+    tr = EpisodeTracker(episodes, "altitude", env.body_length, env.max_steps, env.period)
+    g = torch.Generator().manual_seed(0)
+    recs = []
+    for _ in range(env.max_steps[0].item()):
+        _, r, te, trn, info = env.step(torch.rand(episodes, 1, generator=g) * 2 - 1)
+        rec = tr.step(r, info["reward_terms"], info["distance_m"], info["collision"], te, trn)
+        if rec is not None:
+            recs.append(rec)
+    return (torch.cat([x["return"] for x in recs]).mean().item(),
+            torch.cat([x["success"] for x in recs]).double().mean().item())
+
+
+def test_ppo_learns_altitude_hold_within_a_small_cpu_budget(tmp_path):
+    ppo = PPOConfig(seed=1, total_timesteps=24_576, num_steps=32, learning_rate=3e-3, save_every=1000)
+    res = Trainer(tmp_path / "run", ppo, "altitude", {"num_envs": 32}, progress=False).train()
+    assert res["wall_s"] < 30
+    trained = evaluate(tmp_path / "run", episodes=64)
+    rand_return, rand_success = random_policy()
+    assert rand_success < 0.1
+    assert trained["success_rate"] >= 0.8, trained
+    assert trained["mean_return"] > rand_return + 20, (trained["mean_return"], rand_return)
