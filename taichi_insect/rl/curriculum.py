@@ -12,9 +12,15 @@ from __future__ import annotations
 from pathlib import Path
 
 from taichi_insect.rl import checkpoint as ckpt
+from taichi_insect.rl.config import LEVELS
 from taichi_insect.rl.ppo_config import PPOConfig
 
 LADDER = (("beginner", "goal"), ("intermediate", "track"), ("expert", "avoid"))
+
+
+def level_of(task: str) -> str:
+    """The paper's level of a task (config.LEVELS); the point-mass stand-in counts as beginner."""
+    return next((lv for lv, tasks in LEVELS.items() if task in tasks), "beginner")
 
 
 def run_ladder(run_dir, ppo: PPOConfig, env_overrides: dict | None = None, tasks=None, progress=True,
@@ -22,7 +28,7 @@ def run_ladder(run_dir, ppo: PPOConfig, env_overrides: dict | None = None, tasks
     from taichi_insect.rl.trainer import Trainer
 
     tasks = tuple(tasks or (t for _, t in LADDER))
-    levels = [(LADDER[min(i, len(LADDER) - 1)][0], t) for i, t in enumerate(tasks)]
+    levels = [(level_of(t), t) for t in tasks]
     prev, out = init_from, []
     for k, (level, task) in enumerate(levels, 1):
         level_dir = Path(run_dir) / f"{k}_{level}_{task}"

@@ -1,0 +1,88 @@
+"""`train`, `eval`, `export` end to end from the CLI at a tiny size (point mass and insects)."""
+
+import json
+
+import pytest
+import torch
+
+from taichi_insect.rl.cli import main
+
+
+@pytest.fixture(scope="module")
+def f32():
+    from taichi_insect import backend
+
+    cfg = backend.ensure(precision="f32", arch="cpu")
+    yield cfg
+    backend.ensure(precision="f64", arch="cpu")
+
+
+def run_json(capsys, argv):
+    capsys.readouterr()
+    assert main(argv + ["--json"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_train_eval_export_point_mass(tmp_path, capsys):
+    run = str(tmp_path / "run")
+    res = run_json(capsys, ["train", "--task", "altitude", "--num-envs", "4", "--total-timesteps", "64",
+                            "--num-steps", "8", "--run-dir", run, "--no-progress"])
+    assert res["iteration"] == 2 and res["global_step"] == 64
+    ev = run_json(capsys, ["eval", run, "--episodes", "5"])
+    assert ev["episodes"] == 5 and 0 <= ev["success_rate"] <= 1 and "mean_return" in ev
+    ex = run_json(capsys, ["export", run, "--out", str(tmp_path / "ex")])
+    assert "not installed" in ex["onnx"] or ex["onnx"].endswith(".onnx")
+    policy = torch.jit.load(ex["torchscript"])
+    from taichi_insect.rl.evaluate import checkpoint_env, load_policy
+
+    env, _ = checkpoint_env(run, num_envs=3)
+    _, model, norm, _ = load_policy(run, env)
+    s = torch.randn(3, 2) * 0.5
+    torch.testing.assert_close(policy(s), model.action_mean({"state": norm(s)}).clamp(-1, 1))
+    assert main(["train", "--task", "altitude", "--run-dir", run]) == 2  # refuses to overwrite a run
+
+
+def test_insect_goal_train_resume_eval_export(tmp_path, capsys, f32):
+    common = ["train", "--task", "goal", "--species", "hoverfly", "--num-envs", "2", "--num-steps", "4",
+              "--total-timesteps", "16", "--no-progress", "--ppo", "hidden=[16,16]"]
+    run_json(capsys, common + ["--run-dir", str(tmp_path / "full")])
+    part = run_json(capsys, common + ["--run-dir", str(tmp_path / "part"), "--until-iteration", "1"])
+    assert part["iteration"] == 1
+    res = run_json(capsys, ["train", "--resume", str(tmp_path / "part"), "--no-progress"])
+    assert (res["iteration"], res["global_step"]) == (2, 16)
+    a = torch.load(tmp_path / "full" / "checkpoints" / "latest.pt", weights_only=True)
+    b = torch.load(tmp_path / "part" / "checkpoints" / "latest.pt", weights_only=True)
+    for k, v in a["model"].items():
+        assert torch.equal(v, b["model"][k]), k
+    assert torch.equal(a["env_state"]["sim.state"], b["env_state"]["sim.state"])
+    ev = run_json(capsys, ["eval", str(tmp_path / "part"), "--episodes", "2"])
+    assert ev["task"] == "goal" and ev["episodes"] == 2
+    kin = ev["kinematics"]["hoverfly"]
+    assert kin["amplitude_sd_deg"] >= 0 and kin["frequency_mean_hz"] > 0
+    ex = run_json(capsys, ["export", str(tmp_path / "part"), "--out", str(tmp_path / "ex")])
+    assert torch.jit.load(ex["torchscript"])(torch.zeros(1, 19)).shape == (1, 4)
+
+
+def test_curriculum_warm_starts_a_vision_level(tmp_path, capsys, f32):
+    root = tmp_path / "ladder"
+    res = run_json(capsys, ["train", "--curriculum", "--levels", "goal,avoid", "--num-envs", "2",
+                            "--num-steps", "4", "--total-timesteps", "8", "--image-size", "16",
+                            "--run-dir", str(root), "--no-progress", "--ppo", "hidden=[16,16]"])
+    assert [x["task"] for x in res["ladder"]] == ["goal", "avoid"]
+    cfg = json.loads((root / "2_expert_avoid" / "config.json").read_text())
+    assert cfg["warm_started_from"].endswith("1_beginner_goal/checkpoints/latest.pt")
+    ex = run_json(capsys, ["export", str(root / "2_expert_avoid"), "--out", str(tmp_path / "ex")])
+    assert ex["inputs"]["depth"] == [1, 16, 16]
+    out = torch.jit.load(ex["torchscript"])(torch.zeros(2, 19), torch.ones(2, 1, 16, 16))
+    assert out.shape == (2, 4) and out.abs().max() <= 1
+    again = run_json(capsys, ["train", "--curriculum", "--levels", "goal,avoid", "--run-dir", str(root),
+                              "--no-progress"])
+    assert all(x.get("skipped") == "finished" for x in again["ladder"])
+
+
+def test_cli_reports_a_corrupt_checkpoint_by_name(tmp_path, capsys):
+    bad = tmp_path / "broken.pt"
+    bad.write_bytes(b"\x00not a zip")
+    assert main(["eval", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "broken.pt" in err and "truncated or corrupt" in err
