@@ -33,3 +33,15 @@ def test_ppo_learns_altitude_hold_within_a_small_cpu_budget(tmp_path):
     assert rand_success < 0.1
     assert trained["success_rate"] >= 0.8, trained
     assert trained["mean_return"] > rand_return + 20, (trained["mean_return"], rand_return)
+
+
+def test_variants_run_adaptive_kl_clipped_value_loss_fixed_weights(tmp_path):
+    ppo = PPOConfig(seed=2, total_timesteps=3 * 8 * 8, num_steps=8, lr_schedule="adaptive_kl",
+                    desired_kl=1e-6,
+                    clip_vloss=True, target_kl=1.0, learn_reward_weights=False, alive_bonus=0.5,
+                    reward_clip=0.5, save_every=1000)
+    tr = Trainer(tmp_path / "v", ppo, "altitude", {"num_envs": 8}, progress=False)
+    res = tr.train()
+    assert res["iteration"] == 3
+    assert tr.optimizer.param_groups[0]["lr"] < ppo.learning_rate  # KL above 2 x desired: lr shrinks
+    torch.testing.assert_close(tr.reward_weights.weights(), tr.reward_weights.w0)  # fixed weights
