@@ -14,6 +14,7 @@ from pathlib import Path
 
 class ScalarLogger:
     def __init__(self, run_dir, resume_iteration: int | None = None, resume_step: int | None = None):
+        """resume_step: TensorBoard drops events at this step and later (the first step not kept)."""
         self.path = Path(run_dir) / "scalars.csv"
         self.fields = None
         if resume_iteration is not None and self.path.exists():

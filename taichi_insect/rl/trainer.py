@@ -86,7 +86,7 @@ class Trainer:
         self.warm_started_from = None
         if _resume_data is not None:
             self._load_state(_resume_data)
-            self.logger = ScalarLogger(self.run_dir, self.iteration, self.global_step)
+            self.logger = ScalarLogger(self.run_dir, self.iteration, self.global_step + 1)
         else:
             trim = getattr(env, "trim_action", None)
             if trim is not None:  # start at the hover command: the Gaussian mean's bias = trim action
