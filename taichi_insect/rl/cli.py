@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -33,9 +34,20 @@ def _pairs(items, what) -> dict:
     return out
 
 
+def _finite(x):
+    """NaN and infinities become null: strict JSON."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
 def _print(args, result: dict, text: str):
     if args.json:
-        print(json.dumps(result, default=float))
+        print(json.dumps(_finite(result), default=float, allow_nan=False))
     else:
         print(text)
 
