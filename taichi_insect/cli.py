@@ -189,6 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
     from taichi_insect.aero_fit import cli as aero_cli
 
     aero_cli.add_commands(sub)
+    from taichi_insect.rl import cli as rl_cli
+
+    rl_cli.add_commands(sub)
 
     dm = sub.add_parser("demo", help="the main job on built-in defaults (what `make demo` runs)")
     dm.add_argument("--out", default="out")
