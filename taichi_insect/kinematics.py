@@ -28,9 +28,10 @@ import numpy as np
 
 VARIANTS = {"fourier": 0, "cosine": 1}
 
-# Per-side wingbeat state columns (array shape (..., 2 sides, N_WB_STATE)).
-PHASE, AMP_FROM, AMP_TO, FREQ_FROM, FREQ_TO, AMP_CMD, FREQ_CMD = range(7)
-N_WB_STATE = 7
+# Per-side wingbeat state columns (array shape (..., 2 sides, N_WB_STATE)). OFF_* is the
+# stroke-mean offset (rad) of the extended action space, blended like the amplitude.
+PHASE, AMP_FROM, AMP_TO, FREQ_FROM, FREQ_TO, AMP_CMD, FREQ_CMD, OFF_FROM, OFF_TO, OFF_CMD = range(10)
+N_WB_STATE = 10
 
 
 def normalised_sigmoid(s, gamma):
@@ -81,6 +82,28 @@ def command_profile(wb, tau, gamma, variant=0):
     return amp, amp_dot, amp_ddot, f, f_dot
 
 
+def offset_profile(wb, tau, gamma, variant=0):
+    """Stroke-mean offset of one side and its two time derivatives (rad, rad/s, rad/s^2).
+
+    Commanded like the amplitude: latched at the wingbeat boundary, blended over the
+    transition (abruptly switched in the cosine variant). Shape (...) each.
+    """
+    phase = wb[..., PHASE]
+    if variant == VARIANTS["cosine"]:
+        zero = np.zeros_like(phase)
+        return wb[..., OFF_TO], zero, zero
+    s = (phase - np.floor(phase)) / tau
+    inside = s < 1.0
+    g, g1, g2 = normalised_sigmoid(s, gamma)
+    g1, g2 = np.where(inside, g1, 0.0), np.where(inside, g2, 0.0)
+    d_freq = wb[..., FREQ_TO] - wb[..., FREQ_FROM]
+    f = wb[..., FREQ_FROM] + d_freq * g
+    s_dot = f / tau
+    s_ddot = d_freq * g1 * s_dot / tau
+    d_off = wb[..., OFF_TO] - wb[..., OFF_FROM]
+    return wb[..., OFF_FROM] + d_off * g, d_off * g1 * s_dot, d_off * (g2 * s_dot**2 + g1 * s_ddot)
+
+
 def frequency_at(wb, phase, tau, gamma, variant=0):
     """Blended frequency at a trial phase inside (or just past) the current wingbeat."""
     if variant == VARIANTS["cosine"]:
@@ -106,6 +129,8 @@ def advance(wb, dt, tau, gamma, variant=0):
     wb[..., AMP_TO] = np.where(crossed, wb[..., AMP_CMD], wb[..., AMP_TO])
     wb[..., FREQ_FROM] = np.where(crossed, wb[..., FREQ_TO], wb[..., FREQ_FROM])
     wb[..., FREQ_TO] = np.where(crossed, wb[..., FREQ_CMD], wb[..., FREQ_TO])
+    wb[..., OFF_FROM] = np.where(crossed, wb[..., OFF_TO], wb[..., OFF_FROM])
+    wb[..., OFF_TO] = np.where(crossed, wb[..., OFF_CMD], wb[..., OFF_TO])
     wb[..., PHASE] = new_phase
     return wb
 
@@ -129,11 +154,12 @@ def series_terms(coeffs, phase, harmonics=None):
     return g, g1, g2
 
 
-def wing_angles(coeffs, scaled, amp_b, amp, amp_dot, amp_ddot, phase, f, f_dot, variant=0):
+def wing_angles(coeffs, scaled, amp_b, amp, amp_dot, amp_ddot, phase, f, f_dot, variant=0, offset=None):
     """Stroke, deviation, rotation angles of one wing and their first two time derivatives.
 
     coeffs: (..., 3, 2H+1) padded series (radians) for stroke, deviation, rotation.
     scaled: (3,) bool, whether each angle scales with A/A_b. amp_b: A_b (rad).
+    offset: optional (o, do/dt, d2o/dt2) stroke-mean offset added to the stroke angle.
     Other arguments: shape (...). Returns three arrays of shape (..., 3).
     """
     harmonics = 1 if variant == VARIANTS["cosine"] else None
@@ -147,6 +173,11 @@ def wing_angles(coeffs, scaled, amp_b, amp, amp_dot, amp_ddot, phase, f, f_dot, 
     angle = coeffs[..., 0] + r * g
     rate = r1 * g + r * g1 * f
     acc = r2 * g + 2.0 * r1 * g1 * f + r * (g2 * f * f + g1 * f_dot)
+    if offset is not None:
+        stroke_only = np.array([1.0, 0.0, 0.0])
+        angle = angle + np.asarray(offset[0])[..., None] * stroke_only
+        rate = rate + np.asarray(offset[1])[..., None] * stroke_only
+        acc = acc + np.asarray(offset[2])[..., None] * stroke_only
     return angle, rate, acc
 
 
@@ -163,7 +194,8 @@ def initial_side_state(phase0, amp, freq):
 def trace(species, commands, dt, steps, phase0=0.0, variant=0, pair=0):
     """Angles of the left wing of `pair` over `steps` substeps for a command schedule.
 
-    commands: callable step -> (amp_rad, freq_hz) or None (keep), applied before the step.
+    commands: callable step -> (amp_rad, freq_hz[, stroke_offset_rad]) or None (keep),
+    applied before the step.
     Returns dict of arrays: time (S,), phase (S,), angle/rate/acc (S, 3).
     """
     from taichi_insect.species import ANGLES  # noqa: F401 (documentation of the order)
@@ -177,10 +209,13 @@ def trace(species, commands, dt, steps, phase0=0.0, variant=0, pair=0):
     for i in range(steps):
         cmd = commands(i)
         if cmd is not None:
-            wb[AMP_CMD], wb[FREQ_CMD] = cmd
+            wb[AMP_CMD], wb[FREQ_CMD] = cmd[0], cmd[1]
+            if len(cmd) > 2:
+                wb[OFF_CMD] = cmd[2]
         amp, amp_d, amp_dd, f, f_d = command_profile(wb, tau, gamma, variant)
         angle, rate, acc = wing_angles(coeffs, species.amplitude_scaled, amp_b, amp, amp_d,
-                                       amp_dd, wb[PHASE], f, f_d, variant)
+                                       amp_dd, wb[PHASE], f, f_d, variant,
+                                       offset=offset_profile(wb, tau, gamma, variant))
         for k, v in zip(("time", "phase", "angle", "rate", "acc", "amp", "freq"),
                         (i * dt, wb[PHASE], angle, rate, acc, amp, f)):
             out[k].append(np.array(v, float))

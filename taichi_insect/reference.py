@@ -83,7 +83,7 @@ def implicit_damping_torque(x, torque, t_ext, jac, inertia, dt):
     return torque + np.einsum("nij,nj->ni", jac, np.linalg.solve(lhs, rhs[..., None])[..., 0])
 
 
-def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, model):
+def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, model, offset=None):
     """Force, torque (body frame, about the centre of mass) and d torque / d omega of one wing.
 
     Returns (N, 3), (N, 3), (N, 3, 3).
@@ -92,7 +92,7 @@ def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, mode
     amp, amp_d, amp_dd, f, f_d = prof
     scaled = body[:, L.SCALED0:L.SCALED0 + 3] > 0.5
     ang, rate, acc = kinematics.wing_angles(coeff, scaled, body[:, L.AMP_B], amp, amp_d, amp_dd, phase,
-                                            f, f_d, variant)
+                                            f, f_d, variant, offset=offset)
     eta0 = pair[:, L.ETA0]
     m = frames.wing_matrix(ang[:, 0], ang[:, 1], ang[:, 2], eta0, side)
     w_w, wd_w = frames.wing_angular_motion(ang, rate, acc, eta0, side)
@@ -150,10 +150,11 @@ def step(state, wb, diag, species_id, free, table, wind, external=None, variant=
         f_body, tq, jac = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3))
         for side in (0, 1):
             prof = kinematics.command_profile(wb[:, side], tau, gamma, variant)
+            off = kinematics.offset_profile(wb[:, side], tau, gamma, variant)
             for p in range(n_pairs.max()):
                 has = p < n_pairs
                 f, t, j = wing_loads(table, sid, p, side, prof, wb[:, side, kinematics.PHASE], w,
-                                     u_air_b, variant, model)
+                                     u_air_b, variant, model, off)
                 f_body += np.where(has[:, None], f, 0.0)
                 tq += np.where(has[:, None], t, 0.0)
                 jac += np.where(has[:, None, None], j, 0.0)

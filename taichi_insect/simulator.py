@@ -4,8 +4,9 @@ State lives in contiguous torch tensors on the simulator's device, insect index 
 passed to the kernels as ndarrays (no copies; on CUDA the same device memory):
 - state (N, 13): position (world, m), quaternion (w, x, y, z) body->world, velocity
   (world, m/s), angular velocity (body, rad/s). Columns in kernels/layout.py.
-- wingbeat (N, 2, 7): per side (0 left, 1 right): phase (wingbeats), amplitude
-  from/to (rad), frequency from/to (Hz), commanded amplitude (rad) and frequency (Hz).
+- wingbeat (N, 2, 10): per side (0 left, 1 right): phase (wingbeats), amplitude
+  from/to (rad), frequency from/to (Hz), commanded amplitude (rad) and frequency (Hz),
+  stroke-mean offset from/to/commanded (rad).
 - diag (N, 18): last substep's acceleration (world, m/s^2), angular acceleration (body,
   rad/s^2), aerodynamic force (world, N) and torque (body, N m), and force and torque
   averaged over the last control interval.
@@ -30,6 +31,7 @@ from taichi_insect.kinematics import (
     FREQ_FROM,
     FREQ_TO,
     N_WB_STATE,
+    OFF_CMD,
     PHASE,
     VARIANTS,
 )
@@ -147,12 +149,16 @@ class Simulator:
             self.free[idx] = (~teth).to(torch.int32).to(self.device)
 
     # ------------------------------------------------------------------ the step
-    def set_commands(self, amplitude=None, frequency=None):
-        """Commanded amplitude (N, 2) rad and frequency (N, 2) Hz, latched at the next beat."""
+    def set_commands(self, amplitude=None, frequency=None, stroke_offset=None):
+        """Commanded amplitude (N, 2) rad, frequency (N, 2) Hz and stroke-mean offset (N, 2)
+        rad (the extended action space; positive shifts the stroke toward the tail), latched
+        at each side's next wingbeat."""
         if amplitude is not None:
             self.wingbeat[..., AMP_CMD] = torch.as_tensor(amplitude, device=self.device, dtype=self.dtype)
         if frequency is not None:
             self.wingbeat[..., FREQ_CMD] = torch.as_tensor(frequency, device=self.device, dtype=self.dtype)
+        if stroke_offset is not None:
+            self.wingbeat[..., OFF_CMD] = torch.as_tensor(stroke_offset, device=self.device, dtype=self.dtype)
 
     def advance(self):
         """Run one control interval of physics for every insect (one kernel launch)."""
@@ -164,9 +170,9 @@ class Simulator:
                      self.variant, self.model_id, self.gravity)
         self.time += self.control_period
 
-    def step(self, amplitude=None, frequency=None):
+    def step(self, amplitude=None, frequency=None, stroke_offset=None):
         """Apply wing commands, then advance one control interval."""
-        self.set_commands(amplitude, frequency)
+        self.set_commands(amplitude, frequency, stroke_offset)
         self.advance()
 
     # ------------------------------------------------------------------ accessors

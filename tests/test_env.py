@@ -169,3 +169,18 @@ def test_reward_terms_against_hand_computation():
     assert terms[2] == pytest.approx(0.5**2 + (10.0 - 5.0) ** 2)
     assert terms[3] == pytest.approx(5.0 + 100.0 + 4.0 + 100.0)
     assert terms[4] == pytest.approx(0.75**2 + 0.5**2)
+
+
+def test_extended_action_space_commands_stroke_offsets(f32):
+    env = make(task="hover", num_envs=2, action_set="extended", stroke_offset_range_deg=10.0)
+    assert env.single_action_space.shape == (6,)
+    assert env.single_observation_space["state"].shape == (21,)
+    env.reset(seed=0)
+    a = env.trim_action.clone()
+    a[:, 4:] = torch.tensor([[1.0, -1.0], [0.5, 0.5]])
+    obs, *_ = env.step(a)
+    off = env.sim.wingbeat[..., 9].double()
+    assert torch.allclose(off, torch.tensor([[10.0, -10.0], [5.0, 5.0]], dtype=torch.float64).deg2rad(), atol=1e-6)
+    assert torch.allclose(obs["state"][:, 19:21].double(), a[:, 4:].double(), atol=1e-5)
+    with pytest.raises(ValueError, match="action_set"):
+        make(action_set="wings")

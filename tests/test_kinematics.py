@@ -10,6 +10,9 @@ STEP_AMP = 1.3  # amplitude command x 1.3
 STEP_FREQ = 1.25
 
 
+STEP_OFFSET = 0.2  # rad of stroke-mean offset, commanded with the frequency step
+
+
 def schedule(sp, at_amp, at_freq):
     amp_b, f_b = sp.baseline_amplitude_rad, sp.baseline_frequency_hz
 
@@ -17,7 +20,7 @@ def schedule(sp, at_amp, at_freq):
         if i == at_amp:
             return amp_b * STEP_AMP, f_b
         if i == at_freq:
-            return amp_b * STEP_AMP, f_b * STEP_FREQ
+            return amp_b * STEP_AMP, f_b * STEP_FREQ, STEP_OFFSET
         return None
 
     return cmd
@@ -33,6 +36,7 @@ def taichi_trace(sp, commands, dt, steps, variant):
         c = commands(i)
         if c is not None:
             cmd[i] = (c[0], c[1], 1.0)
+            assert len(c) == 2, "the Taichi trace kernel takes no offset commands"
     wb0 = K.initial_side_state(0.0, sp.baseline_amplitude_rad, sp.baseline_frequency_hz)
     out = np.zeros((steps, 11))
     params = np.array([dt, sp.transition_fraction, sp.transition_gamma, sp.baseline_amplitude_rad])
@@ -45,7 +49,8 @@ def taichi_trace(sp, commands, dt, steps, variant):
 def test_taichi_matches_numpy_reference(ti64, name, variant):
     sp = load_species(name)
     dt = 1.0 / (sp.baseline_frequency_hz * 64)
-    cmd = schedule(sp, 70, 200)
+    full = schedule(sp, 70, 200)
+    cmd = lambda i: None if full(i) is None else full(i)[:2]  # noqa: E731
     ref = K.trace(sp, cmd, dt, 400, variant=variant)
     out = taichi_trace(sp, cmd, dt, 400, variant)
     assert np.allclose(out[:, 0], ref["phase"], rtol=0, atol=1e-12)

@@ -23,7 +23,8 @@ def stir(sim, seed=0):
     sim.state[:, L.WX:L.WZ + 1] = torch.as_tensor(g.normal(0, 2.0, (n, 3)), dtype=sim.dtype)
     amp, freq = sim.trim_command()
     sim.set_commands(amp * torch.as_tensor(g.uniform(0.8, 1.2, (n, 2)), dtype=sim.dtype),
-                     freq * torch.as_tensor(g.uniform(0.9, 1.1, (n, 2)), dtype=sim.dtype))
+                     freq * torch.as_tensor(g.uniform(0.9, 1.1, (n, 2)), dtype=sim.dtype),
+                     torch.as_tensor(g.uniform(-0.3, 0.3, (n, 2)), dtype=sim.dtype))
 
 
 @pytest.mark.parametrize("model", ["full", "qs", "qs_am"])

@@ -67,7 +67,7 @@ def implicit_damping_torque(x, torque, t_ext, jac, inertia, dt):
 
 @ti.func
 def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), elem: ti.template(),
-               sid, p, side, prof, phase, omega_b, u_air_b,
+               sid, p, side, prof, off, phase, omega_b, u_air_b,
                variant, model, elements):
     """Loads of one wing (body frame, about the centre of mass): 5x3 matrix.
 
@@ -75,7 +75,7 @@ def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), e
     the quasi-steady terms, used to treat aerodynamic rotational damping implicitly.
     """
     scaled = ti.Vector([body[sid, L.SCALED0], body[sid, L.SCALED0 + 1], body[sid, L.SCALED0 + 2]])
-    ang = wingbeat.wing_angles(coeff, sid, p, scaled, body[sid, L.AMP_B], prof, phase, variant)
+    ang = wingbeat.wing_angles(coeff, sid, p, scaled, body[sid, L.AMP_B], prof, off, phase, variant)
     a = ti.Vector([ang[0, 0], ang[0, 1], ang[0, 2]])
     r = ti.Vector([ang[1, 0], ang[1, 1], ang[1, 2]])
     c = ti.Vector([ang[2, 0], ang[2, 1], ang[2, 2]])
@@ -125,7 +125,7 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
     """Advance all insects by one control interval (species' STEPS substeps).
 
     state: (N, 13) position (world m), quaternion (w,x,y,z) body->world, velocity (world
-    m/s), angular velocity (body rad/s). wb: (N, 2, 7) wingbeat state per side (left,
+    m/s), angular velocity (body rad/s). wb: (N, 2, 10) wingbeat state per side (left,
     right). diag: (N, 18) see layout. species_id: (N,) int32. free: (N,) int32, 0 holds
     the body tethered (forces still computed). wind: (3,) world m/s. Species table: see
     layout. external: (N, 6) extra force (world, N) and torque (body, N m) held constant
@@ -169,9 +169,10 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
             for sd in ti.static(range(2)):
                 side_state = ti.Vector([sides[sd, j] for j in ti.static(range(wingbeat.N_WB_STATE))])
                 prof = wingbeat.command_profile(side_state, tau, gamma, variant)
+                off = wingbeat.offset_profile(side_state, tau, gamma, variant)
                 for p in range(n_pairs):
                     elements = ti.cast(pair[sid, p, L.N_ELEMS], ti.i32)
-                    loads = wing_loads(body, pair, coeff, elem, sid, p, sd, prof,
+                    loads = wing_loads(body, pair, coeff, elem, sid, p, sd, prof, off,
                                        side_state[wingbeat.PHASE], w, u_air_b, variant, model,
                                        elements)
                     f_body += ti.Vector([loads[0, 0], loads[0, 1], loads[0, 2]])

@@ -1,17 +1,17 @@
 """Wingbeat kinematics as Taichi functions (twin of `taichi_insect.kinematics`).
 
 See `taichi_insect.kinematics` for the model (Lu et al. Eqs 1-2 with an accumulated
-phase and a normalised sigmoid). Side state vectors have N_WB_STATE = 7 components:
+phase and a normalised sigmoid). Side state vectors have N_WB_STATE = 10 components:
 phase (wingbeats), amp_from, amp_to (rad), freq_from, freq_to (Hz), amp_cmd (rad),
-freq_cmd (Hz).
+freq_cmd (Hz), and the stroke-mean offset off_from, off_to, off_cmd (rad).
 """
 
 import taichi as ti
 
 MAX_HARMONICS = 8
 N_COEFF = 2 * MAX_HARMONICS + 1
-PHASE, AMP_FROM, AMP_TO, FREQ_FROM, FREQ_TO, AMP_CMD, FREQ_CMD = range(7)
-N_WB_STATE = 7
+PHASE, AMP_FROM, AMP_TO, FREQ_FROM, FREQ_TO, AMP_CMD, FREQ_CMD, OFF_FROM, OFF_TO, OFF_CMD = range(10)
+N_WB_STATE = 10
 FOURIER, COSINE = 0, 1
 TWO_PI = 6.283185307179586
 
@@ -55,6 +55,27 @@ def command_profile(wb, tau, gamma, variant):
 
 
 @ti.func
+def offset_profile(wb, tau, gamma, variant):
+    """vec3 (o, do/dt, d2o/dt2) stroke-mean offset of one side (rad, rad/s, rad/s^2)."""
+    out = ti.Vector([wb[OFF_TO], 0.0, 0.0])
+    if variant == FOURIER:
+        phase = wb[PHASE]
+        s = (phase - ti.floor(phase)) / tau
+        g = normalised_sigmoid(s, gamma)
+        if s >= 1.0:
+            g[1] = 0.0
+            g[2] = 0.0
+        d_freq = wb[FREQ_TO] - wb[FREQ_FROM]
+        f = wb[FREQ_FROM] + d_freq * g[0]
+        s_dot = f / tau
+        s_ddot = d_freq * g[1] * s_dot / tau
+        d_off = wb[OFF_TO] - wb[OFF_FROM]
+        out = ti.Vector([wb[OFF_FROM] + d_off * g[0], d_off * g[1] * s_dot,
+                         d_off * (g[2] * s_dot * s_dot + g[1] * s_ddot)])
+    return out
+
+
+@ti.func
 def frequency_at(wb, phase, tau, gamma, variant):
     """Blended frequency (Hz) at a trial phase in or just past the current wingbeat."""
     f = wb[FREQ_TO]
@@ -80,6 +101,8 @@ def advance_side(wb, dt, tau, gamma, variant):
         out[AMP_TO] = wb[AMP_CMD]
         out[FREQ_FROM] = wb[FREQ_TO]
         out[FREQ_TO] = wb[FREQ_CMD]
+        out[OFF_FROM] = wb[OFF_TO]
+        out[OFF_TO] = wb[OFF_CMD]
     out[PHASE] = new_phase
     return out
 
@@ -107,11 +130,12 @@ def series_terms(coeffs: ti.template(), s, p, k, phase, variant):
 
 
 @ti.func
-def wing_angles(coeffs: ti.template(), s, p, scaled, amp_b, prof, phase, variant):
+def wing_angles(coeffs: ti.template(), s, p, scaled, amp_b, prof, off, phase, variant):
     """Stroke, deviation, rotation (rad), rates (rad/s), accelerations (rad/s^2): 3x3 matrix.
 
     Row 0: angles, row 1: rates, row 2: accelerations; columns stroke, deviation, rotation.
-    prof: vec5 from `command_profile`; scaled: vec3 of 0/1.
+    prof: vec5 from `command_profile`; off: vec3 from `offset_profile` (added to the
+    stroke); scaled: vec3 of 0/1.
     """
     out = ti.Matrix.zero(float, 3, 3)
     f = prof[3]
@@ -128,6 +152,8 @@ def wing_angles(coeffs: ti.template(), s, p, scaled, amp_b, prof, phase, variant
         out[0, k] = coeffs[s, p, k, 0] + r * g[0]
         out[1, k] = r1 * g[0] + r * g[1] * f
         out[2, k] = r2 * g[0] + 2.0 * r1 * g[1] * f + r * (g[2] * f * f + g[1] * f_dot)
+    for r in ti.static(range(3)):
+        out[r, 0] += off[r]
     return out
 
 
@@ -155,7 +181,8 @@ def trace_wingbeat(coeffs: ti.types.ndarray(), scaled: ti.types.ndarray(),
                 wb[AMP_CMD] = commands[i, 0]
                 wb[FREQ_CMD] = commands[i, 1]
             prof = command_profile(wb, tau, gamma, variant)
-            ang = wing_angles(coeffs, 0, 0, sc, amp_b, prof, wb[PHASE], variant)
+            off = offset_profile(wb, tau, gamma, variant)
+            ang = wing_angles(coeffs, 0, 0, sc, amp_b, prof, off, wb[PHASE], variant)
             out[i, 0] = wb[PHASE]
             for r in ti.static(range(3)):
                 for k in ti.static(range(3)):

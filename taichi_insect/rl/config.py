@@ -63,6 +63,13 @@ class EnvConfig:
     """Divergence: |v| above this ends the episode (terminated) and resets the insect."""
     max_rate_rad_s: float = 2000.0
     """Divergence: |omega| above this (rad/s)."""
+    action_set: str = "paper"
+    """"paper": (A_l, A_r, f_l, f_r); "extended": plus the per-side stroke-mean offsets
+    (o_l, o_r), the pitch control real insects use (the paper's four cannot hold body pitch
+    in this model: symmetric amplitude/frequency changes give no pitching moment)."""
+    stroke_offset_range_deg: float = 15.0
+    """Extended actions: o in [-1, 1] maps to +/- this stroke-mean offset (deg; positive
+    shifts the stroke toward the tail, pitching the nose down)."""
     paper_state: bool = False
     """`state` holds exactly the paper's tuple (d, body angles, v, a) instead of the extended one."""
     model: str = "full"
@@ -81,6 +88,8 @@ class EnvConfig:
             raise ValueError("num_envs must be >= 1")
         if len(self.reward_weights) != 5 or any(w < 0 for w in self.reward_weights):
             raise ValueError("reward_weights must be 5 non-negative numbers (w_g, w_k, w_d, w_b, w_c)")
+        if self.action_set not in ("paper", "extended"):
+            raise ValueError(f"action_set {self.action_set!r} unknown; allowed: paper, extended")
         if self.stage not in (1, 2):
             raise ValueError("stage must be 1 or 2")
         object.__setattr__(self, "species", tuple(self.species) if not isinstance(self.species, str)

@@ -36,7 +36,7 @@ class InsectEnv(gym.Env):
         return self._numpy(obs), {}
 
     def step(self, action):
-        obs, rew, term, trunc, info = self.vec.step(np.asarray(action, np.float64).reshape(1, 4))
+        obs, rew, term, trunc, info = self.vec.step(np.asarray(action, np.float64).reshape(1, -1))
         done = bool(term[0] or trunc[0])
         out = self._numpy(info["final_obs"] if done else obs)
         extra = {"reward_terms": info["reward_terms"][0].cpu().numpy().copy(),

@@ -14,7 +14,9 @@ Observation (dict):
 - "depth" (N, 1, H, W) float32 in [0, 1] (1 = nothing within range), when vision is on.
 Action (N, 4) in [-1, 1]: A_l, A_r, f_l, f_r mapped linearly onto the species' allowed
 amplitude and frequency ranges (glide: frequency from 0, the wings may stop); latched at
-each side's next wingbeat and blended by Eq 2. Out-of-range actions are clipped and
+each side's next wingbeat and blended by Eq 2. With `action_set="extended"` (N, 6): plus
+the stroke-mean offsets o_l, o_r mapped to +/- stroke_offset_range_deg (the state then
+also carries the two current offset commands: 21 values). Out-of-range actions are clipped and
 non-finite ones replaced by the trim command; both are counted in `info`.
 Termination: collision with an obstacle or the ground, leaving the scene bounds, or
 divergence (non-finite state, |v| > max_speed_m_s, |w| > max_rate_rad_s: counted);
@@ -24,6 +26,7 @@ truncation: the species' time limit.
 from __future__ import annotations
 
 import functools
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -32,7 +35,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from taichi_insect.kernels import layout as L
-from taichi_insect.kinematics import AMP_CMD, FREQ_CMD
+from taichi_insect.kinematics import AMP_CMD, FREQ_CMD, OFF_CMD
 from taichi_insect.rl import hashing, tasks, trajectories
 from taichi_insect.rl.config import EnvConfig
 from taichi_insect.rl.rewards import reward_terms
@@ -110,6 +113,11 @@ class InsectVectorEnv(VectorEnv):
         self.trim_action = torch.stack([2 * (trim_a - amp_lo) / (amp_hi - amp_lo) - 1] * 2
                                        + [2 * (trim_f - f_lo) / (f_hi - f_lo) - 1] * 2, -1)
         self.trim_action = torch.clamp(self.trim_action, -1.0, 1.0)
+        self.extended = cfg.action_set == "extended"
+        self.n_actions = 6 if self.extended else 4
+        self.offset_range = math.radians(cfg.stroke_offset_range_deg)
+        if self.extended:
+            self.trim_action = torch.cat([self.trim_action, torch.zeros(n, 2, **kw)], -1)
         # statistics of Eqs 14-15
         self.stats = {
             "mu_A": per_env([s.statistics["amplitude_mean_deg"] for s in sp]),
@@ -152,13 +160,13 @@ class InsectVectorEnv(VectorEnv):
                                       range_m=cfg.depth_range_m, nearest=cfg.nearest_obstacles,
                                       mount_m=mounts, scene_arrays=arrays)
         # spaces
-        dim = PAPER_STATE_DIM if cfg.paper_state else STATE_DIM
+        dim = PAPER_STATE_DIM if cfg.paper_state else STATE_DIM + (2 if self.extended else 0)
         spaces = {"state": gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)}
         if self.camera is not None:
             h = cfg.image_size
             spaces["depth"] = gym.spaces.Box(0.0, 1.0, (1, h, h), np.float32)
         self.single_observation_space = gym.spaces.Dict(spaces)
-        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (self.n_actions,), np.float32)
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         # buffers (stable storage)
@@ -237,7 +245,8 @@ class InsectVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ step pieces
     def _apply_actions(self, actions) -> torch.Tensor:
-        a = torch.as_tensor(actions, device=self.device).to(torch.float64).reshape(self.num_envs, 4)
+        a = torch.as_tensor(actions, device=self.device).to(torch.float64).reshape(self.num_envs,
+                                                                                  self.n_actions)
         bad = ~torch.isfinite(a).all(-1)
         self.counts["nonfinite_actions"] += int(bad.sum())
         a = torch.where(bad[:, None], self.trim_action, a)
@@ -245,8 +254,10 @@ class InsectVectorEnv(VectorEnv):
         self.counts["clipped_actions"] += int(clipped.sum())
         a = a.clamp(-1.0, 1.0)
         amp = self.amp_lo + (a[:, :2] + 1) * 0.5 * self.amp_span
-        freq = self.f_lo + (a[:, 2:] + 1) * 0.5 * self.f_span
-        self.sim.set_commands(amp.to(self.sim_dtype), freq.to(self.sim_dtype))
+        freq = self.f_lo + (a[:, 2:4] + 1) * 0.5 * self.f_span
+        offset = a[:, 4:6] * self.offset_range if self.extended else None
+        self.sim.set_commands(amp.to(self.sim_dtype), freq.to(self.sim_dtype),
+                              None if offset is None else offset.to(self.sim_dtype))
         return a
 
     def _dynamics_estimates(self):
@@ -271,6 +282,8 @@ class InsectVectorEnv(VectorEnv):
             cmd_a = 2 * (wb[..., AMP_CMD] - self.amp_lo) / self.amp_span - 1
             cmd_f = 2 * (wb[..., FREQ_CMD] - self.f_lo) / self.f_span - 1
             parts += [self.sim.angular_velocity.double(), cmd_a, cmd_f]
+            if self.extended:
+                parts.append(wb[..., OFF_CMD] / self.offset_range)
         state = torch.cat(parts, -1)
         self.obs["state"].copy_(torch.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0))
         if self.camera is not None:
