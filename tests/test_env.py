@@ -180,7 +180,8 @@ def test_extended_action_space_commands_stroke_offsets(f32):
     a[:, 4:] = torch.tensor([[1.0, -1.0], [0.5, 0.5]])
     obs, *_ = env.step(a)
     off = env.sim.wingbeat[..., 9].double()
-    assert torch.allclose(off, torch.tensor([[10.0, -10.0], [5.0, 5.0]], dtype=torch.float64).deg2rad(), atol=1e-6)
+    want = torch.tensor([[10.0, -10.0], [5.0, 5.0]], dtype=torch.float64).deg2rad()
+    assert torch.allclose(off, want, atol=1e-6)
     assert torch.allclose(obs["state"][:, 19:21].double(), a[:, 4:].double(), atol=1e-5)
     with pytest.raises(ValueError, match="action_set"):
         make(action_set="wings")
