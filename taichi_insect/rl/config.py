@@ -56,9 +56,11 @@ class EnvConfig:
     """`goal`: goals uniform in a ball of this radius around the start (m)."""
     goal_delta_m: float = 0.3
     """delta of Eq 13 (m)."""
-    reward_weights: tuple = (1.0, 0.02, 0.01, 1e-6, 1.0)
+    reward_weights: tuple = (1.0, 0.02, 1e-4, 1e-8, 1.0)
     """Initial (w_g, w_k, w_d, w_b, w_c) of Eq 12. The raw terms differ by orders of magnitude
-    (r_b is in rad^2/s^4); these weights bring each to order 0.01-1 for a hoverfly at trim."""
+    (r_b is in rad^2/s^4). With larger dynamics and balance weights (0.01, 1e-6) the
+    penalties outweigh staying airborne and PPO learns to crash early; these values, with
+    the trainer's alive_bonus = 1, let the hoverfly learn to stay up (measured, see README)."""
     max_speed_m_s: float = 20.0
     """Divergence: |v| above this ends the episode (terminated) and resets the insect."""
     max_rate_rad_s: float = 2000.0
