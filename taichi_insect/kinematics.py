@@ -55,30 +55,41 @@ def normalised_sigmoid(s, gamma):
     return (sig - s0) / span - d0 * p, d1 / span - d0 * p1, d2 / span - d0 * p2
 
 
+def transition_clock(wb, tau, gamma):
+    """(g, dg/ds, d2g/ds2, ds/dt, d2s/dt2) of the Eq 2 transition at each side's phase.
+
+    s = (phase within the wingbeat) / tau; slopes are zero once the transition is over.
+    The frequency blends with g too, so ds/dt = f / tau and d2s/dt2 = (df/dt) / tau.
+    """
+    phase = wb[..., PHASE]
+    s = (phase - np.floor(phase)) / tau
+    inside = s < 1.0
+    g, g1, g2 = normalised_sigmoid(s, gamma)
+    g1, g2 = np.where(inside, g1, 0.0), np.where(inside, g2, 0.0)
+    d_freq = wb[..., FREQ_TO] - wb[..., FREQ_FROM]
+    s_dot = (wb[..., FREQ_FROM] + d_freq * g) / tau
+    return g, g1, g2, s_dot, d_freq * g1 * s_dot / tau
+
+
+def blend(v_from, v_to, clock):
+    """(value, d/dt, d2/dt2) of a quantity moving from v_from to v_to on the clock."""
+    g, g1, g2, s_dot, s_ddot = clock
+    d = v_to - v_from
+    return v_from + d * g, d * g1 * s_dot, d * (g2 * s_dot**2 + g1 * s_ddot)
+
+
 def command_profile(wb, tau, gamma, variant=0):
     """Amplitude and frequency of one side at its current phase.
 
     wb: (..., N_WB_STATE) side state. Returns A, dA/dt, d2A/dt2 (rad, rad/s, rad/s^2)
     and f, df/dt (Hz, Hz/s), each of shape (...).
     """
-    phase = wb[..., PHASE]
     if variant == VARIANTS["cosine"]:
-        zero = np.zeros_like(phase)
+        zero = np.zeros_like(wb[..., PHASE])
         return wb[..., AMP_TO], zero, zero, wb[..., FREQ_TO], zero
-    s = (phase - np.floor(phase)) / tau
-    inside = s < 1.0
-    g, g1, g2 = normalised_sigmoid(s, gamma)
-    g1 = np.where(inside, g1, 0.0)
-    g2 = np.where(inside, g2, 0.0)
-    d_amp = wb[..., AMP_TO] - wb[..., AMP_FROM]
-    d_freq = wb[..., FREQ_TO] - wb[..., FREQ_FROM]
-    f = wb[..., FREQ_FROM] + d_freq * g
-    s_dot = f / tau
-    f_dot = d_freq * g1 * s_dot
-    s_ddot = f_dot / tau
-    amp = wb[..., AMP_FROM] + d_amp * g
-    amp_dot = d_amp * g1 * s_dot
-    amp_ddot = d_amp * (g2 * s_dot**2 + g1 * s_ddot)
+    clock = transition_clock(wb, tau, gamma)
+    amp, amp_dot, amp_ddot = blend(wb[..., AMP_FROM], wb[..., AMP_TO], clock)
+    f, f_dot, _ = blend(wb[..., FREQ_FROM], wb[..., FREQ_TO], clock)
     return amp, amp_dot, amp_ddot, f, f_dot
 
 
@@ -88,20 +99,10 @@ def offset_profile(wb, tau, gamma, variant=0):
     Commanded like the amplitude: latched at the wingbeat boundary, blended over the
     transition (abruptly switched in the cosine variant). Shape (...) each.
     """
-    phase = wb[..., PHASE]
     if variant == VARIANTS["cosine"]:
-        zero = np.zeros_like(phase)
+        zero = np.zeros_like(wb[..., PHASE])
         return wb[..., OFF_TO], zero, zero
-    s = (phase - np.floor(phase)) / tau
-    inside = s < 1.0
-    g, g1, g2 = normalised_sigmoid(s, gamma)
-    g1, g2 = np.where(inside, g1, 0.0), np.where(inside, g2, 0.0)
-    d_freq = wb[..., FREQ_TO] - wb[..., FREQ_FROM]
-    f = wb[..., FREQ_FROM] + d_freq * g
-    s_dot = f / tau
-    s_ddot = d_freq * g1 * s_dot / tau
-    d_off = wb[..., OFF_TO] - wb[..., OFF_FROM]
-    return wb[..., OFF_FROM] + d_off * g, d_off * g1 * s_dot, d_off * (g2 * s_dot**2 + g1 * s_ddot)
+    return blend(wb[..., OFF_FROM], wb[..., OFF_TO], transition_clock(wb, tau, gamma))
 
 
 def frequency_at(wb, phase, tau, gamma, variant=0):

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import importlib.resources
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,12 +26,7 @@ import numpy as np
 
 from taichi_insect.errors import DataFileError
 from taichi_insect.planform import BladeElements, Planform
-from taichi_insect.validation import Field, validate
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from taichi_insect.validation import Field, read_toml, validate
 
 GRAVITY_M_S2 = 9.80665
 MAX_HARMONICS = 8
@@ -331,14 +325,7 @@ def _wing_pair(spec, com, path, index) -> WingPair:
 def load_species(name_or_path) -> Species:
     """Load a species by built-in name (`hoverfly`) or by path; raise DataFileError if bad."""
     path = _species_path(name_or_path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise DataFileError(path, None, f"cannot read file: {exc.strerror}") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise DataFileError(path, None, f"not valid TOML: {exc}") from None
+    raw = read_toml(path)
     data = validate(raw, SCHEMA, path)
     pairs_raw = data["wing_pair"]
     if not 1 <= len(pairs_raw) <= MAX_WING_PAIRS:

@@ -9,10 +9,28 @@ returns partially checked data.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from typing import Any
 
 from taichi_insect.errors import DataFileError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+def read_toml(path) -> dict:
+    """Parse a TOML data file; unreadable or malformed files raise DataFileError."""
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DataFileError(path, None, f"cannot read file: {exc.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DataFileError(path, None, f"not valid TOML: {exc}") from None
 
 
 @dataclass(frozen=True)

@@ -33,24 +33,40 @@ def normalised_sigmoid(s, gamma):
 
 
 @ti.func
+def transition_clock(wb, tau, gamma):
+    """vec5 (g, dg/ds, d2g/ds2, ds/dt, d2s/dt2) of the Eq 2 transition at the side's phase.
+
+    s = (phase within the wingbeat) / tau; the slopes are zero once the transition is over.
+    The frequency itself blends with g, so ds/dt = f / tau and d2s/dt2 = (df/dt) / tau.
+    """
+    phase = wb[PHASE]
+    s = (phase - ti.floor(phase)) / tau
+    g = normalised_sigmoid(s, gamma)
+    if s >= 1.0:
+        g[1] = 0.0
+        g[2] = 0.0
+    d_freq = wb[FREQ_TO] - wb[FREQ_FROM]
+    s_dot = (wb[FREQ_FROM] + d_freq * g[0]) / tau
+    return ti.Vector([g[0], g[1], g[2], s_dot, d_freq * g[1] * s_dot / tau])
+
+
+@ti.func
+def blend(v_from, v_to, clk):
+    """vec3 (value, d/dt, d2/dt2) of a quantity moving from v_from to v_to on the clock."""
+    d = v_to - v_from
+    return ti.Vector([v_from + d * clk[0], d * clk[1] * clk[3],
+                      d * (clk[2] * clk[3] * clk[3] + clk[1] * clk[4])])
+
+
+@ti.func
 def command_profile(wb, tau, gamma, variant):
     """vec5 (A, dA/dt, d2A/dt2, f, df/dt) of one side at its current phase."""
     out = ti.Vector([wb[AMP_TO], 0.0, 0.0, wb[FREQ_TO], 0.0])
     if variant == FOURIER:
-        phase = wb[PHASE]
-        s = (phase - ti.floor(phase)) / tau
-        g = normalised_sigmoid(s, gamma)
-        if s >= 1.0:
-            g[1] = 0.0
-            g[2] = 0.0
-        d_amp = wb[AMP_TO] - wb[AMP_FROM]
-        d_freq = wb[FREQ_TO] - wb[FREQ_FROM]
-        f = wb[FREQ_FROM] + d_freq * g[0]
-        s_dot = f / tau
-        f_dot = d_freq * g[1] * s_dot
-        s_ddot = f_dot / tau
-        out = ti.Vector([wb[AMP_FROM] + d_amp * g[0], d_amp * g[1] * s_dot,
-                         d_amp * (g[2] * s_dot * s_dot + g[1] * s_ddot), f, f_dot])
+        clk = transition_clock(wb, tau, gamma)
+        amp = blend(wb[AMP_FROM], wb[AMP_TO], clk)
+        f = blend(wb[FREQ_FROM], wb[FREQ_TO], clk)
+        out = ti.Vector([amp[0], amp[1], amp[2], f[0], f[1]])
     return out
 
 
@@ -59,19 +75,7 @@ def offset_profile(wb, tau, gamma, variant):
     """vec3 (o, do/dt, d2o/dt2) stroke-mean offset of one side (rad, rad/s, rad/s^2)."""
     out = ti.Vector([wb[OFF_TO], 0.0, 0.0])
     if variant == FOURIER:
-        phase = wb[PHASE]
-        s = (phase - ti.floor(phase)) / tau
-        g = normalised_sigmoid(s, gamma)
-        if s >= 1.0:
-            g[1] = 0.0
-            g[2] = 0.0
-        d_freq = wb[FREQ_TO] - wb[FREQ_FROM]
-        f = wb[FREQ_FROM] + d_freq * g[0]
-        s_dot = f / tau
-        s_ddot = d_freq * g[1] * s_dot / tau
-        d_off = wb[OFF_TO] - wb[OFF_FROM]
-        out = ti.Vector([wb[OFF_FROM] + d_off * g[0], d_off * g[1] * s_dot,
-                         d_off * (g[2] * s_dot * s_dot + g[1] * s_ddot)])
+        out = blend(wb[OFF_FROM], wb[OFF_TO], transition_clock(wb, tau, gamma))
     return out
 
 

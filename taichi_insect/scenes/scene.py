@@ -19,7 +19,6 @@ obstacle (`obstacle[3]`) and the field.
 from __future__ import annotations
 
 import importlib.resources
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,12 +27,7 @@ import numpy as np
 from taichi_insect.errors import DataFileError
 from taichi_insect.kernels import sdf_layout as L
 from taichi_insect.scenes import generators, obstacles
-from taichi_insect.validation import Field, validate
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from taichi_insect.validation import Field, read_toml, validate
 
 _VEC = dict(lo=-1.0e4, hi=1.0e4, unit="m")
 
@@ -180,14 +174,7 @@ def scene_from_dict(raw: dict, path="<scene>") -> Scene:
 def load_scene(name_or_path) -> Scene:
     """Load a scene by built-in name (`pillars`) or path; raise DataFileError if bad."""
     path = _scene_path(name_or_path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise DataFileError(path, None, f"cannot read file: {exc.strerror}") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise DataFileError(path, None, f"not valid TOML: {exc}") from None
+    raw = read_toml(path)
     return scene_from_dict(raw, path)
 
 
