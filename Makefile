@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m taichi_insect demo --out out
+	$(PY) -m taichi_insect demo --out out/demo
 
 test: $(STAMP)
 	$(PY) -m pytest -q -ra

@@ -96,8 +96,9 @@ def cmd_wingbeat(args):
 def cmd_demo(args):
     from taichi_insect import demo
 
-    result = demo.run(args.out, insects=args.insects, seconds=args.seconds)
-    _emit(args, result, f"wrote {Path(args.out) / 'demo.json'} (and figures under {args.out}/)")
+    result = demo.run(args.out, insects=args.insects, seconds=args.seconds, extras=args.extras,
+                      progress=not args.no_progress)
+    _emit(args, result, f"wrote {Path(args.out) / 'metrics.json'}, video.mp4, frames/ and depth_mosaic.png")
     return 0
 
 
@@ -194,9 +195,11 @@ def build_parser() -> argparse.ArgumentParser:
     rl_cli.add_commands(sub)
 
     dm = sub.add_parser("demo", help="the main job on built-in defaults (what `make demo` runs)")
-    dm.add_argument("--out", default="out")
-    dm.add_argument("--insects", type=int, default=16, help="insects per species in the render")
-    dm.add_argument("--seconds", type=float, default=1.0, help="seconds of rendered flight")
+    dm.add_argument("--out", default="out/demo")
+    dm.add_argument("--insects", type=int, default=256, help="insects in the swarm, split over the species")
+    dm.add_argument("--seconds", type=float, default=3.0, help="seconds of flight")
+    dm.add_argument("--extras", action="store_true", help="also wingbeat plots, trim checks and fit-aero")
+    dm.add_argument("--no-progress", action="store_true")
     dm.add_argument("--json", action="store_true")
     dm.set_defaults(func=cmd_demo)
     return p

@@ -1,12 +1,14 @@
 """`make demo` / `taichi-insect demo`: the main job on built-in defaults, headless.
 
-Writes under OUT (default out/):
-- wingbeats/<species>_wingbeats.png: baseline and modulated wingbeats (Eqs 1-2 vs cosine);
-- trim/<species>.json: trim frequency, open-loop free flight, glide and climb checks;
-- render/: a swarm of hoverflies and Morphos flown by the simulator open-loop at trim in
-  the `pillars` scene: PNG frames, video.mp4, the insect-eye depth mosaic;
-- aero_fit/: the Table II analog on the bumblebee CFD data (when ../shared is present);
-- demo.json: a summary with every figure above.
+A swarm of both species (256 insects by default, half hoverflies, half Morphos) in the
+`pillars` obstacle scene, each species flown by its shipped policy (`avoid` when shipped,
+else `goal`; see taichi_insect/data/policies/README.md). Writes under OUT (default out/demo):
+- video.mp4 and frames/frame_*.png: an overview of the scene, insects drawn 6x enlarged;
+- depth_mosaic.png: the insects' own depth images at the last frame;
+- metrics.json: per species the policy, success, collisions, time to goal, and the commanded
+  amplitude and frequency against the species' measured ones; wall times.
+With `extras`: also wingbeats/ (Eqs 1-2 plots), trim/ (trim checks) and aero_fit/ (Table II
+analog on the bumblebee CFD data, when ../shared is present).
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import sys
+import time
 from pathlib import Path
 
 
@@ -29,37 +33,68 @@ def _run_json(argv) -> dict:
     return json.loads(buf.getvalue().strip().splitlines()[-1])
 
 
-def run(out="out", species=("hoverfly", "morpho"), insects=16, seconds=1.0) -> dict:
+def run_swarm(out="out/demo", insects=256, seconds=3.0, scene="pillars", seed=0, width=640, height=360,
+              insect_scale=6.0, progress=True) -> dict:
+    from taichi_insect.rl.policies import demo_policy
+    from taichi_insect.rl.swarm import fly_swarm, swarm_trajectory
+    from taichi_insect.scenes.render import render_trajectory
+    from taichi_insect.scenes.scene import load_scene
+
+    policies = {sp: demo_policy(sp) for sp in ("hoverfly", "morpho")}
+    missing = [sp for sp, p in policies.items() if p is None]
+    if missing:
+        raise ValueError(f"no shipped policy for {', '.join(missing)} in taichi_insect/data/policies")
+    t0 = time.perf_counter()
+    res = fly_swarm(policies, scene=scene, insects=insects, seconds=seconds, seed=seed, progress=progress)
+    shapes, traj = swarm_trajectory(res)
+    t1 = time.perf_counter()
+    rendered = render_trajectory(load_scene(scene), shapes, traj, out, width=width, height=height,
+                                 view="overview", trails=False, insect_scale=insect_scale,
+                                 camera_resolution=64, progress=progress)
+    metrics = dict(res["metrics"])
+    metrics.update({"video": rendered["video"], "frames": rendered["n_frames"], "fps": rendered["fps"],
+                    "depth_mosaic": rendered["depth_mosaic"], "render_wall_s": time.perf_counter() - t1,
+                    "total_wall_s": time.perf_counter() - t0,
+                    "display_note": "poses between a species' control steps are interpolated for display"})
+    _atomic_json(Path(out) / "metrics.json", metrics)
+    return metrics
+
+
+def _atomic_json(path: Path, obj):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=2, default=float))
+    os.replace(tmp, path)
+
+
+def run(out="out/demo", insects=256, seconds=3.0, extras=False, progress=True) -> dict:
+    out = Path(out)
+    log = lambda msg: print(f"demo: {msg}", file=sys.stderr, flush=True)  # noqa: E731
+    log(f"swarm: {insects} insects (hoverfly + morpho) in the pillars scene for {seconds} s")
+    summary = {"swarm": run_swarm(out, insects=insects, seconds=seconds, progress=progress)}
+    if extras:
+        summary.update(run_extras(out))
+    log(f"wrote {out / 'metrics.json'}")
+    return summary
+
+
+def run_extras(out, species=("hoverfly", "morpho")) -> dict:
     from taichi_insect.species import builtin_species_names
     from taichi_insect.wingbeat_demo import plot_species_wingbeats
 
     out = Path(out)
-    log = lambda msg: print(f"demo: {msg}", file=sys.stderr, flush=True)  # noqa: E731
-    summary = {}
-    log(f"wingbeats of {', '.join(builtin_species_names())}")
-    summary["wingbeats"] = plot_species_wingbeats(builtin_species_names(), out / "wingbeats")
-    summary["trim"] = {}
+    summary = {"wingbeats": plot_species_wingbeats(builtin_species_names(), out / "wingbeats"), "trim": {}}
     for sp in species:
-        log(f"trim checks of {sp}")
         res = _run_json(["trim", sp])
-        (out / "trim").mkdir(parents=True, exist_ok=True)
-        (out / "trim" / f"{sp}.json").write_text(json.dumps(res, indent=2, default=float))
+        _atomic_json(out / "trim" / f"{sp}.json", res)
         summary["trim"][sp] = {k: res[k] for k in ("trim_frequency_hz", "pitch_oscillation_first_beat_deg",
                                                    "glide_vz_m_s", "climb_vz_m_s")}
-    summary["render"] = {}
-    for sp in species:
-        log(f"render: {insects} {sp} in the pillars scene for {seconds} s")
-        summary["render"][sp] = _run_json(["render", "--scene", "pillars", "--species", sp,
-                                           "-n", str(insects), "--seconds", str(seconds),
-                                           "--insect-scale", "6", "--out", str(out / "render" / sp)])
     try:
-        log("fit-aero on the bumblebee CFD data")
         fit = _run_json(["fit-aero", "--dataset", "bumblebee-cfd", "--out", str(out / "aero_fit")])
         summary["aero_fit"] = {name: {"coefficients": v.get("coefficients"),
                                       "heldout_normalised_error": v.get("test", {}).get("nerr")}
                                for name, v in fit["variants"].items()}
     except Exception as exc:  # ../shared absent: the rest of the demo still runs
         summary["aero_fit"] = {"skipped": str(exc)}
-    (out / "demo.json").write_text(json.dumps(summary, indent=2, default=float))
-    log(f"wrote {out / 'demo.json'}")
+    _atomic_json(out / "extras.json", summary)
     return summary

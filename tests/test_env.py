@@ -169,6 +169,11 @@ def test_reward_terms_against_hand_computation():
     assert terms[2] == pytest.approx(0.5**2 + (10.0 - 5.0) ** 2)
     assert terms[3] == pytest.approx(5.0 + 100.0 + 4.0 + 100.0)
     assert terms[4] == pytest.approx(0.75**2 + 0.5**2)
+    fine = reward_terms(d=t([[0.03, 0.0, 0.04]]), amp_deg=t([[100.0, 100.0]]), freq_hz=t([[180.0, 180.0]]),
+                        stats=stats, speed=t([0.5]), accel=t([[0.0, 0.0, 0.0]]), omega=t([[0.0, 0.0, 0.0]]),
+                        omega_dot=t([[0.0, 0.0, 0.0]]), near_m=None, d_s=1.0, delta=0.5,
+                        delta_fine=t([0.05]))[0].numpy()
+    assert fine[0] == pytest.approx(0.5 * (math.exp(-0.0025 / 0.5) + math.exp(-0.0025 / 0.005)))
 
 
 def test_extended_action_space_commands_stroke_offsets(f32):

@@ -73,8 +73,12 @@ def test_curriculum_warm_starts_a_vision_level(tmp_path, capsys, f32):
     assert cfg["warm_started_from"].endswith("1_beginner_goal/checkpoints/latest.pt")
     ex = run_json(capsys, ["export", str(root / "2_expert_avoid"), "--out", str(tmp_path / "ex")])
     assert ex["inputs"]["depth"] == [1, 16, 16]
-    out = torch.jit.load(ex["torchscript"])(torch.zeros(2, 19), torch.ones(2, 1, 16, 16))
-    assert out.shape == (2, 4) and out.abs().max() <= 1
+    state, depth = torch.randn(3, 19), torch.rand(3, 1, 16, 16)
+    out = torch.jit.load(ex["torchscript"])(state, depth).detach()
+    assert out.shape == (3, 4) and out.abs().max() <= 1
+    ort = pytest.importorskip("onnxruntime", reason="onnxruntime not installed (pip install -e '.[dev]')")
+    got = ort.InferenceSession(ex["onnx"]).run(None, {"state": state.numpy(), "depth": depth.numpy()})[0]
+    torch.testing.assert_close(torch.from_numpy(got), out, atol=1e-5, rtol=1e-5)
     again = run_json(capsys, ["train", "--curriculum", "--levels", "goal,avoid", "--run-dir", str(root),
                               "--no-progress"])
     assert all(x.get("skipped") == "finished" for x in again["ladder"])

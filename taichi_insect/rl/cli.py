@@ -104,7 +104,7 @@ def cmd_eval(args) -> int:
     from taichi_insect.rl.evaluate import evaluate
 
     res = evaluate(args.checkpoint, episodes=args.episodes, seed=args.seed, task=args.task,
-                   **_pairs(args.env, "env"))
+                   stochastic=args.stochastic, **_pairs(args.env, "env"))
     text = "\n".join(f"{k:30s} {v}" for k, v in res.items() if not isinstance(v, dict))
     _print(args, res, text)
     return 0
@@ -149,6 +149,7 @@ def add_commands(subparsers):
     ev.add_argument("--seed", type=int, default=12345)
     ev.add_argument("--task", help="evaluate on another task than the one trained")
     ev.add_argument("--env", action="append", metavar="KEY=VALUE")
+    ev.add_argument("--stochastic", action="store_true", help="sample the policy's Gaussian (default: its mean)")
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=cmd_eval)
 

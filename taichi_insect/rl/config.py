@@ -56,6 +56,9 @@ class EnvConfig:
     """`goal`: goals uniform in a ball of this radius around the start (m)."""
     goal_delta_m: float = 0.3
     """delta of Eq 13 (m)."""
+    goal_fine_delta_body_lengths: float = 2.0
+    """Fine scale of r_g in body lengths of each insect (0: the paper's single Gaussian);
+    see `rewards.reward_terms`. 2 = the goal success radius."""
     reward_weights: tuple = (1.0, 0.02, 1e-4, 1e-8, 1.0)
     """Initial (w_g, w_k, w_d, w_b, w_c) of Eq 12. The raw terms differ by orders of magnitude
     (r_b is in rad^2/s^4). With larger dynamics and balance weights (0.01, 1e-6) the
@@ -94,6 +97,9 @@ class EnvConfig:
             raise ValueError(f"action_set {self.action_set!r} unknown; allowed: paper, extended")
         if self.stage not in (1, 2):
             raise ValueError("stage must be 1 or 2")
+        if not (self.goal_delta_m > 0 and self.goal_fine_delta_body_lengths >= 0):
+            raise ValueError("goal_delta_m must be > 0 and goal_fine_delta_body_lengths >= 0 "
+                             f"(got {self.goal_delta_m}, {self.goal_fine_delta_body_lengths})")
         object.__setattr__(self, "species", tuple(self.species) if not isinstance(self.species, str)
                            else (self.species,))
 

@@ -51,7 +51,10 @@ def _mean_sd(x: torch.Tensor) -> tuple[float, float]:
     return (float(x.mean()), float(x.std())) if x.numel() > 1 else (float("nan"), float("nan"))
 
 
-def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = None, **overrides) -> dict:
+def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = None,
+             stochastic: bool = False, **overrides) -> dict:
+    """Metrics of K episodes. stochastic: sample the policy's Gaussian (as in training and in
+    the training curve's success rate) instead of taking its mean."""
     t0 = time.perf_counter()
     env, _ = checkpoint_env(path, task, num_envs=int(episodes), seed=int(seed), **overrides)
     data, model, norm, rw = load_policy(path, env)
@@ -59,6 +62,7 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
     with torch.no_grad():
         env.weights.copy_(rw.weights().to(env.weights.dtype))
     obs, _ = env.reset(seed=int(seed), options={"randomize_clocks": False})
+    gen = torch.Generator().manual_seed(int(seed))
     tracker = EpisodeTracker(n, envs.task_of(env), envs.body_length(env), env.max_steps,
                              envs.control_period(env))
     active = torch.ones(n, dtype=torch.bool)
@@ -72,7 +76,11 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
             o = {"state": norm(obs["state"].float())}
             if "depth" in obs:
                 o["depth"] = obs["depth"]
-            action = model.action_mean(o).clamp(-1.0, 1.0)
+            action = model.action_mean(o)
+            if stochastic:
+                std = model.actor_logstd.exp().expand_as(action)
+                action = action + std * torch.randn(action.shape, generator=gen, dtype=action.dtype)
+            action = action.clamp(-1.0, 1.0)
             if not envs.is_toy(env):
                 amp = torch.rad2deg(env.amp_lo + (action[:, :2].double() + 1) * 0.5 * env.amp_span).cpu()
                 freq = (env.f_lo + (action[:, 2:].double() + 1) * 0.5 * env.f_span).cpu()
@@ -98,6 +106,7 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
     out = {"checkpoint": str(ckpt.resolve(path)), "task": envs.task_of(env),
            "episodes": int(len(cat["return"])),
            "iteration": int(data["iteration"]), "global_step": int(data["global_step"]), "seed": int(seed),
+           "stochastic": bool(stochastic),
            "success_rate": float(cat["success"].double().mean()),
            "collision_rate": float(cat["collision"].double().mean()),
            "termination_rate": float(cat["terminated"].double().mean()),

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import json
+import warnings
 from pathlib import Path
 
 import torch
@@ -67,15 +68,20 @@ def export(path, out_dir) -> dict:
     if vision:
         result["inputs"]["depth"] = list(space["depth"].shape)
     try:
-        import onnx  # noqa: F401
+        import onnx
     except ImportError:
         result["onnx"] = ("not written: the `onnx` package is not installed "
                           "(pip install onnx, then rerun export)")
     else:
         onnx_path = out / "policy.onnx"
         names = ["state", "depth"][:len(example)]
-        torch.onnx.export(policy, example, str(onnx_path), input_names=names, output_names=["action"],
-                          dynamic_axes={k: {0: "batch"} for k in names + ["action"]})
+        # dynamo=False: the TorchScript-based exporter needs only `onnx` (the dynamo one, torch's
+        # default since 2.9, also needs `onnxscript`)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            torch.onnx.export(policy, example, str(onnx_path), input_names=names, output_names=["action"],
+                              dynamic_axes={k: {0: "batch"} for k in names + ["action"]}, dynamo=False)
+        onnx.checker.check_model(onnx.load(str(onnx_path)))
         result["onnx"] = str(onnx_path)
     (out / "policy.json").write_text(json.dumps(result, indent=2))
     return result

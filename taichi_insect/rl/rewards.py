@@ -3,7 +3,11 @@
 All inputs are (N, ...) torch tensors; returns (N, 5) raw terms
 [r_g, r_k, r_d, r_b, r_c]; the total of Eq 12 is w_g r_g - w_k r_k - w_d r_d - w_b r_b - w_c r_c.
 - r_g (Eq 13, dimensionless, in (0, 1]): exp(-|d|^2 / (2 delta^2)), d the displacement
-  to the target (m), delta in m.
+  to the target (m), delta in m. With a fine scale delta_f (m, per insect; our addition,
+  not in the paper) it is the mean 1/2 [exp(-|d|^2/(2 delta^2)) + exp(-|d|^2/(2 delta_f^2))]:
+  a wide Gaussian alone (delta = 0.3 m) is flat within a few body lengths of the goal, and
+  the deterministic hoverfly policy trained on it settled 5-8 cm away from goals it had to
+  reach within 2.8 cm (measured, see the policies README).
 - r_k (Eq 14, dimensionless): ((A - mu_A) / sd_A)^2 + ((f - mu_f) / sd_f)^2 with the
   commanded amplitude A (deg) and frequency f (Hz), averaged over the two sides.
 - r_d (Eq 15, m^2/s^2 + m^2/s^4): squared excursions of |v| (m/s) and |a| (m/s^2)
@@ -20,9 +24,14 @@ from __future__ import annotations
 import torch
 
 
-def reward_terms(d, amp_deg, freq_hz, stats, speed, accel, omega, omega_dot, near_m, d_s, delta):
-    """stats: dict of (N,) tensors mu_A, sd_A, mu_f, sd_f, v_min, v_max, a_min, a_max."""
-    r_g = torch.exp(-(d * d).sum(-1) / (2.0 * delta * delta))
+def reward_terms(d, amp_deg, freq_hz, stats, speed, accel, omega, omega_dot, near_m, d_s, delta,
+                 delta_fine=None):
+    """stats: dict of (N,) tensors mu_A, sd_A, mu_f, sd_f, v_min, v_max, a_min, a_max;
+    delta_fine: None or an (N,) tensor (m)."""
+    d2 = (d * d).sum(-1)
+    r_g = torch.exp(-d2 / (2.0 * delta * delta))
+    if delta_fine is not None:
+        r_g = 0.5 * (r_g + torch.exp(-d2 / (2.0 * delta_fine * delta_fine)))
     r_k = (((amp_deg - stats["mu_A"][:, None]) / stats["sd_A"][:, None]) ** 2).mean(-1) \
         + (((freq_hz - stats["mu_f"][:, None]) / stats["sd_f"][:, None]) ** 2).mean(-1)
     a = accel.norm(dim=-1)

@@ -152,6 +152,9 @@ class InsectVectorEnv(VectorEnv):
         from taichi_insect.scenes.collision import SceneCollider
 
         arrays = SceneArrays(self.scene)
+        fine = cfg.goal_fine_delta_body_lengths
+        self.goal_fine_delta = None if fine <= 0 else torch.as_tensor(
+            fine * np.array([s.body_length_m for s in sp])[self.species_index], device=self.device)
         mounts = np.array([[s.body_length_m / 2, 0.0, 0.0] for s in sp])[self.species_index]
         semi = np.array([[s.body_length_m / 2, s.body_width_m / 2, s.body_depth_m / 2] for s in sp])
         self.collider = SceneCollider(self.scene, semi[self.species_index], n, scene_arrays=arrays)
@@ -317,7 +320,7 @@ class InsectVectorEnv(VectorEnv):
         terms = reward_terms(d, torch.rad2deg(wb[..., AMP_CMD]), wb[..., FREQ_CMD], self.stats,
                              self.sim.velocity.double().norm(dim=-1), self.accel,
                              self.sim.angular_velocity.double(), self.omega_dot, near_m,
-                             self.config.sensing_range_m, self.config.goal_delta_m)
+                             self.config.sensing_range_m, self.config.goal_delta_m, self.goal_fine_delta)
         terms = torch.where(diverged[:, None], torch.zeros_like(terms), torch.nan_to_num(terms))
         self.terms.copy_(terms)
         w = self.weights.double()

@@ -18,9 +18,10 @@ from taichi_insect.scenes.poses import MAX_WINGS, InsectShapes, Trajectory
 from taichi_insect.simulator import Simulator
 
 
-def wing_matrices(sim: Simulator) -> np.ndarray:
-    """(N, MAX_WINGS, 3, 3) body->wing matrices at the simulator's current wingbeat state."""
-    wb = sim.wingbeat.detach().cpu().double().numpy()
+def wing_matrices(sim: Simulator, wingbeat=None) -> np.ndarray:
+    """(N, MAX_WINGS, 3, 3) body->wing matrices at the simulator's current wingbeat state, or at
+    `wingbeat` (N, 2, 10), a state of the same layout (for example one recorded earlier)."""
+    wb = (sim.wingbeat if wingbeat is None else torch.as_tensor(wingbeat)).detach().cpu().double().numpy()
     table = sim.table
     sid = sim.species_id.cpu().numpy()
     body = table.body[sid]

@@ -92,6 +92,12 @@ class InsectShapes:
         tile = lambda a: np.repeat(a[None], n, axis=0)  # noqa: E731
         return cls(tile(axes), tile(hinge), tile(span), tile(edges), tile(np.array([axes[0], 0.0, 0.0])))
 
+    @classmethod
+    def concat(cls, parts) -> InsectShapes:
+        """The insects of several InsectShapes, in order (for example one per species)."""
+        return cls(*(np.concatenate([getattr(p, k) for p in parts]) for k in
+                     ("semi_axes_m", "hinge_m", "wing_span_m", "wing_edges_m", "camera_mount_m")))
+
 
 @dataclass
 class Trajectory:

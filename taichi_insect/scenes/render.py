@@ -194,7 +194,7 @@ def depth_mosaic(depth, path, columns: int | None = None, pixel_scale: int = 3, 
 def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, height: int = 360,
                       fps: float | None = None, view: str = "follow", trails: bool = True,
                       insect_scale: float = 1.0, write_frames: bool = True, camera_resolution: int = 64,
-                      camera_range_m: float = 5.0) -> dict:
+                      camera_range_m: float = 5.0, progress: bool = False) -> dict:
     """Render every frame of a trajectory: frames/frame_00000.png..., video.mp4 (mp4v),
     depth_mosaic.png (the insects' eyes at the last frame). Returns the written paths."""
     import cv2
@@ -211,7 +211,19 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height))
     frames = []
     fixed = overview_view(scene, width, height) if view == "overview" else None
+    bar = None
+    if progress:
+        try:
+            import sys
+
+            from tqdm import tqdm
+
+            bar = tqdm(total=trajectory.n_frames, desc="render", file=sys.stderr, dynamic_ncols=True)
+        except ImportError:
+            bar = None
     for k in range(trajectory.n_frames):
+        if bar is not None:
+            bar.update(1)
         cam = fixed or follow_view(trajectory, k, shapes, width, height, scale=insect_scale)
         frame = renderer.render(cam, trajectory.pose(k), trajectory.wing_rotation[k])
         if trails and k > 0:
@@ -222,6 +234,8 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
             cv2.imwrite(str(path), frame.image)
             frames.append(str(path))
     writer.release()
+    if bar is not None:
+        bar.close()
     eye = DepthCamera(scene, shapes.n, resolution=camera_resolution, range_m=camera_range_m,
                       mount_m=shapes.camera_mount_m, scene_arrays=arrays)
     depth = eye.render(trajectory.position_m[-1], trajectory.quaternion[-1])
