@@ -9,8 +9,15 @@ Two planform kinds:
   linearly interpolated; the feathering axis lies `axis_from_leading_edge` local
   chords behind the leading edge.
 - "fourier_outline": the outline radius around a centre point (x0, y0), in units of
-  the wing length, as WABBIT's Fourier wing shape: r(t) = a0/2 + sum a_n cos(n t) +
-  b_n sin(n t), outline point = (x0 + r cos t, y0 + r sin t).
+  the wing length, as WABBIT's Fourier wing shape: the outline point in direction t is
+  (x0 + r cos t, y0 + r sin t) with r = a0/2 + sum a_n cos(n (t + pi)) + b_n sin(n (t + pi)).
+  The + pi is WABBIT's: it evaluates the series at the normalised angle
+  (atan2(y - y0, x - x0) + pi) / (2 pi) (adaptive-cfd/WABBIT,
+  LIB/EQUATION/insects/wings_geometry.f90, draw_wing_fourier and Radius_Fourier; the
+  same in adaptive-cfd/QSM-insects, insect_tools.wing_contour_from_file). Without it the
+  outline is point-reflected through (x0, y0): for the bumblebee wing the root and tip
+  swap (tip at 0.95 R instead of 1.00 R) and the straight leading edge becomes the
+  trailing edge.
 
 Blade elements (paper Fig 6a): K equal spanwise strips between the root and tip of the
 outline, each represented by its half-chord point at its mid-span.
@@ -63,8 +70,9 @@ class Planform:
     def from_fourier_outline(cls, length_m, a0, a, b, center, samples=OUTLINE_SAMPLES):
         t = np.linspace(0.0, 2.0 * np.pi, samples, endpoint=False)
         n = np.arange(1, len(a) + 1)[:, None]
-        radius = a0 / 2.0 + (np.asarray(a)[:, None] * np.cos(n * t)
-                             + np.asarray(b)[:, None] * np.sin(n * t)).sum(0)
+        phase = n * (t + np.pi)  # WABBIT's series argument (see the module docstring)
+        radius = a0 / 2.0 + (np.asarray(a)[:, None] * np.cos(phase)
+                             + np.asarray(b)[:, None] * np.sin(phase)).sum(0)
         x = center[0] + radius * np.cos(t)
         y = center[1] + radius * np.sin(t)
         stations = np.linspace(y.min(), y.max(), 513)

@@ -78,7 +78,13 @@ def test_planform_and_setup_read_from_the_case_files(case):
     el = case.elements
     area = float((el.chord * el.dr).sum())
     assert 0.29 < area < 0.31  # R = 1, Fourier outline of bumblebee_wing_shape.ini
-    assert el.x_le.max() > 0 > el.x_mid.max()  # feathering axis (x = 0) near the leading edge
+    # WABBIT's outline convention (radius evaluated at theta + pi): the wing reaches the tip
+    # at exactly R = 1 from a root at 0.053 R, and its nearly straight leading edge lies
+    # just ahead of the feathering axis (x = 0) along the whole span
+    pf = case.meta["planform"]
+    assert pf.tip == pytest.approx(1.0, abs=1e-3) and pf.root == pytest.approx(0.053, abs=2e-3)
+    assert np.all(el.x_le > 0.0) and el.x_le.max() < 0.14
+    assert np.all(el.x_le - el.chord < 0.0) and np.median(el.x_mid) < 0.0
     assert np.allclose(case.wind, [1.246, 0, 0])
     assert np.allclose(case.wings[1].hinge, [0.3, -0.23, 0.23])
     nose = case.body_matrix[0, 0]  # body x in global coordinates: forward (-x global) and up
