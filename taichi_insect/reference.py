@@ -42,7 +42,7 @@ def element_force_terms(v, a_n, w_span, t, n, chord, dr, rho):
     f_pa = q * v_n * n
     f_d0 = q * (v_n * n + v_t * t)
     f_am = -0.25 * np.pi * rho * chord**2 * dr * a_n * n
-    f_rot = -rho * chord**2 * dr * w_span * v_t * n
+    f_rot = -rho * chord**2 * dr * w_span * speed * n  # |V|, not v_t: see kernels/aero.py
     return np.stack([f_pa, f_d0, f_am, f_rot], -2)
 
 

@@ -59,7 +59,13 @@ def test_rotational_term_sign():
     up = force(v, w_span=-20.0, model=2)  # leading edge pitching up (toward +n)
     down = force(v, w_span=+20.0, model=2)
     assert base[2] > 0 and up[2] > base[2] > down[2]
-    assert up[2] - base[2] == pytest.approx(CR * RHO * C**2 * DR * 20.0 * np.cos(a))
+    assert up[2] - base[2] == pytest.approx(CR * RHO * C**2 * DR * 20.0 * 1.0)  # rho V Gamma, |v| = 1
+    assert np.allclose((up - base)[:2], 0.0)  # along the wing normal
+    # the sign follows the pitch rate alone: the same with the trailing edge leading, and
+    # the full rho V Gamma (no cos(alpha)) when the wing moves broadside (v_t = 0)
+    for v_other in (np.array([-np.cos(a), 0.0, -np.sin(a)]), np.array([0.0, 0.3, -1.0])):
+        rot = force(v_other, w_span=-20.0, model=2) - force(v_other, model=1)
+        assert rot[2] == pytest.approx(up[2] - base[2])
 
 
 def revolving_sum(planform, k):

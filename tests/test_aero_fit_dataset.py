@@ -1,11 +1,12 @@
 """Fit on the public bumblebee CFD (wingbeat 2), check on wingbeat 3 (skips without ../shared).
 
-With the wing outline in WABBIT's convention (planform.py), `full` (held-out normalised
-error 0.41) beats `qs` (0.49). One check of the issue still fails and is kept as a strict
-xfail so that it flips the day the model changes: with the Sedov added-mass term at
-coefficient 1, the cycle-mean vertical force of `full` is 32 % above the CFD's (1.11 vs
-0.845 per wing; the normal-only added-mass term alone has a cycle mean of +0.28 per wing).
-The diagnostic fit with a free added-mass coefficient (C_am about 0.28) reaches 0.25.
+With the wing outline in WABBIT's convention (planform.py) and the rotational force
+rho V Gamma along the normal (kernels/aero.py), `full` (held-out normalised error 0.35)
+beats `qs` (0.49). One check of the issue still fails and is kept as a strict xfail so
+that it flips the day the model changes: with the Sedov added-mass term at coefficient 1,
+the cycle-mean vertical force of `full` is 27 % above the CFD's (1.07 vs 0.845 per wing;
+the normal-only added-mass term alone has a cycle mean of +0.28 per wing). The
+diagnostic fit with a free added-mass coefficient (C_am about 0.42) reaches 0.23.
 """
 
 import numpy as np
@@ -31,10 +32,10 @@ def test_pso_reaches_least_squares_on_the_cfd(rows):
 def test_fitted_numbers_as_reported(rows):
     """Regression guard on the Table II analog (see the module docstring)."""
     assert np.allclose(rows["qs"]["test"]["nerr"], 0.486, atol=0.01)
-    assert np.allclose(rows["full"]["test"]["nerr"], 0.41, atol=0.01)
-    assert np.allclose(rows["full_am_fitted"]["test"]["nerr"], 0.25, atol=0.01)
+    assert np.allclose(rows["full"]["test"]["nerr"], 0.35, atol=0.01)
+    assert np.allclose(rows["full_am_fitted"]["test"]["nerr"], 0.233, atol=0.01)
     c = rows["full"]["coefficients"]
-    assert c["C_Pa"] == pytest.approx(2.35, abs=0.05) and c["C_r"] == pytest.approx(1.47, abs=0.05)
+    assert c["C_Pa"] == pytest.approx(2.28, abs=0.05) and c["C_r"] == pytest.approx(0.85, abs=0.05)
     # left and right wings agree (symmetric case)
     for r in rows.values():
         assert abs(r["test"]["nerr"][0] - r["test"]["nerr"][1]) < 0.01
@@ -48,7 +49,7 @@ def test_full_beats_qs_on_held_out_wingbeat(rows):
 
 
 @pytest.mark.xfail(strict=True, reason="model finding: the normal-only added-mass term has a nonzero "
-                   "cycle mean (+0.28 in Fz per wing); `full` mean Fz is 1.11 vs CFD 0.845")
+                   "cycle mean (+0.28 in Fz per wing); `full` mean Fz is 1.07 vs CFD 0.845")
 def test_full_cycle_mean_vertical_force_within_10_percent(rows):
     te = rows["full"]["test"]
     assert np.mean(te["mean_fz_model"]) == pytest.approx(np.mean(te["mean_fz_ref"]), rel=0.10)

@@ -13,13 +13,17 @@ edge), s (span) and n (normal):
   SIGNED rate of change of the normal velocity (the printed |.| drops the sign); C_am = 1
   is the potential-flow value, a species may carry a fitted one (see fit-aero).
 - Rotational circulation (Eq 7; Sane & Dickinson 2002): circulation C_r w_s c^2 from the
-  wing's angular velocity w_s about its span axis; its Kutta-Joukowski force rho V Gamma
-  is perpendicular to the flow, and its component along the wing normal is
-  F_rot = -C_r rho c^2 dr w_s v_t n (the normal projection turns V into the chordwise
-  speed v_t = V cos(alpha), signed). Pitching the leading edge up (w_s < 0 in the
-  right-handed wing frame) while translating leading edge first adds to the normal
-  force; pitching down subtracts. Unlike V sgn(v_t) this is continuous where the wing
-  moves broadside (v_t = 0), and mirror-symmetric wings give exactly mirrored forces.
+  wing's angular velocity w_s about its span axis, its force rho V Gamma acting along the
+  wing normal: F_rot = -C_r rho c^2 dr w_s V n, with V the same chord-normal-plane speed
+  that multiplies v_n in the quasi-steady normal force (Sane & Dickinson 2002 take the
+  translational speed and the wing normal; QSM-insects, adaptive-cfd/QSM-insects
+  qsm_class.py, uses rho C_rot |u| w_y e_z alike). Pitching the leading edge up (w_s < 0
+  in the right-handed wing frame) adds to the force along +n, pitching down subtracts,
+  whichever edge leads. The former form, the normal projection of a Kutta-Joukowski force
+  perpendicular to v (V cos(alpha) = v_t), vanishes when the wing flips while moving
+  broadside at the stroke reversals, exactly where the CFD shows the largest rotational
+  forces (bumblebee CFD, held-out wingbeat: `full` 0.41 with v_t, 0.35 with V). The term
+  is continuous in v, and mirror-symmetric wings give exactly mirrored forces.
 
 Each term is returned per unit coefficient so that fitting (force linear in C_Pa, C_D0,
 C_r) and simulation share one function.
@@ -46,7 +50,7 @@ def element_force_terms(v, a_n, w_span, t, n, chord, dr, rho):
     f_pa = q * v_n * n
     f_d0 = q * (v_n * n + v_t * t)
     f_am = -0.25 * PI * rho * chord * chord * dr * a_n * n
-    f_rot = -rho * chord * chord * dr * w_span * v_t * n
+    f_rot = -rho * chord * chord * dr * w_span * speed * n
     out = ti.Matrix.zero(float, 4, 3)
     for c in ti.static(range(3)):
         out[0, c] = f_pa[c]
