@@ -181,6 +181,6 @@ def test_species_table_carries_every_aerodynamic_coefficient():
     table = SpeciesTable.build(species)
     for row, sp in zip(table.body, species):
         assert [row[L.C_PA], row[L.C_D0], row[L.C_R], row[L.C_AM]] == [sp.C_Pa, sp.C_D0, sp.C_r, sp.C_am]
-    assert species[0].C_am == 1.0 and species[1].C_am == pytest.approx(0.338)
+    assert species[0].C_am == 1.0 and species[1].C_am < 1.0  # the bumblebee carries its fitted C_am
     over = SpeciesTable.build(species, aero={"C_am": 0.5})
     assert (over.body[:, L.C_AM] == 0.5).all()

@@ -56,6 +56,11 @@ class EnvConfig:
     """`goal`: goals uniform in a ball of this radius around the start (m)."""
     goal_delta_m: float = 0.3
     """delta of Eq 13 (m)."""
+    target_observation_max_m: float = 0.5
+    """Cap on the length of the observed target displacement (m; 0: no cap). The `goal`
+    task's goals lie within goal_radius_m, so a policy trained there sees every farther
+    target (`avoid`: about 7 m away) as a waypoint 0.5 m ahead in its direction instead
+    of an input far outside its training range. Our addition, not in the paper."""
     goal_fine_delta_body_lengths: float = 2.0
     """Fine scale of r_g in body lengths of each insect (0: the paper's single Gaussian);
     see `rewards.reward_terms`. 2 = the goal success radius."""
@@ -97,6 +102,8 @@ class EnvConfig:
             raise ValueError(f"action_set {self.action_set!r} unknown; allowed: paper, extended")
         if self.stage not in (1, 2):
             raise ValueError("stage must be 1 or 2")
+        if not (self.target_observation_max_m >= 0):
+            raise ValueError(f"target_observation_max_m must be >= 0 (got {self.target_observation_max_m})")
         if not (self.goal_delta_m > 0 and self.goal_fine_delta_body_lengths >= 0):
             raise ValueError("goal_delta_m must be > 0 and goal_fine_delta_body_lengths >= 0 "
                              f"(got {self.goal_delta_m}, {self.goal_fine_delta_body_lengths})")

@@ -6,7 +6,9 @@ Observations, rewards and flags are torch tensors on the simulator's device, wri
 place (the same storage every step); no Python loop over insects.
 
 Observation (dict):
-- "state" (N, 19) float32: displacement to the target in the body frame (3, m), body
+- "state" (N, 19) float32: displacement to the target in the body frame (3, m; its length
+  capped at `target_observation_max_m`, the direction kept, so that a far goal reads as
+  a waypoint at that distance), body
   roll, pitch (nose up), yaw (3, rad), velocity in the body frame (3, m/s), mean
   acceleration over the last control interval in the body frame (3, m/s^2), angular
   velocity (3, body, rad/s), current commands A_l, A_r, f_l, f_r mapped to [-1, 1] (4).
@@ -278,6 +280,9 @@ class InsectVectorEnv(VectorEnv):
     def _observe(self):
         q = self.sim.quaternion.double()
         d = rotate_into_body(q, self._target() - self.sim.position.double())
+        cap = self.config.target_observation_max_m
+        if cap > 0:
+            d = d * torch.clamp(cap / d.norm(dim=-1, keepdim=True).clamp(min=1e-12), max=1.0)
         parts = [d, euler_angles(q), rotate_into_body(q, self.sim.velocity.double()),
                  rotate_into_body(q, self.accel)]
         if not self.config.paper_state:
