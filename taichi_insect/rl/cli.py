@@ -149,7 +149,8 @@ def add_commands(subparsers):
     ev.add_argument("--seed", type=int, default=12345)
     ev.add_argument("--task", help="evaluate on another task than the one trained")
     ev.add_argument("--env", action="append", metavar="KEY=VALUE")
-    ev.add_argument("--stochastic", action="store_true", help="sample the policy's Gaussian (default: its mean)")
+    ev.add_argument("--stochastic", action="store_true",
+                    help="sample the policy's Gaussian (default: its mean)")
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=cmd_eval)
 

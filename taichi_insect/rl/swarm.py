@@ -89,7 +89,8 @@ def fly_swarm(policies: dict, scene="pillars", insects: int = 256, seconds: floa
     """
     names = list(policies)
     per = [insects // len(names) + (1 if k < insects % len(names) else 0) for k in range(len(names))]
-    flights = [_build(nm, policies[nm], n, scene, seed + 1000 * k) for k, (nm, n) in enumerate(zip(names, per))]
+    flights = [_build(nm, policies[nm], n, scene, seed + 1000 * k)
+               for k, (nm, n) in enumerate(zip(names, per))]
     period = frame_period_s or min(f.period_s for f in flights)
     steps = {f.name: int(math.ceil(seconds / f.period_s)) + 1 for f in flights}
     frame_times = np.arange(int(math.floor(seconds / period)) + 1) * period
@@ -113,7 +114,8 @@ def fly_swarm(policies: dict, scene="pillars", insects: int = 256, seconds: floa
                 amp.append(torch.rad2deg(env.amp_lo + (a[:, :2] + 1) * 0.5 * env.amp_span)[flying].flatten())
                 freq.append((env.f_lo + (a[:, 2:4] + 1) * 0.5 * env.f_span)[flying].flatten())
                 obs, reward, term, trunc, info = env.step(action)
-                rec = tracker.step(reward, info["reward_terms"], info["distance_m"], info["collision"], term, trunc)
+                rec = tracker.step(reward, info["reward_terms"], info["distance_m"], info["collision"],
+                                   term, trunc)
                 if rec is not None:
                     for j, i in enumerate(rec["index"].tolist()):
                         if f.frozen_at[i] < 0:
