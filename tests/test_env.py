@@ -190,3 +190,22 @@ def test_extended_action_space_commands_stroke_offsets(f32):
     assert torch.allclose(obs["state"][:, 19:21].double(), a[:, 4:].double(), atol=1e-5)
     with pytest.raises(ValueError, match="action_set"):
         make(action_set="wings")
+
+
+def test_observed_target_displacement_is_capped_in_length_not_direction(f32):
+    from taichi_insect.rl.vector_env import rotate_into_body
+
+    env = make(task="avoid", num_envs=3, vision=False, target_observation_max_m=0.5)
+    obs, _ = env.reset(seed=0)
+    q = env.sim.quaternion.double()
+    true = rotate_into_body(q, env._target() - env.sim.position.double())
+    d = obs["state"][:, :3].double()
+    assert (true.norm(dim=-1) > 5.0).all()  # the avoid goal lies across the course
+    torch.testing.assert_close(d.norm(dim=-1), torch.full((3,), 0.5, dtype=torch.float64), atol=1e-5, rtol=0)
+    torch.testing.assert_close(d / d.norm(dim=-1, keepdim=True), true / true.norm(dim=-1, keepdim=True),
+                               atol=1e-5, rtol=0)
+    near = make(task="goal", num_envs=3, goal_radius_m=0.3, target_observation_max_m=0.5)
+    obs, _ = near.reset(seed=0)
+    q = near.sim.quaternion.double()
+    true = rotate_into_body(q, near._target() - near.sim.position.double())
+    torch.testing.assert_close(obs["state"][:, :3].double(), true, atol=1e-5, rtol=0)

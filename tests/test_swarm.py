@@ -41,3 +41,23 @@ def test_display_poses_freeze_an_insect_after_its_episode():
     np.testing.assert_allclose(p[:, 1, 0], [0.0, 0.5, 1.0, 1.0, 1.0])
     np.testing.assert_allclose(p[:, 0, 0], [0.0, 0.5, 1.0, 2.0, 3.5])
     assert w[-1, 1, 0, PHASE] == w[2, 1, 0, PHASE]
+
+
+def test_demo_end_to_end_at_a_tiny_size(tmp_path, capsys):
+    import json
+
+    from taichi_insect import backend
+    from taichi_insect.cli import main
+
+    out = tmp_path / "demo"
+    try:
+        assert main(["demo", "--out", str(out), "--insects", "4", "--seconds", "0.2", "--no-progress",
+                     "--json"]) == 0
+    finally:
+        backend.ensure(precision="f64", arch="cpu")
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics["species"]) == {"hoverfly", "morpho"}
+    assert sum(s["insects"] for s in metrics["species"].values()) == 4
+    assert (out / "video.mp4").stat().st_size > 0 and (out / "depth_mosaic.png").exists()
+    assert len(list((out / "frames").glob("frame_*.png"))) == metrics["frames"] == res["swarm"]["frames"]
