@@ -93,3 +93,17 @@ def test_truncated_foreign_and_missing_checkpoints_give_clear_errors(tmp_path):
         Trainer.resume(junk)
     with pytest.raises(DataFileError, match="no such checkpoint"):
         ckpt.load(tmp_path / "nowhere")
+
+
+def test_warm_start_copies_the_policy_and_can_reset_its_exploration(tmp_path):
+    src = Trainer(tmp_path / "src", PPO, "altitude", ENV, progress=False)
+    src.train()
+    keep = Trainer(tmp_path / "keep", PPO, "altitude", ENV, progress=False, init_from=tmp_path / "src")
+    for k, v in src.model.state_dict().items():
+        assert torch.equal(v, keep.model.state_dict()[k]), k
+    reset = Trainer(tmp_path / "reset", PPO.replace(warm_start_log_std=-3.0), "altitude", ENV, progress=False,
+                    init_from=tmp_path / "src")
+    assert torch.equal(reset.model.actor_logstd, torch.full_like(reset.model.actor_logstd, -3.0))
+    for k, v in src.model.state_dict().items():
+        if k != "actor_logstd":
+            assert torch.equal(v, reset.model.state_dict()[k]), k

@@ -56,6 +56,9 @@ class PPOConfig:
     """Width of the encoder's dense layer (its output, concatenated after the state)."""
     init_log_std: float = -0.5
     """Initial state-independent log SD of the Gaussian actor (actions live in [-1, 1])."""
+    warm_start_log_std: float | None = None
+    """On a warm start (--init-from), reset the actor's log SD to this value (None: keep the
+    checkpoint's), to explore again at a new level of the curriculum."""
     reward_clip: float | None = 10.0
     """The PPO update clips each step's weighted reward to [-reward_clip, reward_clip] (None: off).
     A tumbling insect pays r_b ~ 1e8 rad^2/s^4 (w_b r_b ~ 80 per step) against r_g <= 1; the clip

@@ -114,6 +114,9 @@ class Trainer:
     def _warm_start(self, path):
         data = ckpt.load(path)
         fresh = warm_start(self.model, data["model"])
+        if self.ppo.warm_start_log_std is not None:
+            with torch.no_grad():
+                self.model.actor_logstd.fill_(float(self.ppo.warm_start_log_std))
         if data["normalizer"]["mean"].shape == self.norm.mean.shape:
             self.norm.load_state_dict(data["normalizer"])
         self.warm_started_from = str(ckpt.resolve(path))
