@@ -3,7 +3,8 @@
 A swarm of both species (256 insects by default, half hoverflies, half Morphos) in the
 `pillars` obstacle scene, each species flown by its shipped policy (`avoid` when shipped,
 else `goal`; see taichi_insect/data/policies/README.md). Writes under OUT (default out/demo):
-- video.mp4 and frames/frame_*.png: an overview of the scene, insects drawn 6x enlarged;
+- video.mp4 and frames/frame_*.png (25 frames/s, real time): a fixed view framing the
+  swarm, insects drawn 6x enlarged;
 - depth_mosaic.png: the insects' own depth images at the last frame;
 - metrics.json: per species the policy, success, collisions, time to goal, and the commanded
   amplitude and frequency against the species' measured ones; wall times.
@@ -34,7 +35,7 @@ def _run_json(argv) -> dict:
 
 
 def run_swarm(out="out/demo", insects=256, seconds=3.0, scene="pillars", seed=0, width=640, height=360,
-              insect_scale=6.0, progress=True) -> dict:
+              insect_scale=6.0, fps=25.0, progress=True) -> dict:
     from taichi_insect.rl.policies import demo_policy
     from taichi_insect.rl.swarm import fly_swarm, swarm_trajectory
     from taichi_insect.scenes.render import render_trajectory
@@ -45,11 +46,12 @@ def run_swarm(out="out/demo", insects=256, seconds=3.0, scene="pillars", seed=0,
     if missing:
         raise ValueError(f"no shipped policy for {', '.join(missing)} in taichi_insect/data/policies")
     t0 = time.perf_counter()
-    res = fly_swarm(policies, scene=scene, insects=insects, seconds=seconds, seed=seed, progress=progress)
+    res = fly_swarm(policies, scene=scene, insects=insects, seconds=seconds, seed=seed,
+                    frame_period_s=1.0 / fps, progress=progress)
     shapes, traj = swarm_trajectory(res)
     t1 = time.perf_counter()
     rendered = render_trajectory(load_scene(scene), shapes, traj, out, width=width, height=height,
-                                 view="overview", trails=False, insect_scale=insect_scale,
+                                 view="swarm", trails=False, insect_scale=insect_scale,
                                  camera_resolution=64, progress=progress)
     metrics = dict(res["metrics"])
     metrics.update({"video": rendered["video"], "frames": rendered["n_frames"], "fps": rendered["fps"],

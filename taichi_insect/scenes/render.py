@@ -166,6 +166,19 @@ def overview_view(scene, width: int, height: int) -> ViewCamera:
     return ViewCamera.look_at(eye, centre, width, height, fov_deg=50.0)
 
 
+def swarm_view(trajectory, width: int, height: int, fov_deg: float = 50.0) -> ViewCamera:
+    """Fixed view that frames where the insects fly: aimed at the median of all their positions
+    over all frames, from above one side, far enough back to hold 90 % of them."""
+    pos = trajectory.position_m.reshape(-1, 3)
+    pos = pos[np.isfinite(pos).all(1)]
+    centre = np.median(pos, axis=0)
+    spread = float(np.quantile(np.linalg.norm(pos - centre, axis=1), 0.9)) if len(pos) else 1.0
+    distance = max(0.5, spread / math.tan(math.radians(fov_deg) / 2) * 1.2)
+    direction = np.array([-0.45, -0.75, 0.5])
+    eye = centre + distance * direction / np.linalg.norm(direction)
+    return ViewCamera.look_at(eye, centre, width, height, fov_deg=fov_deg)
+
+
 def depth_mosaic(depth, path, columns: int | None = None, pixel_scale: int = 3, max_tiles: int = 64) -> dict:
     """Tile the first max_tiles depth images (N, 1, H, W) in [0, 1] into one PNG (near = bright).
 
@@ -210,7 +223,8 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     video_path = out / "video.mp4"
     writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height))
     frames = []
-    fixed = overview_view(scene, width, height) if view == "overview" else None
+    fixed = overview_view(scene, width, height) if view == "overview" else \
+        swarm_view(trajectory, width, height) if view == "swarm" else None
     bar = None
     if progress:
         try:
