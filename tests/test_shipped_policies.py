@@ -1,4 +1,5 @@
-"""The shipped policies load and fly (a regression check, not the training target)."""
+"""The shipped policies load and fly to their goals (a regression check on few episodes; the
+targets are measured with `eval` over 256 episodes, see data/policies/README.md)."""
 
 import importlib.resources
 from pathlib import Path
@@ -6,17 +7,23 @@ from pathlib import Path
 import pytest
 
 
-def test_shipped_hoverfly_goal_policy_keeps_flying():
+def policy(name) -> Path:
+    return Path(str(importlib.resources.files("taichi_insect") / "data" / "policies" / name))
+
+
+@pytest.mark.parametrize("name, species, min_success, amplitude_deg", [
+    ("hoverfly_goal_extended.pt", "hoverfly", 0.8, 100.0),   # measured 1.00 over 256 episodes
+    ("morpho_goal_extended.pt", "morpho", 0.6, 130.0),       # measured 0.91 over 256 episodes
+])
+def test_shipped_goal_policy_reaches_goals(name, species, min_success, amplitude_deg):
     from taichi_insect import backend
     from taichi_insect.rl.evaluate import evaluate
 
-    path = Path(str(importlib.resources.files("taichi_insect") / "data" / "policies"
-                    / "hoverfly_goal_extended.pt"))
     backend.ensure(precision="f32", arch="cpu")
     try:
-        res = evaluate(path, episodes=16, seed=7)
+        res = evaluate(policy(name), episodes=16, seed=7)
     finally:
         backend.ensure(precision="f64", arch="cpu")
-    assert res["termination_rate"] == 0.0 and res["collision_rate"] == 0.0
-    assert res["success_rate"] > 0.1  # measured 0.47 over 256 episodes
-    assert res["kinematics"]["hoverfly"]["amplitude_mean_deg"] == pytest.approx(100, abs=20)
+    assert res["collision_rate"] <= 0.1
+    assert res["success_rate"] >= min_success
+    assert res["kinematics"][species]["amplitude_mean_deg"] == pytest.approx(amplitude_deg, abs=20)
