@@ -55,7 +55,8 @@ def test_demo_end_to_end_at_a_tiny_size(tmp_path, capsys):
                      "--json"]) == 0
     finally:
         backend.ensure(precision="f64", arch="cpu")
-    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    printed = capsys.readouterr().out
+    res = json.loads([line for line in printed.splitlines() if line.startswith("{")][-1])
     metrics = json.loads((out / "metrics.json").read_text())
     assert set(metrics["species"]) == {"hoverfly", "morpho"}
     assert sum(s["insects"] for s in metrics["species"].values()) == 4
