@@ -21,6 +21,16 @@ DEFAULT_CONTROL_WINGBEATS = {"hoverfly": 4.0, "morpho": 1.0, "bumblebee": 4.0}
 DEFAULT_EPISODE_S = {"hoverfly": 2.0, "morpho": 6.0, "bumblebee": 2.0}
 
 
+def checked_replace(config, what: str, overrides: dict):
+    """dataclasses.replace that refuses unknown field names with a clear error (`what`
+    names the kind of setting in the message)."""
+    names = {f.name for f in dataclasses.fields(config)}
+    bad = sorted(set(overrides) - names)
+    if bad:
+        raise ValueError(f"unknown {what} {bad[0]!r}; allowed: {', '.join(sorted(names))}")
+    return dataclasses.replace(config, **overrides)
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Settings of `InsectVectorEnv` (SI units)."""
@@ -121,11 +131,7 @@ class EnvConfig:
         return self.scene
 
     def replace(self, **overrides) -> EnvConfig:
-        names = {f.name for f in dataclasses.fields(self)}
-        bad = sorted(set(overrides) - names)
-        if bad:
-            raise ValueError(f"unknown setting {bad[0]!r}; allowed: {', '.join(sorted(names))}")
-        return dataclasses.replace(self, **overrides)
+        return checked_replace(self, "setting", overrides)
 
     @classmethod
     def from_toml(cls, path, **overrides) -> EnvConfig:

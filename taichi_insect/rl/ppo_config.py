@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from taichi_insect.rl.config import checked_replace
+
 LR_SCHEDULES = ("anneal", "constant", "adaptive_kl")
 
 
@@ -94,11 +96,7 @@ class PPOConfig:
             raise ValueError("conv_channels must give the three conv layers' channels")
 
     def replace(self, **overrides) -> PPOConfig:
-        names = {f.name for f in dataclasses.fields(self)}
-        bad = sorted(set(overrides) - names)
-        if bad:
-            raise ValueError(f"unknown PPO setting {bad[0]!r}; allowed: {', '.join(sorted(names))}")
-        return dataclasses.replace(self, **overrides)
+        return checked_replace(self, "PPO setting", overrides)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
