@@ -82,8 +82,8 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
                 action = action + std * torch.randn(action.shape, generator=gen, dtype=action.dtype)
             action = action.clamp(-1.0, 1.0)
             if not envs.is_toy(env):
-                amp = torch.rad2deg(env.amp_lo + (action[:, :2].double() + 1) * 0.5 * env.amp_span).cpu()
-                freq = (env.f_lo + (action[:, 2:].double() + 1) * 0.5 * env.f_span).cpu()
+                amp, freq, _ = env.commands(action.double())
+                amp, freq = torch.rad2deg(amp).cpu(), freq.cpu()
                 for k, s in enumerate(sorted(set(names))):
                     sel = active & (species_of == k)
                     cmd_amp[s].append(amp[sel].flatten())

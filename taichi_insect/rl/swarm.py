@@ -110,9 +110,9 @@ def fly_swarm(policies: dict, scene="pillars", insects: int = 256, seconds: floa
                     o["depth"] = obs["depth"]
                 action = f.model.action_mean(o).clamp(-1.0, 1.0)
                 flying = torch.as_tensor(f.frozen_at < 0)
-                a = action.double()
-                amp.append(torch.rad2deg(env.amp_lo + (a[:, :2] + 1) * 0.5 * env.amp_span)[flying].flatten())
-                freq.append((env.f_lo + (a[:, 2:4] + 1) * 0.5 * env.f_span)[flying].flatten())
+                a_rad, f_hz, _ = env.commands(action.double())
+                amp.append(torch.rad2deg(a_rad)[flying].flatten())
+                freq.append(f_hz[flying].flatten())
                 obs, reward, term, trunc, info = env.step(action)
                 rec = tracker.step(reward, info["reward_terms"], info["distance_m"], info["collision"],
                                    term, trunc)

@@ -249,6 +249,14 @@ class InsectVectorEnv(VectorEnv):
         return self.obs, {}
 
     # ------------------------------------------------------------------ step pieces
+    def commands(self, a: torch.Tensor):
+        """Wing commands of actions a (N, 4 or 6) in [-1, 1], float64: amplitude (N, 2) rad,
+        frequency (N, 2) Hz, stroke-mean offset (N, 2) rad (None with the paper's actions)."""
+        amp = self.amp_lo + (a[:, :2] + 1) * 0.5 * self.amp_span
+        freq = self.f_lo + (a[:, 2:4] + 1) * 0.5 * self.f_span
+        offset = a[:, 4:6] * self.offset_range if self.extended else None
+        return amp, freq, offset
+
     def _apply_actions(self, actions) -> torch.Tensor:
         a = torch.as_tensor(actions, device=self.device).to(torch.float64).reshape(self.num_envs,
                                                                                   self.n_actions)
@@ -258,9 +266,7 @@ class InsectVectorEnv(VectorEnv):
         clipped = (a.abs() > 1.0).any(-1)
         self.counts["clipped_actions"] += int(clipped.sum())
         a = a.clamp(-1.0, 1.0)
-        amp = self.amp_lo + (a[:, :2] + 1) * 0.5 * self.amp_span
-        freq = self.f_lo + (a[:, 2:4] + 1) * 0.5 * self.f_span
-        offset = a[:, 4:6] * self.offset_range if self.extended else None
+        amp, freq, offset = self.commands(a)
         self.sim.set_commands(amp.to(self.sim_dtype), freq.to(self.sim_dtype),
                               None if offset is None else offset.to(self.sim_dtype))
         return a
