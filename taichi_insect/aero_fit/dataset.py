@@ -177,10 +177,10 @@ def load_wabbit_case(directory, n_elements: int = 40, train=(1.0, 2.0), test=(2.
         rates, accs = differentiate(t, angles)
         force = _load_table(d / f"forces_{name}wing.t", 4)[:, 1:]
         m_hinge = _load_table(d / f"moments_{name}wing.t", 7)[:, 1:4]
-        hinge_g = np.einsum("nji,j->ni", body_matrix, hinge)
-        moment = m_hinge + np.cross(hinge_g, force)
         if len(force) != len(t):
             raise DataFileError(str(d / f"forces_{name}wing.t"), None, "row count differs from kinematics.t")
+        hinge_g = np.einsum("nji,j->ni", body_matrix, hinge)
+        moment = m_hinge + np.cross(hinge_g, force)
         wings.append(WingRecord(side, angles, rates, accs, hinge, force, moment))
     return ForceCase(name="bumblebee-cfd", t=t, eta=kin[:, 7], body_matrix=body_matrix, wind=wind,
                      elements=planform.blade_elements(n_elements), rho=1.0, wings=wings,

@@ -184,11 +184,9 @@ def _row(case, basis_f, basis_m, variant, c, extra):
 
 def fit_all(case: ForceCase, basis_f, basis_m, particles=100, iterations=500, seed=0, diagnostics=True):
     """Every variant (and diagnostic variant) fitted, plus the fixed published sets."""
+    fitted = {**VARIANTS, **(DIAGNOSTIC_VARIANTS if diagnostics else {})}
     rows = {name: fit_variant(case, basis_f, basis_m, v, particles, iterations, seed)
-            for name, v in VARIANTS.items()}
-    if diagnostics:
-        rows.update({name: fit_variant(case, basis_f, basis_m, v, particles, iterations, seed)
-                     for name, v in DIAGNOSTIC_VARIANTS.items()})
+            for name, v in fitted.items()}
     for name, (coeffs, source) in PUBLISHED.items():
         rows[name] = evaluate_fixed(case, basis_f, basis_m, coeffs)
         rows[name]["source"] = source

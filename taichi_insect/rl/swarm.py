@@ -20,7 +20,6 @@ wingbeat states (T, N, 2, 10) as in `Simulator.wingbeat`.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from dataclasses import dataclass
 
@@ -28,6 +27,7 @@ import numpy as np
 import torch
 
 from taichi_insect.kinematics import PHASE
+from taichi_insect.progress import progress_bar
 from taichi_insect.rl import envs
 from taichi_insect.rl.evaluate import checkpoint_env, load_policy
 from taichi_insect.rl.success import EpisodeTracker
@@ -50,15 +50,6 @@ class SpeciesFlight:
     frozen_at: np.ndarray  # (n,) control step at which the insect's episode ended (-1: still flying)
     collided: np.ndarray  # (n,) bool, its episode ended in a collision
     outcome: dict
-
-
-def _progress(total, desc):
-    try:
-        from tqdm import tqdm
-
-        return tqdm(total=total, desc=desc, file=sys.stderr, dynamic_ncols=True)
-    except ImportError:
-        return None
 
 
 def _build(name, checkpoint, n, scene, seed):
@@ -95,7 +86,7 @@ def fly_swarm(policies: dict, scene="pillars", insects: int = 256, seconds: floa
     steps = {f.name: int(math.ceil(seconds / f.period_s)) + 1 for f in flights}
     frame_times = np.arange(int(math.floor(seconds / period)) + 1) * period
     t0 = time.perf_counter()
-    bar = _progress(sum(steps.values()), "swarm") if progress else None
+    bar = progress_bar(sum(steps.values()), "swarm") if progress else None
     for f in flights:
         env = f.env
         n = env.num_envs

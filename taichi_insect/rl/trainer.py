@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from taichi_insect.progress import progress_bar
 from taichi_insect.rl import checkpoint as ckpt
 from taichi_insect.rl import envs
 from taichi_insect.rl.gae import gae, next_values
@@ -308,15 +309,8 @@ class Trainer:
     # ------------------------------------------------------------------ the loop
     def train(self, until_iteration: int | None = None) -> dict:
         stop = min(self.num_iterations, until_iteration or self.num_iterations)
-        bar = None
-        if self.progress:
-            try:
-                from tqdm import tqdm
-
-                bar = tqdm(total=self.num_iterations, initial=self.iteration, file=sys.stderr,
-                           desc=f"train {self.task}", dynamic_ncols=True)
-            except ImportError:
-                bar = None
+        bar = progress_bar(self.num_iterations, f"train {self.task}", self.iteration) if self.progress \
+            else None
         t0, step0, row = time.perf_counter(), self.global_step, {}
         try:
             while self.iteration < stop:

@@ -32,9 +32,9 @@ def wing_matrices(sim: Simulator, wingbeat=None) -> np.ndarray:
     for side in (0, 1):
         amp, amp_d, amp_dd, f, f_d = kinematics.command_profile(wb[:, side], body[:, L.TAU], body[:, L.GAMMA],
                                                                 sim.variant)
+        off = kinematics.offset_profile(wb[:, side], body[:, L.TAU], body[:, L.GAMMA], sim.variant)
         for p in range(int(body[:, L.N_PAIRS].max())):
             coeff = table.coeff[sid, p]
-            off = kinematics.offset_profile(wb[:, side], body[:, L.TAU], body[:, L.GAMMA], sim.variant)
             ang, _, _ = kinematics.wing_angles(coeff, scaled, body[:, L.AMP_B], amp, amp_d, amp_dd,
                                                wb[:, side, kinematics.PHASE], f, f_d, sim.variant, offset=off)
             m = frames.wing_matrix(ang[:, 0], ang[:, 1], ang[:, 2], table.pair[sid, p, L.ETA0], side)

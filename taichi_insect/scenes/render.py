@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from taichi_insect.kernels import sdf_layout as L
+from taichi_insect.progress import progress_bar
 from taichi_insect.scenes.camera import SceneArrays
 
 
@@ -225,16 +226,7 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     frames = []
     fixed = overview_view(scene, width, height) if view == "overview" else \
         swarm_view(trajectory, width, height) if view == "swarm" else None
-    bar = None
-    if progress:
-        try:
-            import sys
-
-            from tqdm import tqdm
-
-            bar = tqdm(total=trajectory.n_frames, desc="render", file=sys.stderr, dynamic_ncols=True)
-        except ImportError:
-            bar = None
+    bar = progress_bar(trajectory.n_frames, "render") if progress else None
     for k in range(trajectory.n_frames):
         if bar is not None:
             bar.update(1)
