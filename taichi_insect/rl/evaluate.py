@@ -17,15 +17,16 @@ import torch
 from taichi_insect.rl import checkpoint as ckpt
 from taichi_insect.rl import envs
 from taichi_insect.rl.ppo_config import PPOConfig
-from taichi_insect.rl.reward_weights import RewardWeights
+from taichi_insect.rl.reward_weights import RewardWeights, weighted_reward
 from taichi_insect.rl.success import EpisodeTracker
 
 
-def load_policy(path, env):
-    """(data, model, norm, reward_weights) of a checkpoint, built for `env`'s spaces."""
+def load_policy(path, env, data=None):
+    """(data, model, norm, reward_weights) of a checkpoint, built for `env`'s spaces; `data`:
+    the checkpoint already loaded from `path` (by `checkpoint_env`), else it is read."""
     from taichi_insect.rl.trainer import build_policy
 
-    data = ckpt.load(path)
+    data = ckpt.load(path) if data is None else data
     ppo = PPOConfig.from_dict(data["ppo_config"])
     model, norm = build_policy(env, ppo)
     try:
@@ -56,8 +57,8 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
     """Metrics of K episodes. stochastic: sample the policy's Gaussian (as in training and in
     the training curve's success rate) instead of taking its mean."""
     t0 = time.perf_counter()
-    env, _ = checkpoint_env(path, task, num_envs=int(episodes), seed=int(seed), **overrides)
-    data, model, norm, rw = load_policy(path, env)
+    env, data = checkpoint_env(path, task, num_envs=int(episodes), seed=int(seed), **overrides)
+    data, model, norm, rw = load_policy(path, env, data)
     n = env.num_envs
     with torch.no_grad():
         env.weights.copy_(rw.weights().to(env.weights.dtype))
@@ -90,7 +91,7 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
                     cmd_freq[s].append(freq[sel].flatten())
             obs, reward, term, trunc, info = env.step(action)
             rec = tracker.step(reward, info["reward_terms"], info["distance_m"],
-                               info.get("collision", torch.zeros_like(term)), term, trunc)
+                               info["collision"], term, trunc)
             if rec is not None:
                 first = active[rec["index"]]
                 for key, val in rec.items():
@@ -101,7 +102,7 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
             if not bool(active.any()):
                 break
     cat = {k: torch.cat(v) for k, v in results.items()}
-    ret0 = (cat["terms"] * (rw.signs.double() * w0.double())).sum(-1)
+    ret0 = weighted_reward(cat["terms"], w0)
     ttg = cat["time_to_goal_s"][cat["success"]]
     out = {"checkpoint": str(ckpt.resolve(path)), "task": envs.task_of(env),
            "episodes": int(len(cat["return"])),

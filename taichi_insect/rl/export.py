@@ -48,8 +48,8 @@ class VisionPolicy(StatePolicy):
 def export(path, out_dir) -> dict:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    env, _ = checkpoint_env(path, num_envs=2)
-    data, model, norm, _ = load_policy(path, env)
+    env, data = checkpoint_env(path, num_envs=2)
+    data, model, norm, _ = load_policy(path, env, data)
     space = env.single_observation_space
     vision = "depth" in space.spaces
     policy = (VisionPolicy if vision else StatePolicy)(model, norm).eval()

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from taichi_insect.rl import hashing
+from taichi_insect.rl.reward_weights import weighted_reward
 
 DT, MAX_STEPS, G_M_S2 = 0.05, 60, 9.81
 TARGET_RANGE_M, CRASH_M, DELTA_M, BODY_LENGTH_M = 0.5, 1.5, 0.1, 0.1
@@ -79,7 +80,7 @@ class PointMassAltitudeEnv:
         terms = torch.zeros(self.num_envs, 5)
         terms[:, 0] = torch.exp(-d * d / (2 * DELTA_M ** 2)).float()
         terms[:, 1] = (a * a).float()
-        rewards = (terms * torch.tensor([1.0, -1, -1, -1, -1]) * self.weights).sum(-1)
+        rewards = weighted_reward(terms, self.weights)
         terminated = d.abs() > CRASH_M
         truncated = (self.steps >= self.max_steps) & ~terminated
         self._observe()

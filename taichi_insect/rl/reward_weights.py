@@ -40,6 +40,13 @@ NAMES = ("w_g", "w_k", "w_d", "w_b", "w_c")
 SIGNS = (1.0, -1.0, -1.0, -1.0, -1.0)
 
 
+def weighted_reward(terms: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """Eq 12: w_g r_g - w_k r_k - w_d r_d - w_b r_b - w_c r_c for raw terms (..., 5) and
+    weights (5,); returns (...)."""
+    signs = torch.tensor(SIGNS, dtype=terms.dtype, device=terms.device)
+    return (terms * (signs * weights.to(terms.dtype))).sum(-1)
+
+
 class RewardWeights(nn.Module):
     """Weights (5,) from parameters `h` (5,); `rewards(terms)` for raw terms (..., 5)."""
 
@@ -55,7 +62,7 @@ class RewardWeights(nn.Module):
 
     def rewards(self, terms: torch.Tensor) -> torch.Tensor:
         """Eq 12 for raw terms (..., 5): (...)."""
-        return (terms * (self.signs * self.weights())).sum(-1)
+        return weighted_reward(terms, self.weights())
 
     def objective(self, terms: torch.Tensor) -> torch.Tensor:
         """J(w) of the module docstring for a rollout's raw terms (T, N, 5)."""

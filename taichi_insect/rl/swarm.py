@@ -57,7 +57,7 @@ def _build(name, checkpoint, n, scene, seed):
     if envs.is_toy(env) or env.sim.species[0].name != name:
         raise ValueError(f"{checkpoint}: a policy for {name} was expected, the checkpoint flies "
                          f"{envs.species_names(env)[0]}")
-    _, model, norm, rw = load_policy(checkpoint, env)
+    _, model, norm, rw = load_policy(checkpoint, env, data)
     with torch.no_grad():
         env.weights.copy_(rw.weights().to(env.weights.dtype))
     env.reset(seed=seed, options={"randomize_clocks": False})

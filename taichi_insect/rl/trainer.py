@@ -192,7 +192,7 @@ class Trainer:
                     fo = self._normalised({k: v[mask] for k, v in info["final_obs"].items()}, update=False)
                     final_values[t, mask] = model.get_value(fo)
                 rec = self.tracker.step(reward, info["reward_terms"], info["distance_m"],
-                                        info.get("collision", torch.zeros_like(term)), term, trunc)
+                                        info["collision"], term, trunc)
                 if rec is not None:
                     episodes.append(rec)
             last_value = model.get_value(self._normalised(obs, update=False))

@@ -40,6 +40,7 @@ from taichi_insect.kernels import layout as L
 from taichi_insect.kinematics import AMP_CMD, FREQ_CMD, OFF_CMD
 from taichi_insect.rl import hashing, tasks, trajectories
 from taichi_insect.rl.config import EnvConfig
+from taichi_insect.rl.reward_weights import weighted_reward
 from taichi_insect.rl.rewards import reward_terms
 from taichi_insect.simulator import Simulator
 
@@ -335,7 +336,7 @@ class InsectVectorEnv(VectorEnv):
         terms = torch.where(diverged[:, None], torch.zeros_like(terms), torch.nan_to_num(terms))
         self.terms.copy_(terms)
         w = self.weights.double()
-        self.rewards.copy_(w[0] * terms[:, 0] - (w[1:] * terms[:, 1:]).sum(-1))
+        self.rewards.copy_(weighted_reward(terms, w))
         term = contacts.contact | contacts.out_of_bounds | diverged
         self.terminated.copy_(term)
         self.truncated.copy_((self.steps >= self.max_steps) & ~term)
