@@ -83,6 +83,27 @@ def implicit_damping_torque(x, torque, t_ext, jac, inertia, dt):
     return torque + np.einsum("nij,nj->ni", jac, np.linalg.solve(lhs, rhs[..., None])[..., 0])
 
 
+def element_motion(m, w_w, wd_w, hinge, omega_b, u_air_b, x_mid, r):
+    """What the blade-element terms need of each element's half-chord point, body frame.
+
+    m: (n, 3, 3) body->wing; w_w, wd_w: (n, 3) wing angular velocity / acceleration relative
+    to the body; hinge: (n, 3) or (3,) m; omega_b, u_air_b: (n, 3) body rate (rad/s) and air
+    velocity at the body centre (m/s); x_mid, r: (n, K) or (1, K) chordwise and spanwise
+    element position in the wing frame (m). Returns pos (n, K, 3) m from the centre of mass,
+    v (n, K, 3) velocity relative to the air, a_n (n, K, 1) signed rate of change of the
+    normal velocity, w_span (n,) angular velocity about the span axis.
+    """
+    t_ax, s_ax, n_ax = m[:, 0], m[:, 1], m[:, 2]
+    w_span = ((w_w + omega_b) * s_ax).sum(-1)
+    n_dot = np.cross(w_w, n_ax)
+    lever = x_mid[..., None] * t_ax[:, None] + r[..., None] * s_ax[:, None]
+    pos = np.asarray(hinge, float).reshape(-1, 1, 3) + lever
+    v = -u_air_b[:, None] + np.cross(omega_b[:, None], pos) + np.cross(w_w[:, None], lever)
+    acc_rel = np.cross(wd_w[:, None], lever) + np.cross(w_w[:, None], np.cross(w_w[:, None], lever))
+    a_n = (acc_rel * n_ax[:, None]).sum(-1, keepdims=True) + (v * n_dot[:, None]).sum(-1, keepdims=True)
+    return pos, v, a_n, w_span
+
+
 def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, model, offset=None):
     """Force, torque (body frame, about the centre of mass) and d torque / d omega of one wing.
 
@@ -96,16 +117,11 @@ def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, mode
     eta0 = pair[:, L.ETA0]
     m = frames.wing_matrix(ang[:, 0], ang[:, 1], ang[:, 2], eta0, side)
     w_w, wd_w = frames.wing_angular_motion(ang, rate, acc, eta0, side)
-    t_ax, s_ax, n_ax = m[:, 0], m[:, 1], m[:, 2]
+    t_ax, n_ax = m[:, 0], m[:, 2]
     mirror = 1.0 - 2.0 * side
     hinge = pair[:, [L.HX, L.HY, L.HZ]] * np.array([1.0, mirror, 1.0])
-    w_span = ((w_w + omega_b) * s_ax).sum(-1)
-    n_dot = np.cross(w_w, n_ax)
-    lever = elem[..., L.EXMID, None] * t_ax[:, None] + elem[..., L.ER, None] * s_ax[:, None]
-    pos = hinge[:, None] + lever
-    v = -u_air_b[:, None] + np.cross(omega_b[:, None], pos) + np.cross(w_w[:, None], lever)
-    acc_rel = np.cross(wd_w[:, None], lever) + np.cross(w_w[:, None], np.cross(w_w[:, None], lever))
-    a_n = (acc_rel * n_ax[:, None]).sum(-1, keepdims=True) + (v * n_dot[:, None]).sum(-1, keepdims=True)
+    pos, v, a_n, w_span = element_motion(m, w_w, wd_w, hinge, omega_b, u_air_b, elem[..., L.EXMID],
+                                         elem[..., L.ER])
     terms = element_force_terms(v, a_n, w_span[:, None, None], t_ax[:, None], n_ax[:, None],
                                 elem[..., L.ECHORD, None], elem[..., L.EDR, None],
                                 body[:, L.RHO, None, None])

@@ -2,9 +2,9 @@
 
 For each sample, the wing's body->wing matrix, angular velocity and acceleration relative
 to the body (body coordinates) and the air velocity seen by the tethered body give every
-element's relative velocity v, signed normal acceleration a_n and span angular velocity,
-built exactly as `reference.wing_loads` builds them; the force terms per unit coefficient
-come from `reference.element_force_terms` (Eqs 3-7). Because the total force is linear
+element's relative velocity v, signed normal acceleration a_n and span angular velocity
+from `reference.element_motion` (shared with the simulator's reference); the force terms per
+unit coefficient come from `reference.element_force_terms` (Eqs 3-7). Because the total force is linear
 in (C_Pa, C_D0, C_r) with the added-mass term fixed, the per-unit-coefficient element
 terms, summed over the span, form a basis that fitting computes once.
 """
@@ -15,7 +15,7 @@ import numpy as np
 
 from taichi_insect import frames
 from taichi_insect.planform import BladeElements
-from taichi_insect.reference import element_force_terms
+from taichi_insect.reference import element_force_terms, element_motion
 
 TERMS = ("C_Pa", "C_D0", "added_mass", "C_r")
 """Basis order: coefficient of C_Pa, of C_D0, added mass (coefficient 1), coefficient of C_r."""
@@ -34,14 +34,9 @@ def wing_basis(wing_matrix, omega, omega_dot, hinge, u_air_b, elements: BladeEle
     """
     n = len(wing_matrix)
     omega_body = np.zeros((n, 3)) if omega_body is None else omega_body
-    t_ax, s_ax, n_ax = wing_matrix[:, 0], wing_matrix[:, 1], wing_matrix[:, 2]
-    lever = elements.x_mid[None, :, None] * t_ax[:, None] + elements.r[None, :, None] * s_ax[:, None]
-    pos = np.asarray(hinge, float)[None, None] + lever
-    v = -u_air_b[:, None] + np.cross(omega_body[:, None], pos) + np.cross(omega[:, None], lever)
-    acc_rel = np.cross(omega_dot[:, None], lever) + np.cross(omega[:, None], np.cross(omega[:, None], lever))
-    n_dot = np.cross(omega, n_ax)
-    a_n = (acc_rel * n_ax[:, None]).sum(-1, keepdims=True) + (v * n_dot[:, None]).sum(-1, keepdims=True)
-    w_span = ((omega + omega_body) * s_ax).sum(-1)
+    t_ax, n_ax = wing_matrix[:, 0], wing_matrix[:, 2]
+    pos, v, a_n, w_span = element_motion(wing_matrix, omega, omega_dot, hinge, omega_body, u_air_b,
+                                         elements.x_mid[None], elements.r[None])
     terms = element_force_terms(v, a_n, w_span[:, None, None], t_ax[:, None], n_ax[:, None],
                                 elements.chord[None, :, None], elements.dr[None, :, None], rho)
     force = terms.sum(1)
