@@ -14,24 +14,11 @@ analog on the bumblebee CFD data, when ../shared is present).
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import sys
 import time
 from pathlib import Path
-
-
-def _run_json(argv) -> dict:
-    from taichi_insect.cli import main
-
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        code = main([*argv, "--json"])
-    if code != 0:
-        raise RuntimeError(f"demo step {' '.join(argv)} failed with status {code}")
-    return json.loads(buf.getvalue().strip().splitlines()[-1])
 
 
 def run_swarm(out="out/demo", insects=256, seconds=3.0, scene="pillars", seed=0, width=640, height=360,
@@ -81,18 +68,21 @@ def run(out="out/demo", insects=256, seconds=3.0, extras=False, progress=True) -
 
 
 def run_extras(out, species=("hoverfly", "morpho")) -> dict:
+    from taichi_insect import backend, plausibility
+    from taichi_insect.aero_fit.cli import fit_aero
     from taichi_insect.species import builtin_species_names
     from taichi_insect.wingbeat_demo import plot_species_wingbeats
 
     out = Path(out)
     summary = {"wingbeats": plot_species_wingbeats(builtin_species_names(), out / "wingbeats"), "trim": {}}
+    backend.ensure(precision="f64")
     for sp in species:
-        res = _run_json(["trim", sp])
+        res = plausibility.run(sp)
         _atomic_json(out / "trim" / f"{sp}.json", res)
         summary["trim"][sp] = {k: res[k] for k in ("trim_frequency_hz", "pitch_oscillation_first_beat_deg",
                                                    "glide_vz_m_s", "climb_vz_m_s")}
     try:
-        fit = _run_json(["fit-aero", "--dataset", "bumblebee-cfd", "--out", str(out / "aero_fit")])
+        fit, _, _ = fit_aero("bumblebee-cfd", out / "aero_fit")
         summary["aero_fit"] = {name: {"coefficients": v.get("coefficients"),
                                       "heldout_normalised_error": v.get("test", {}).get("nerr")}
                                for name, v in fit["variants"].items()}

@@ -29,22 +29,33 @@ def load_case(dataset: str, n_elements: int | None = None):
     return ds.load_csv_case(p, n_elements)
 
 
-def run_fit_aero(args) -> int:
+def fit_aero(dataset: str, out, particles=100, iterations=500, seed=0, elements=None):
+    """Fit every variant to a dataset and write the report files under `out`.
+
+    Returns (summary dict with its "files", case, rows)."""
     from taichi_insect.aero_fit import fit, prescribed, report
 
-    case = load_case(args.dataset, args.elements)
+    case = load_case(dataset, elements)
     print(f"fit-aero: {case.name}, {len(case.t)} samples, {len(case.wings)} wing(s)", file=sys.stderr)
     basis_f, basis_m = prescribed.case_basis(case)
-    rows = fit.fit_all(case, basis_f, basis_m, args.particles, args.iterations, args.seed)
-    settings = {"particles": args.particles, "iterations": args.iterations, "seed": args.seed}
-    paths = report.write_all(args.out, case, rows, settings)
+    rows = fit.fit_all(case, basis_f, basis_m, particles, iterations, seed)
+    settings = {"particles": particles, "iterations": iterations, "seed": seed}
+    paths = report.write_all(out, case, rows, settings)
     result = report.summary(case, rows, settings)
     result["files"] = paths
+    return result, case, rows
+
+
+def run_fit_aero(args) -> int:
+    from taichi_insect.aero_fit import report
+
+    result, case, rows = fit_aero(args.dataset, args.out, args.particles, args.iterations, args.seed,
+                                  args.elements)
     if args.json:
         print(json.dumps(result, default=float))
     else:
         print(report.table_markdown(case, rows))
-        print("\n".join(f"wrote {p}" for p in paths.values()))
+        print("\n".join(f"wrote {p}" for p in result["files"].values()))
     return 0
 
 
