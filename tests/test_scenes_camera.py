@@ -160,3 +160,21 @@ def test_pose_rows_and_inside_obstacle(ti64):
     depth = cam.render_pose(state)
     assert torch.all(depth[0] == 0.0) and torch.all(cam.ids[0] == 0)
     assert torch.all(depth[1, 0, :4] == 1.0)
+
+
+def test_masked_render_updates_only_the_masked_insects(ti64):
+    import torch
+
+    scene = make_scene([{"kind": "sphere", "center_m": [1.0, 0.0, 1.0], "radius_m": 0.4}], *BOUNDS)
+    cam = DepthCamera(scene, 3, resolution=12, range_m=RANGE)
+    a = torch.zeros((3, 13), dtype=torch.float64)
+    a[:, 3] = 1.0
+    a[:, 2] = 1.0                                     # all three look at the sphere
+    b = a.clone()
+    b[:, 0] = -2.5                                    # farther back: a different image
+    first = cam.render_pose(a).clone()
+    full_b = DepthCamera(scene, 3, resolution=12, range_m=RANGE).render_pose(b).clone()
+    assert not torch.equal(first, full_b)
+    got = cam.render_pose(b, mask=torch.tensor([False, True, False])).clone()
+    assert torch.equal(got[1], full_b[1])
+    assert torch.equal(got[0], first[0]) and torch.equal(got[2], first[2])

@@ -18,8 +18,10 @@ def render_depth(pose: ti.types.ndarray(), mount: ti.types.ndarray(), kinds: ti.
                  params: ti.types.ndarray(), m_count: ti.i32, cell_start: ti.types.ndarray(),
                  cell_items: ti.types.ndarray(), grid_f: ti.types.ndarray(), grid_n: ti.types.ndarray(),
                  use_grid: ti.i32, ground_z: float, tan_half: float, t_min: float, t_max: float,
-                 tol: float, max_steps: ti.i32, depth: ti.types.ndarray(), ids: ti.types.ndarray()):
-    """Depth and instance-id images of N insects.
+                 tol: float, max_steps: ti.i32, active: ti.types.ndarray(), depth: ti.types.ndarray(),
+                 ids: ti.types.ndarray()):
+    """Depth and instance-id images of N insects (only those with active[n] != 0; the others'
+    images are left as they are).
 
     pose: (N, >= 7) world centre of mass (m) and body->world quaternion (w, x, y, z);
     mount: (N, 3) camera position in the body frame (m); scene arguments as in
@@ -27,18 +29,19 @@ def render_depth(pose: ti.types.ndarray(), mount: ti.types.ndarray(), kinds: ti.
     tolerance (m). Writes depth: (N, 1, H, W) float32 in [0, 1] and ids: (N, H, W) int32.
     """
     for n, i, j in ti.ndrange(depth.shape[0], depth.shape[2], depth.shape[3]):
-        pos, rot = pose_of(pose, n)
-        o = pos + rot @ ti.Vector([mount[n, 0], mount[n, 1], mount[n, 2]])
-        h = depth.shape[2]
-        w = depth.shape[3]
-        sx = ((j + 0.5) / w * 2.0 - 1.0) * tan_half
-        sy = (1.0 - (i + 0.5) / h * 2.0) * tan_half
-        u = rot @ ti.Vector([1.0, -sx, sy])
-        u = u / u.norm()
-        t, oid = trace(o, u, t_min, t_max, kinds, params, m_count, cell_start, cell_items, grid_f,
-                       grid_n, use_grid, ground_z, max_steps, tol)
-        depth[n, 0, i, j] = ti.cast(ti.min(t, t_max) / t_max, ti.f32)
-        ids[n, i, j] = oid
+        if active[n] != 0:
+            pos, rot = pose_of(pose, n)
+            o = pos + rot @ ti.Vector([mount[n, 0], mount[n, 1], mount[n, 2]])
+            h = depth.shape[2]
+            w = depth.shape[3]
+            sx = ((j + 0.5) / w * 2.0 - 1.0) * tan_half
+            sy = (1.0 - (i + 0.5) / h * 2.0) * tan_half
+            u = rot @ ti.Vector([1.0, -sx, sy])
+            u = u / u.norm()
+            t, oid = trace(o, u, t_min, t_max, kinds, params, m_count, cell_start, cell_items, grid_f,
+                           grid_n, use_grid, ground_z, max_steps, tol)
+            depth[n, 0, i, j] = ti.cast(ti.min(t, t_max) / t_max, ti.f32)
+            ids[n, i, j] = oid
 
 
 @ti.kernel

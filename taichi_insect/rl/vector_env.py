@@ -284,7 +284,9 @@ class InsectVectorEnv(VectorEnv):
         k = torch.clamp(self.steps, max=self.t_max)
         return self.targets[torch.arange(self.num_envs, device=self.device), k]
 
-    def _observe(self):
+    def _observe(self, render_mask=None):
+        """The observation of every insect; the depth camera renders only `render_mask` (N,)
+        bool when given (the others' images are still current)."""
         q = self.sim.quaternion.double()
         d = rotate_into_body(q, self._target() - self.sim.position.double())
         cap = self.config.target_observation_max_m
@@ -302,7 +304,7 @@ class InsectVectorEnv(VectorEnv):
         state = torch.cat(parts, -1)
         self.obs["state"].copy_(torch.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0))
         if self.camera is not None:
-            self.camera.render_pose(self.sim.state)
+            self.camera.render_pose(self.sim.state, mask=render_mask)
 
     def _diverged(self) -> torch.Tensor:
         st = self.sim.state
@@ -353,7 +355,7 @@ class InsectVectorEnv(VectorEnv):
             info["final_obs"] = self.final_obs
             info["_final_obs"] = done.clone()
             self._reset_envs(done)
-            self._observe()
+            self._observe(render_mask=done)
         return self.obs, self.rewards, self.terminated, self.truncated, info
 
     def close_extras(self, **kwargs):

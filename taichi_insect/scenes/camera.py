@@ -103,21 +103,26 @@ class DepthCamera:
         """(N, H, W) int32 instance ids of the last render (obstacle index, GROUND or MISS)."""
         self.near_ids = torch.full((self.n, nearest), L.MISS, dtype=torch.int32, device=dev)
         self.near_depth = torch.ones((self.n, nearest), dtype=torch.float32, device=dev)
+        self._all = torch.ones(self.n, dtype=torch.int32, device=dev)
 
     @classmethod
     def for_species(cls, scene, species, n_insects: int, **options) -> DepthCamera:
         """Camera mounted on the head: +x half the species' body length (body frame)."""
         return cls(scene, n_insects, mount_m=(species.body_length_m / 2, 0.0, 0.0), **options)
 
-    def render_pose(self, pose: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
-        """Render from pose (N, >= 7) [px, py, pz, qw, qx, qy, qz, ...]; returns the depth."""
+    def render_pose(self, pose: torch.Tensor, out: torch.Tensor | None = None,
+                    mask: torch.Tensor | None = None) -> torch.Tensor:
+        """Render from pose (N, >= 7) [px, py, pz, qw, qx, qy, qz, ...]; returns the depth.
+        mask: (N,) bool, render only these insects (the others' images stay as they are)."""
         from taichi_insect.kernels.camera import render_depth
 
         if pose.shape[0] != self.n or pose.shape[1] < 7:
             raise ValueError(f"pose must be ({self.n}, >= 7), got {tuple(pose.shape)}")
         depth = self.depth if out is None else out
+        active = self._all if mask is None else mask.to(device=self._all.device, dtype=torch.int32)
         render_depth(pose.contiguous(), self.mount, *self.arrays.args(self.accelerated), self.tan_half,
-                     self.near_m, self.range_m, self.tol, self.max_steps, depth, self.ids)
+                     self.near_m, self.range_m, self.tol, self.max_steps, active.contiguous(), depth,
+                     self.ids)
         self._last = depth
         return depth
 
