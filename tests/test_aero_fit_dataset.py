@@ -44,6 +44,19 @@ def test_fitted_numbers_as_reported(rows):
     assert np.mean(te["mean_fz_model"]) / np.mean(te["mean_fz_ref"]) == pytest.approx(1.12, abs=0.02)
 
 
+def test_the_misfit_is_the_model_form_not_the_fit(rows):
+    """Every variant's held-out error is within 2 % of its floor (the best any coefficients
+    of that form reach on wingbeat 3), so no better fit can help. Recorded finding: the
+    floor of `full` (the seed paper's form) is 0.35 per wing, above the issue's 0.20 target;
+    even with the added-mass coefficient free it is 0.23."""
+    for name in ("qs", "qs_am", "full", "full_am_fitted"):
+        r = rows[name]
+        for floor, err in zip(r["heldout_floor"]["nerr"], r["test"]["nerr"]):
+            assert floor <= err + 1e-12 and err <= 1.02 * floor, name
+    assert min(rows["full"]["heldout_floor"]["nerr"]) > 0.30
+    assert min(rows["full_am_fitted"]["heldout_floor"]["nerr"]) > 0.20
+
+
 def test_full_beats_qs_on_held_out_wingbeat(rows):
     assert max(rows["full"]["test"]["nerr"]) < min(rows["qs"]["test"]["nerr"])
 

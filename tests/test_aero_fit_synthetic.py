@@ -79,3 +79,21 @@ def test_pso_is_seeded():
     a = pso(prob.mse, [0, 0, -5], [10, 3, 5], particles=20, iterations=30, seed=5)
     b = pso(prob.mse, [0, 0, -5], [10, 3, 5], particles=20, iterations=30, seed=5)
     assert np.array_equal(a.best, b.best) and np.all(np.diff(a.history) <= 0)
+
+
+def test_heldout_floor_is_a_bound_on_the_held_out_window():
+    """The floor minimises Eq 9 on the held-out window: no coefficients (the training fit's,
+    the truth's or a perturbed set) do better there, and noise-free model data has floor 0."""
+    case, bf = synthetic_case()
+    assert max(fit.heldout_floor(case, bf, bf, fit.VARIANTS["full"])["nerr"]) < 1e-6
+    noisy, bfn = synthetic_case(noise=0.2, seed=4)
+    v = fit.VARIANTS["full"]
+    floor = fit.heldout_floor(noisy, bfn, bfn, v)
+    held_out = fit.LinearProblem(bfn, noisy, v, "test")
+    c_floor = fit.coefficient_vector(v, floor["coefficients"])
+    assert floor["mse"] == pytest.approx(held_out.mse_direct(c_floor), rel=1e-9)
+    for c in (fit.coefficient_vector(v, TRUE), fit.LinearProblem(bfn, noisy, v, "train").least_squares(),
+              c_floor * 1.01):
+        assert held_out.mse_direct(c) >= floor["mse"] * (1 - 1e-12)
+    trained = fit.fit_variant(noisy, bfn, bfn, v, particles=20, iterations=50)
+    assert all(f <= e + 1e-12 for f, e in zip(trained["heldout_floor"]["nerr"], trained["test"]["nerr"]))

@@ -150,8 +150,23 @@ def metrics(case: ForceCase, pred_f, pred_m, window: str) -> dict:
     return out
 
 
+def heldout_floor(case: ForceCase, basis_f, basis_m, variant: Variant) -> dict:
+    """The best any coefficients of a variant can do on the held-out window.
+
+    Least squares of Eq 9 on the held-out window itself (a model-form bound, not a fit: a
+    fit on the training window cannot beat it on held-out data). It tells model error from
+    fitting error: when a variant's held-out error is near its floor, better fitting cannot
+    help and only a different model form can. Returns the coefficients and the held-out
+    normalised error per wing there.
+    """
+    c = LinearProblem(basis_f, case, variant, "test").least_squares()
+    m = metrics(case, predict(basis_f, variant, c), predict(basis_m, variant, c), "test")
+    return {"coefficients": dict(zip(variant.names, map(float, c))), "nerr": m["nerr"], "mse": m["mse_mean"]}
+
+
 def fit_variant(case: ForceCase, basis_f, basis_m, variant: Variant, particles=100, iterations=500, seed=0):
-    """Least squares and PSO of one variant on the training window; metrics on both windows."""
+    """Least squares and PSO of one variant on the training window; metrics on both windows;
+    the variant's held-out floor (`heldout_floor`)."""
     train = LinearProblem(basis_f, case, variant, "train")
     c_ls = train.least_squares()
     res = pso(train.mse, variant.lo, variant.hi, particles=particles, iterations=iterations, seed=seed)
@@ -162,6 +177,7 @@ def fit_variant(case: ForceCase, basis_f, basis_m, variant: Variant, particles=1
         "pso_over_ls": pso_mse / ls_mse - 1.0,
         "ls_inside_bounds": bool(np.all((c_ls >= variant.lo) & (c_ls <= variant.hi))),
         "pso_history": res.history,
+        "heldout_floor": heldout_floor(case, basis_f, basis_m, variant),
     })
 
 
