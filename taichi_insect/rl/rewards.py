@@ -46,3 +46,15 @@ def reward_terms(d, amp_deg, freq_hz, stats, speed, accel, omega, omega_dot, nea
     else:
         r_c = (torch.clamp((d_s - near_m) / d_s, min=0.0) ** 2).sum(-1)
     return torch.stack([r_g, r_k, r_d, r_b, r_c], -1)
+
+
+def progress_shaping(d_before, d_after, gamma, unit_m):
+    """Potential-based shaping (Ng, Harada & Russell 1999) with Phi(s) = -|d(s)| / unit_m:
+    F = gamma Phi(s') - Phi(s) = (d_before - gamma d_after) / unit_m, for the distances to the
+    target before and after a step (m, any shape) and unit_m one control period's travel at
+    the species' top speed, so that flying straight at the goal at top speed earns about 1 per
+    step. Ours, not the paper's: over an episode it telescopes to (d_0 - gamma^T d_T) / unit_m
+    plus (1 - gamma) sum of d, so it pays for progress at every distance instead of only
+    where the Gaussian r_g is steep. A terminated step uses the distance it ended at, not
+    Phi = 0: with a negative potential a zero terminal value would pay for crashing far away."""
+    return (d_before - gamma * d_after) / unit_m

@@ -26,6 +26,7 @@ from taichi_insect.rl.logger import ScalarLogger
 from taichi_insect.rl.networks import ActorCritic, RunningNorm, warm_start
 from taichi_insect.rl.ppo_config import PPOConfig
 from taichi_insect.rl.reward_weights import RewardWeights
+from taichi_insect.rl.rewards import progress_shaping
 from taichi_insect.rl.success import EpisodeTracker
 from taichi_insect.rl.vector_env import TERM_NAMES
 
@@ -71,6 +72,8 @@ class Trainer:
             torch.manual_seed(ppo.seed)
         self.env = envs.make_env(task, **self.env_overrides)
         env = self.env
+        if ppo.progress_bonus and not hasattr(env, "top_speed_step_m"):
+            raise ValueError(f"progress_bonus needs an insect environment (task {task!r} has no species speeds)")
         self.device = env.device
         self.model, self.norm = build_policy(env, ppo)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=ppo.learning_rate, eps=1e-5)
@@ -175,6 +178,7 @@ class Trainer:
         logprobs, values, final_values = (torch.zeros(T, n, device=dev) for _ in range(3))
         terms = torch.zeros(T, n, 5, device=dev)
         terminated, truncated = (torch.zeros(T, n, dtype=torch.bool, device=dev) for _ in range(2))
+        dist = torch.zeros(T, n, 2, dtype=torch.float64, device=dev) if ppo.progress_bonus else None
         episodes = []
         obs = env.obs
         with torch.no_grad():
@@ -185,7 +189,11 @@ class Trainer:
                     buf[k][t] = o[k]
                 action, logp, _, value = model.get_action_and_value(o)
                 actions[t], logprobs[t], values[t] = action, logp, value
+                if dist is not None:
+                    dist[t, :, 0] = env.distance_m()
                 obs, reward, term, trunc, info = env.step(action)
+                if dist is not None:
+                    dist[t, :, 1] = info["distance_m"].double()  # before any reset
                 terms[t], terminated[t], truncated[t] = info["reward_terms"], term, trunc
                 if "final_obs" in info:
                     mask = info["_final_obs"].to(dev)
@@ -198,7 +206,7 @@ class Trainer:
             last_value = model.get_value(self._normalised(obs, update=False))
         return dict(obs=buf, actions=actions, logprobs=logprobs, values=values, final_values=final_values,
                     terms=terms, terminated=terminated, truncated=truncated, last_value=last_value,
-                    episodes=episodes)
+                    episodes=episodes, distances=dist)
 
     def update(self, ro) -> dict:
         ppo, model = self.ppo, self.model
@@ -206,6 +214,10 @@ class Trainer:
             rewards = self.reward_weights.rewards(ro["terms"])
             if ppo.alive_bonus:
                 rewards = rewards + ppo.alive_bonus * (~ro["terminated"]).to(rewards.dtype)
+            if ppo.progress_bonus:
+                shaping = ppo.progress_bonus * progress_shaping(
+                    ro["distances"][..., 0], ro["distances"][..., 1], ppo.gamma, self.env.top_speed_step_m())
+                rewards = rewards + shaping.to(rewards.dtype)
             if ppo.reward_clip is not None:
                 rewards = rewards.clamp(-ppo.reward_clip, ppo.reward_clip)
             nv = next_values(ro["values"], ro["last_value"], ro["final_values"], ro["terminated"],
@@ -218,6 +230,8 @@ class Trainer:
         b_logp, b_adv = ro["logprobs"].reshape(B), adv.reshape(B)
         b_ret, b_val = returns.reshape(B), ro["values"].reshape(B)
         clipfracs, stats = [], {}
+        if ppo.progress_bonus:
+            stats["rewards/progress_shaping"] = float(shaping.mean())
         for _epoch in range(ppo.update_epochs):
             perm = torch.randperm(B, device=self.device)
             for start in range(0, B, self.minibatch_size):

@@ -280,6 +280,16 @@ class InsectVectorEnv(VectorEnv):
         self.omega_dot = (w - self.prev_omega) / dt
         self.prev_vel, self.prev_omega = v.clone(), w.clone()
 
+    def distance_m(self) -> torch.Tensor:
+        """(N,) float64 m: each insect's distance to its current target (|d| of Eq 13), for the
+        current observation (after any reset)."""
+        return (self._target() - self.sim.position.double()).norm(dim=-1)
+
+    def top_speed_step_m(self) -> torch.Tensor:
+        """(N,) float64 m: one control period's travel at the species' top speed (the upper end
+        of its measured speed range); the unit of the trainer's progress shaping."""
+        return (self.stats["v_max"] * self.period).double()
+
     def _target(self) -> torch.Tensor:
         k = torch.clamp(self.steps, max=self.t_max)
         return self.targets[torch.arange(self.num_envs, device=self.device), k]
