@@ -53,8 +53,13 @@ def progress_shaping(d_before, d_after, gamma, unit_m):
     F = gamma Phi(s') - Phi(s) = (d_before - gamma d_after) / unit_m, for the distances to the
     target before and after a step (m, any shape) and unit_m one control period's travel at
     the species' top speed, so that flying straight at the goal at top speed earns about 1 per
-    step. Ours, not the paper's: over an episode it telescopes to (d_0 - gamma^T d_T) / unit_m
-    plus (1 - gamma) sum of d, so it pays for progress at every distance instead of only
-    where the Gaussian r_g is steep. A terminated step uses the distance it ended at, not
-    Phi = 0: with a negative potential a zero terminal value would pay for crashing far away."""
+    step. Ours, not the paper's. Over an episode it telescopes to (d_0 - gamma^T d_T) / unit_m:
+    it pays for progress at every distance, not only where the Gaussian r_g is steep, and in
+    the discounted sense leaves the ranking of policies that reach the time limit unchanged;
+    the critic absorbs the potential (a hovering insect earns (1 - gamma) |d| / unit_m per step,
+    which its value, shifted by -Phi, cancels). A terminated step uses the distance it ended
+    at, not the textbook Phi = 0 of a terminal state: that keeps every step's term a bounded
+    progress measure, and makes a crash cost gamma^T d_T / unit_m more than under strict
+    potential-based shaping (which pays d_T / unit_m on the crash step and leaves crashing
+    and surviving ranked as without shaping)."""
     return (d_before - gamma * d_after) / unit_m
