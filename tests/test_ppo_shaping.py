@@ -1,23 +1,23 @@
-"""Progress shaping (ppo.progress_bonus): potential-based, telescoping, wired into the update."""
+"""Progress reward (ppo.progress_bonus): capped at the top speed, no closed path pays, wired into the update."""
 
 import pytest
 import torch
 
 from taichi_insect.rl.ppo_config import PPOConfig
-from taichi_insect.rl.rewards import progress_shaping
+from taichi_insect.rl.rewards import progress_reward
 from taichi_insect.rl.trainer import Trainer
 
 
-def test_progress_shaping_telescopes_to_the_potential_difference():
-    d = torch.tensor([5.0, 4.5, 4.7, 3.0, 0.1, 0.3], dtype=torch.float64)
+def test_progress_reward_caps_at_top_speed_and_no_closed_path_pays():
     unit = 0.02
-    for gamma in (1.0, 0.9):
-        f = progress_shaping(d[:-1], d[1:], gamma, unit)
-        discounted = (gamma ** torch.arange(len(f), dtype=torch.float64) * f).sum()
-        # sum_t gamma^t (gamma Phi_{t+1} - Phi_t) = gamma^T Phi_T - Phi_0, Phi = -d / unit
-        assert float(discounted) == pytest.approx(float(d[0] - gamma ** len(f) * d[-1]) / unit, rel=1e-12)
-    # straight at the goal at top speed: about 1 per step
-    assert float(progress_shaping(torch.tensor(1.0), torch.tensor(1.0 - unit), 1.0, unit)) == pytest.approx(1.0)
+    r = progress_reward(torch.tensor([1.0, 1.0, 1.0, 1.0]), torch.tensor([1.0 - unit, 1.0 - 3 * unit, 1.0, 1.01]), unit)
+    torch.testing.assert_close(r, torch.tensor([1.0, 1.0, 0.0, -0.5]))  # top speed, 3x (capped), still, back
+    g = torch.Generator().manual_seed(0)
+    for _ in range(20):  # random closed paths (back where they started): the sum is never positive
+        d = torch.cat([torch.tensor([2.0]), 2.0 + 0.05 * torch.randn(30, generator=g), torch.tensor([2.0])])
+        assert float(progress_reward(d[:-1], d[1:], unit).sum()) <= 1e-12
+    d = torch.linspace(3.0, 0.5, 40)  # an episode earns at most (d_0 - d_T) / unit
+    assert float(progress_reward(d[:-1], d[1:], unit).sum()) <= (3.0 - 0.5) / unit + 1e-9
 
 
 def test_progress_bonus_enters_the_update_with_consistent_distances(tmp_path):
@@ -31,8 +31,8 @@ def test_progress_bonus_enters_the_update_with_consistent_distances(tmp_path):
     torch.testing.assert_close(dist[1:, :, 0][cont], dist[:-1, :, 1][cont], rtol=1e-6, atol=1e-7)
     stats = tr.update(ro)
     unit = tr.env.top_speed_step_m()
-    expect = 0.5 * ((dist[..., 0] - ppo.gamma * dist[..., 1]) / unit).mean()
-    assert stats["rewards/progress_shaping"] == pytest.approx(float(expect), rel=1e-9)
+    expect = 0.5 * ((dist[..., 0] - dist[..., 1]) / unit).clamp(max=1.0).mean()
+    assert stats["rewards/progress"] == pytest.approx(float(expect), rel=1e-9)
     assert float(unit[0]) == pytest.approx(1.0 * float(tr.env.period[0]))  # hoverfly top speed 1 m/s
 
 

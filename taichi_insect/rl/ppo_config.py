@@ -71,10 +71,11 @@ class PPOConfig:
     negative (w_d r_d ~ 0.44 + w_b r_b ~ 0.09 against w_g r_g ~ 0.30 for a hoverfly), so without
     it crashing early maximises the return. Logged returns exclude it."""
     progress_bonus: float = 0.0
-    """Weight of the potential-based progress shaping (rewards.progress_shaping) added to every
-    step's reward in the update (0: off, Eq 12 exactly). For long courses (`avoid`): with
-    gamma = 0.99 (a 2 s horizon for the hoverfly) the wide Gaussian r_g barely rewards hurrying
-    across a 7 m course. Logged returns exclude it; insect environments only."""
+    """Weight of the progress reward (rewards.progress_reward: progress toward the target per
+    step over the top-speed step, at most 1) added to every step's reward in the update (0:
+    off, Eq 12 exactly). For long courses (`avoid`): with gamma = 0.99 (a 2 s horizon for the
+    hoverfly) the wide Gaussian r_g barely rewards hurrying across a 7 m course. Logged
+    returns exclude it; insect environments only."""
     obs_clip: float = 10.0
     """Normalised state vector clipped to [-obs_clip, obs_clip]."""
     learn_reward_weights: bool = True

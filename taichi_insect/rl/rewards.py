@@ -48,18 +48,14 @@ def reward_terms(d, amp_deg, freq_hz, stats, speed, accel, omega, omega_dot, nea
     return torch.stack([r_g, r_k, r_d, r_b, r_c], -1)
 
 
-def progress_shaping(d_before, d_after, gamma, unit_m):
-    """Potential-based shaping (Ng, Harada & Russell 1999) with Phi(s) = -|d(s)| / unit_m:
-    F = gamma Phi(s') - Phi(s) = (d_before - gamma d_after) / unit_m, for the distances to the
-    target before and after a step (m, any shape) and unit_m one control period's travel at
-    the species' top speed, so that flying straight at the goal at top speed earns about 1 per
-    step. Ours, not the paper's. Over an episode it telescopes to (d_0 - gamma^T d_T) / unit_m:
-    it pays for progress at every distance, not only where the Gaussian r_g is steep, and in
-    the discounted sense leaves the ranking of policies that reach the time limit unchanged;
-    the critic absorbs the potential (a hovering insect earns (1 - gamma) |d| / unit_m per step,
-    which its value, shifted by -Phi, cancels). A terminated step uses the distance it ended
-    at, not the textbook Phi = 0 of a terminal state: that keeps every step's term a bounded
-    progress measure, and makes a crash cost gamma^T d_T / unit_m more than under strict
-    potential-based shaping (which pays d_T / unit_m on the crash step and leaves crashing
-    and surviving ranked as without shaping)."""
-    return (d_before - gamma * d_after) / unit_m
+def progress_reward(d_before, d_after, unit_m):
+    """Progress toward the target over one step, min(d_before - d_after, unit_m) / unit_m, for
+    the distances to the target before and after the step (m, any shape) and unit_m one
+    control period's travel at the species' top speed. Ours, not the paper's: it pays for
+    progress at every distance, not only where the Gaussian r_g is steep, at most 1 per step
+    (flying faster than the species' top speed earns nothing more), and moving away costs in
+    full, so no closed path earns a positive sum and a whole episode earns at most
+    (d_0 - d_T) / unit_m. Measured, first hoverfly `avoid` stage (policies README): without the
+    cap (a potential-based (d_before - gamma d_after) / unit_m) the policy sped up to 1.3-1.7 m/s,
+    above the species' 1 m/s, and collided at those speeds."""
+    return torch.clamp((d_before - d_after) / unit_m, max=1.0)

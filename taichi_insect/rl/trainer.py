@@ -26,7 +26,7 @@ from taichi_insect.rl.logger import ScalarLogger
 from taichi_insect.rl.networks import ActorCritic, RunningNorm, warm_start
 from taichi_insect.rl.ppo_config import PPOConfig
 from taichi_insect.rl.reward_weights import RewardWeights
-from taichi_insect.rl.rewards import progress_shaping
+from taichi_insect.rl.rewards import progress_reward
 from taichi_insect.rl.success import EpisodeTracker
 from taichi_insect.rl.vector_env import TERM_NAMES
 
@@ -215,8 +215,8 @@ class Trainer:
             if ppo.alive_bonus:
                 rewards = rewards + ppo.alive_bonus * (~ro["terminated"]).to(rewards.dtype)
             if ppo.progress_bonus:
-                shaping = ppo.progress_bonus * progress_shaping(
-                    ro["distances"][..., 0], ro["distances"][..., 1], ppo.gamma, self.env.top_speed_step_m())
+                shaping = ppo.progress_bonus * progress_reward(
+                    ro["distances"][..., 0], ro["distances"][..., 1], self.env.top_speed_step_m())
                 rewards = rewards + shaping.to(rewards.dtype)
             if ppo.reward_clip is not None:
                 rewards = rewards.clamp(-ppo.reward_clip, ppo.reward_clip)
@@ -231,7 +231,7 @@ class Trainer:
         b_ret, b_val = returns.reshape(B), ro["values"].reshape(B)
         clipfracs, stats = [], {}
         if ppo.progress_bonus:
-            stats["rewards/progress_shaping"] = float(shaping.mean())
+            stats["rewards/progress"] = float(shaping.mean())
         for _epoch in range(ppo.update_epochs):
             perm = torch.randperm(B, device=self.device)
             for start in range(0, B, self.minibatch_size):
