@@ -287,7 +287,7 @@ class InsectVectorEnv(VectorEnv):
 
     def top_speed_step_m(self) -> torch.Tensor:
         """(N,) float64 m: one control period's travel at the species' top speed (the upper end
-        of its measured speed range); the unit of the trainer's progress shaping."""
+        of its measured speed range); the unit of the trainer's progress reward."""
         return (self.stats["v_max"] * self.period).double()
 
     def _target(self) -> torch.Tensor:
