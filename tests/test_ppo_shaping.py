@@ -20,7 +20,16 @@ def test_progress_reward_caps_at_top_speed_and_no_closed_path_pays():
     assert float(progress_reward(d[:-1], d[1:], unit).sum()) <= (3.0 - 0.5) / unit + 1e-9
 
 
-def test_progress_bonus_enters_the_update_with_consistent_distances(tmp_path):
+@pytest.fixture
+def f32_backend():
+    """The env runs in float32 (its default); later modules expect the float64 backend back."""
+    from taichi_insect import backend
+
+    yield backend.ensure(precision="f32", arch="cpu")
+    backend.ensure(precision="f64", arch="cpu")
+
+
+def test_progress_bonus_enters_the_update_with_consistent_distances(tmp_path, f32_backend):
     ppo = PPOConfig(seed=3, total_timesteps=4 * 6, num_steps=6, progress_bonus=0.5, save_every=1000)
     tr = Trainer(tmp_path / "p", ppo, "goal", {"num_envs": 4, "species": ("hoverfly",)}, progress=False)
     ro = tr.rollout()
