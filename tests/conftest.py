@@ -18,9 +18,11 @@ def cfd_dir():
     return CFD
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def ti64():
-    """Taichi on the CPU in float64 (the precision the reference comparisons need)."""
+    """Taichi on the CPU in float64 (the precision the reference comparisons need), ensured
+    again in every module that asks: a module before it may have left float32 active
+    (`backend.ensure` is a no-op when the precision is already float64)."""
     from taichi_insect import backend
 
     return backend.ensure(precision="f64", arch="cpu")
