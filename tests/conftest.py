@@ -26,3 +26,13 @@ def ti64():
     from taichi_insect import backend
 
     return backend.ensure(precision="f64", arch="cpu")
+
+
+@pytest.fixture(scope="module")
+def f32():
+    """Taichi on the CPU in float32, the environments' default, for one module; float64 is
+    handed back after it (the physics and scene modules expect it)."""
+    from taichi_insect import backend
+
+    yield backend.ensure(precision="f32", arch="cpu")
+    backend.ensure(precision="f64", arch="cpu")

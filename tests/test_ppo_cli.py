@@ -8,15 +8,6 @@ import torch
 from taichi_insect.rl.cli import main
 
 
-@pytest.fixture(scope="module")
-def f32():
-    from taichi_insect import backend
-
-    cfg = backend.ensure(precision="f32", arch="cpu")
-    yield cfg
-    backend.ensure(precision="f64", arch="cpu")
-
-
 def run_json(capsys, argv):
     capsys.readouterr()
     assert main(argv + ["--json"]) == 0

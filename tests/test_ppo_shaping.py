@@ -1,4 +1,4 @@
-"""Progress reward (ppo.progress_bonus): capped at the top speed, no closed path pays, wired into the update."""
+"""Progress reward (ppo.progress_bonus): capped at the top speed, no closed path pays, in the update."""
 
 import pytest
 import torch
@@ -10,7 +10,8 @@ from taichi_insect.rl.trainer import Trainer
 
 def test_progress_reward_caps_at_top_speed_and_no_closed_path_pays():
     unit = 0.02
-    r = progress_reward(torch.tensor([1.0, 1.0, 1.0, 1.0]), torch.tensor([1.0 - unit, 1.0 - 3 * unit, 1.0, 1.01]), unit)
+    after = torch.tensor([1.0 - unit, 1.0 - 3 * unit, 1.0, 1.01])
+    r = progress_reward(torch.ones(4), after, unit)
     torch.testing.assert_close(r, torch.tensor([1.0, 1.0, 0.0, -0.5]))  # top speed, 3x (capped), still, back
     g = torch.Generator().manual_seed(0)
     for _ in range(20):  # random closed paths (back where they started): the sum is never positive
@@ -20,16 +21,7 @@ def test_progress_reward_caps_at_top_speed_and_no_closed_path_pays():
     assert float(progress_reward(d[:-1], d[1:], unit).sum()) <= (3.0 - 0.5) / unit + 1e-9
 
 
-@pytest.fixture
-def f32_backend():
-    """The env runs in float32 (its default); later modules expect the float64 backend back."""
-    from taichi_insect import backend
-
-    yield backend.ensure(precision="f32", arch="cpu")
-    backend.ensure(precision="f64", arch="cpu")
-
-
-def test_progress_bonus_enters_the_update_with_consistent_distances(tmp_path, f32_backend):
+def test_progress_bonus_enters_the_update_with_consistent_distances(tmp_path, f32):
     ppo = PPOConfig(seed=3, total_timesteps=4 * 6, num_steps=6, progress_bonus=0.5, save_every=1000)
     tr = Trainer(tmp_path / "p", ppo, "goal", {"num_envs": 4, "species": ("hoverfly",)}, progress=False)
     ro = tr.rollout()

@@ -15,30 +15,20 @@ def policy(name) -> Path:
     ("hoverfly_goal_extended.pt", "hoverfly", 0.8, 100.0),   # measured 1.00 over 256 episodes
     ("morpho_goal_extended.pt", "morpho", 0.6, 130.0),       # measured 0.91 over 256 episodes
 ])
-def test_shipped_goal_policy_reaches_goals(name, species, min_success, amplitude_deg):
-    from taichi_insect import backend
+def test_shipped_goal_policy_reaches_goals(name, species, min_success, amplitude_deg, f32):
     from taichi_insect.rl.evaluate import evaluate
 
-    backend.ensure(precision="f32", arch="cpu")
-    try:
-        res = evaluate(policy(name), episodes=16, seed=7)
-    finally:
-        backend.ensure(precision="f64", arch="cpu")
+    res = evaluate(policy(name), episodes=16, seed=7)
     assert res["collision_rate"] <= 0.1
     assert res["success_rate"] >= min_success
     assert res["kinematics"][species]["amplitude_mean_deg"] == pytest.approx(amplitude_deg, abs=20)
 
 
-def test_shipped_hoverfly_avoid_policy_crosses_the_pillars():
+def test_shipped_hoverfly_avoid_policy_crosses_the_pillars(f32):
     """Stage 1 with depth vision; measured 91.4 % success, 8.6 % collisions over 128 episodes."""
-    from taichi_insect import backend
     from taichi_insect.rl.evaluate import evaluate
 
-    backend.ensure(precision="f32", arch="cpu")
-    try:
-        res = evaluate(policy("hoverfly_avoid_extended.pt"), episodes=16, seed=7)
-    finally:
-        backend.ensure(precision="f64", arch="cpu")
+    res = evaluate(policy("hoverfly_avoid_extended.pt"), episodes=16, seed=7)
     assert res["task"] == "avoid"
     assert res["success_rate"] >= 0.6 and res["collision_rate"] <= 0.3, res
     assert res["kinematics"]["hoverfly"]["frequency_mean_hz"] == pytest.approx(186.0, abs=15)
