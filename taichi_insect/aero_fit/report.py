@@ -34,7 +34,8 @@ def table_markdown(case: ForceCase, rows: dict) -> str:
     wings = [w.name for w in case.wings]
     head = ("| set | C_Pa | C_D0 | C_r | train MSE | held-out MSE | held-out MSE (mN^2) | "
             + " | ".join(f"norm. error {w}" for w in wings)
-            + " | " + " | ".join(f"R^2 x/y/z {w}" for w in wings) + " | mean Fz model / CFD | PSO / LS - 1 | held-out floor " + "/".join(wings) + " |")
+            + " | " + " | ".join(f"R^2 x/y/z {w}" for w in wings)
+            + " | mean Fz model / CFD | PSO / LS - 1 | held-out floor " + "/".join(wings) + " |")
     sep = "|" + "---|" * (head.count("|") - 1)
     lines = [f"Table II analog: {case.name}, fit on t in [{case.train[0]:g}, {case.train[1]:g}), "
              f"held out t in [{case.test[0]:g}, {case.test[1]:g}); MSE of Eq 9 (non-dimensional "
@@ -61,7 +62,8 @@ def table_markdown(case: ForceCase, rows: dict) -> str:
             cells += ["/".join(f"{v:.2f}" for v in r2) for r2 in te["r2"]]
             cells.append(f"{np.mean(te['mean_fz_model']):.3f} / {np.mean(te['mean_fz_ref']):.3f}")
             cells.append(f"{r['pso_over_ls']:.1e}" if "pso_over_ls" in r else "-")
-            cells.append("/".join(_fmt(x) for x in r["heldout_floor"]["nerr"]) if "heldout_floor" in r else "-")
+            floor = r.get("heldout_floor")
+            cells.append("/".join(_fmt(x) for x in floor["nerr"]) if floor else "-")
             lines.append("| " + " | ".join(cells) + " |")
     mom = ", ".join(f"{n}: " + "/".join(f"{x:.3f}" for x in rows[n]["test"]["moment_nerr"])
                     for n in (*MODEL_ROWS, *FIXED_ROWS, *DIAG_ROWS)

@@ -73,7 +73,8 @@ class Trainer:
         self.env = envs.make_env(task, **self.env_overrides)
         env = self.env
         if ppo.progress_bonus and not hasattr(env, "top_speed_step_m"):
-            raise ValueError(f"progress_bonus needs an insect environment (task {task!r} has no species speeds)")
+            raise ValueError(f"progress_bonus needs an insect environment (task {task!r} has no "
+                             "species speeds)")
         self.device = env.device
         self.model, self.norm = build_policy(env, ppo)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=ppo.learning_rate, eps=1e-5)
