@@ -75,3 +75,46 @@ def test_action_bound_coef_pulls_a_saturated_mean_back_into_the_box(tmp_path, f3
 def test_action_bound_coef_must_not_be_negative():
     with pytest.raises(ValueError, match="action_bound_coef"):
         PPOConfig(action_bound_coef=-1.0)
+
+
+def _quat(roll, pitch, yaw):
+    from taichi_insect.frames import quat_from_euler
+    import numpy as np
+    return torch.as_tensor(np.asarray(quat_from_euler(roll, pitch, yaw), float))
+
+
+def test_turn_cost_is_half_one_minus_cos_of_the_heading_change_and_ignores_pitch():
+    from taichi_insect.rl.rewards import span_axis_horizontal, turn_cost
+    import numpy as np
+    yaw = np.linspace(-3.0, 3.0, 7)
+    for dpsi in (0.0, 0.3, 1.0, np.pi):
+        h0 = span_axis_horizontal(_quat(0.0 * yaw, 0.0 * yaw, yaw))
+        h1 = span_axis_horizontal(_quat(0.0 * yaw, 0.0 * yaw, yaw + dpsi))
+        torch.testing.assert_close(turn_cost(h0, h1), torch.full((7,), 0.5 * (1 - np.cos(dpsi)),
+                                                                  dtype=torch.float64))
+    # the within-beat pitch swing (about the span axis) costs nothing, at any heading
+    h0 = span_axis_horizontal(_quat(0.0 * yaw, np.radians(-20.0) + 0 * yaw, yaw))
+    h1 = span_axis_horizontal(_quat(0.0 * yaw, np.radians(100.0) + 0 * yaw, yaw))
+    torch.testing.assert_close(turn_cost(h0, h1), torch.zeros(7, dtype=torch.float64), atol=1e-12, rtol=0)
+    # a rolled span axis weighs cos(roll)^2 of a level one
+    h0 = span_axis_horizontal(_quat(np.full(7, 0.6), 0.0 * yaw, yaw))
+    h1 = span_axis_horizontal(_quat(np.full(7, 0.6), 0.0 * yaw, yaw + 1.0))
+    torch.testing.assert_close(turn_cost(h0, h1), torch.full((7,), np.cos(0.6) ** 2 * 0.5 * (1 - np.cos(1.0)),
+                                                              dtype=torch.float64))
+
+
+def test_turn_penalty_enters_the_update_and_skips_episode_ends(tmp_path, f32):
+    from taichi_insect.rl.rewards import turn_cost
+    ppo = PPOConfig(seed=3, total_timesteps=4 * 6, num_steps=6, turn_penalty=2.0, save_every=1000)
+    tr = Trainer(tmp_path / "t", ppo, "goal", {"num_envs": 4, "species": ("hoverfly",)}, progress=False)
+    ro = tr.rollout()
+    span, done = ro["span_axes"], ro["terminated"] | ro["truncated"]
+    cont = ~done[:-1]  # a step's "after" axis is the next step's "before" one unless the episode ended
+    torch.testing.assert_close(span[1:, :, 0][cont], span[:-1, :, 1][cont])
+    cost = turn_cost(span[..., 0, :], span[..., 1, :])
+    assert float(cost.max()) > 0.0  # the insects do turn a little
+    stats = tr.update(ro)
+    expect = 2.0 * torch.where(done, 0.0, cost).mean()
+    assert stats["rewards/turn"] == pytest.approx(float(expect), rel=1e-9)
+    with pytest.raises(ValueError, match="turn_penalty"):
+        Trainer(tmp_path / "x", PPOConfig(turn_penalty=1.0), "altitude", {"num_envs": 2}, progress=False)

@@ -59,3 +59,23 @@ def progress_reward(d_before, d_after, unit_m):
     cap (a potential-based (d_before - gamma d_after) / unit_m) the policy sped up to 1.3-1.7 m/s,
     above the species' 1 m/s, and collided at those speeds."""
     return torch.clamp((d_before - d_after) / unit_m, max=1.0)
+
+
+def span_axis_horizontal(q):
+    """Horizontal (world x, y) part of the body's span axis (body y) for body->world unit
+    quaternions q (..., 4) (w, x, y, z): (..., 2), length cos of the axis' tilt from horizontal.
+    Pitching (rotation about that axis) leaves it unchanged; a turn about the vertical turns it."""
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z)], -1)
+
+
+def turn_cost(h_before, h_after):
+    """Cost of turning between two control steps, (|h0| |h1| - h0 . h1) / 2 in [0, 1], for the
+    horizontal span-axis parts (..., 2) before and after (span_axis_horizontal). Ours, not the
+    paper's: for a level span axis it is (1 - cos dpsi) / 2 of the heading change dpsi, so no
+    turn costs 0 and a half turn 1; bounded, so with an alive bonus above its weight crashing
+    early never pays; a span axis tilted toward vertical weighs less (its heading is ill-defined
+    there), and the within-beat pitch swing (rotation about the span axis) costs nothing. Meant
+    against spinning gaits (the Morpho `goal` policy's 260 deg/s, policies README)."""
+    dot = (h_before * h_after).sum(-1)
+    return 0.5 * (h_before.norm(dim=-1) * h_after.norm(dim=-1) - dot)
