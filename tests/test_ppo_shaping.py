@@ -77,30 +77,40 @@ def test_action_bound_coef_must_not_be_negative():
         PPOConfig(action_bound_coef=-1.0)
 
 
-def _quat(roll, pitch, yaw):
-    from taichi_insect.frames import quat_from_euler
-    import numpy as np
-    return torch.as_tensor(np.asarray(quat_from_euler(roll, pitch, yaw), float))
+
+def _random_quats(n, seed):
+    g = torch.Generator().manual_seed(seed)
+    q = torch.randn(n, 4, generator=g, dtype=torch.float64)
+    return q / q.norm(dim=-1, keepdim=True)
 
 
-def test_turn_cost_is_half_one_minus_cos_of_the_heading_change_and_ignores_pitch():
-    from taichi_insect.rl.rewards import span_axis_horizontal, turn_cost
+def _axis_angle(axis, angle):
+    axis = axis / axis.norm(dim=-1, keepdim=True)
+    return torch.cat([torch.cos(angle / 2)[:, None], torch.sin(angle / 2)[:, None] * axis], -1)
+
+
+def test_turn_cost_charges_the_twist_about_the_vertical_whatever_the_attitude():
+    from taichi_insect.frames import quat_multiply
+    from taichi_insect.rl.rewards import turn_cost
     import numpy as np
-    yaw = np.linspace(-3.0, 3.0, 7)
-    for dpsi in (0.0, 0.3, 1.0, np.pi):
-        h0 = span_axis_horizontal(_quat(0.0 * yaw, 0.0 * yaw, yaw))
-        h1 = span_axis_horizontal(_quat(0.0 * yaw, 0.0 * yaw, yaw + dpsi))
-        torch.testing.assert_close(turn_cost(h0, h1), torch.full((7,), 0.5 * (1 - np.cos(dpsi)),
-                                                                  dtype=torch.float64))
-    # the within-beat pitch swing (about the span axis) costs nothing, at any heading
-    h0 = span_axis_horizontal(_quat(0.0 * yaw, np.radians(-20.0) + 0 * yaw, yaw))
-    h1 = span_axis_horizontal(_quat(0.0 * yaw, np.radians(100.0) + 0 * yaw, yaw))
-    torch.testing.assert_close(turn_cost(h0, h1), torch.zeros(7, dtype=torch.float64), atol=1e-12, rtol=0)
-    # a rolled span axis weighs cos(roll)^2 of a level one
-    h0 = span_axis_horizontal(_quat(np.full(7, 0.6), 0.0 * yaw, yaw))
-    h1 = span_axis_horizontal(_quat(np.full(7, 0.6), 0.0 * yaw, yaw + 1.0))
-    torch.testing.assert_close(turn_cost(h0, h1), torch.full((7,), np.cos(0.6) ** 2 * 0.5 * (1 - np.cos(1.0)),
-                                                              dtype=torch.float64))
+    n = 64
+    q0 = _random_quats(n, 0)  # any attitude: rolled, pitched past 90 deg, upside down
+    g = torch.Generator().manual_seed(1)
+    angle = (torch.rand(n, generator=g, dtype=torch.float64) * 2 - 1) * np.pi
+    vertical = torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64).expand(n, 3)
+    turned = torch.as_tensor(quat_multiply(_axis_angle(vertical, angle).numpy(), q0.numpy()))
+    torch.testing.assert_close(turn_cost(q0, turned), 0.5 * (1 - torch.cos(angle)))  # (1 - cos psi) / 2
+    torch.testing.assert_close(turn_cost(q0, -turned), 0.5 * (1 - torch.cos(angle)))  # q and -q alike
+    # a rotation about any horizontal axis (a pitch swing, a roll of a level body) has no twist
+    horizontal = torch.cat([torch.randn(n, 2, generator=g, dtype=torch.float64), torch.zeros(n, 1,
+                           dtype=torch.float64)], -1)
+    swung = torch.as_tensor(quat_multiply(_axis_angle(horizontal, 0.9 * angle).numpy(), q0.numpy()))
+    torch.testing.assert_close(turn_cost(q0, swung), torch.zeros(n, dtype=torch.float64), atol=1e-12, rtol=0)
+    # swing then twist: the twist alone is charged
+    both = torch.as_tensor(quat_multiply(_axis_angle(vertical, angle).numpy(), swung.numpy()))
+    torch.testing.assert_close(turn_cost(swung, both), 0.5 * (1 - torch.cos(angle)))
+    cost = turn_cost(q0, _random_quats(n, 2))
+    assert float(cost.min()) >= 0.0 and float(cost.max()) <= 1.0
 
 
 def test_turn_penalty_enters_the_update_and_skips_episode_ends(tmp_path, f32):
@@ -108,10 +118,10 @@ def test_turn_penalty_enters_the_update_and_skips_episode_ends(tmp_path, f32):
     ppo = PPOConfig(seed=3, total_timesteps=4 * 6, num_steps=6, turn_penalty=2.0, save_every=1000)
     tr = Trainer(tmp_path / "t", ppo, "goal", {"num_envs": 4, "species": ("hoverfly",)}, progress=False)
     ro = tr.rollout()
-    span, done = ro["span_axes"], ro["terminated"] | ro["truncated"]
-    cont = ~done[:-1]  # a step's "after" axis is the next step's "before" one unless the episode ended
-    torch.testing.assert_close(span[1:, :, 0][cont], span[:-1, :, 1][cont])
-    cost = turn_cost(span[..., 0, :], span[..., 1, :])
+    att, done = ro["attitudes"], ro["terminated"] | ro["truncated"]
+    cont = ~done[:-1]  # a step's "after" attitude is the next step's "before" one unless the episode ended
+    torch.testing.assert_close(att[1:, :, 0][cont], att[:-1, :, 1][cont])
+    cost = turn_cost(att[..., 0, :], att[..., 1, :])
     assert float(cost.max()) > 0.0  # the insects do turn a little
     stats = tr.update(ro)
     expect = 2.0 * torch.where(done, 0.0, cost).mean()

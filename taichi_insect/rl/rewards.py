@@ -61,21 +61,20 @@ def progress_reward(d_before, d_after, unit_m):
     return torch.clamp((d_before - d_after) / unit_m, max=1.0)
 
 
-def span_axis_horizontal(q):
-    """Horizontal (world x, y) part of the body's span axis (body y) for body->world unit
-    quaternions q (..., 4) (w, x, y, z): (..., 2), length cos of the axis' tilt from horizontal.
-    Pitching (rotation about that axis) leaves it unchanged; a turn about the vertical turns it."""
-    w, x, y, z = q.unbind(-1)
-    return torch.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z)], -1)
 
-
-def turn_cost(h_before, h_after):
-    """Cost of turning between two control steps, (|h0| |h1| - h0 . h1) / 2 in [0, 1], for the
-    horizontal span-axis parts (..., 2) before and after (span_axis_horizontal). Ours, not the
-    paper's: for a level span axis it is (1 - cos dpsi) / 2 of the heading change dpsi, so no
-    turn costs 0 and a half turn 1; bounded, so with an alive bonus above its weight crashing
-    early never pays; a span axis tilted toward vertical weighs less (its heading is ill-defined
-    there), and the within-beat pitch swing (rotation about the span axis) costs nothing. Meant
-    against spinning gaits (the Morpho `goal` policy's 260 deg/s, policies README)."""
-    dot = (h_before * h_after).sum(-1)
-    return 0.5 * (h_before.norm(dim=-1) * h_after.norm(dim=-1) - dot)
+def turn_cost(q_before, q_after):
+    """Cost of turning about the vertical between two control steps, in [0, 1], for body->world
+    unit quaternions (..., 4) (w, x, y, z) before and after: with q = q_after q_before^-1 (the
+    rotation between them, world frame) and its twist psi about the world z axis (swing-twist
+    decomposition: psi = 2 atan2(q_z, q_w)), the cost is (1 - cos psi) / 2 = q_z^2 / (q_w^2 + q_z^2).
+    Ours, not the paper's: no turn costs 0 and a half turn 1, bounded, so with an alive bonus
+    above its weight crashing early never pays; a rotation about any horizontal axis (the
+    within-beat pitch swing, a roll) has no twist and costs nothing, and a roll does not hide a
+    turn. Meant against spinning gaits (the Morpho `goal` policy's 260 deg/s, policies README).
+    A half turn about a horizontal axis (q_w = q_z = 0), where the twist is undefined, costs 1/2."""
+    bw, bx, by, bz = q_before.unbind(-1)
+    aw, ax, ay, az = q_after.unbind(-1)
+    # q_after * conj(q_before): only its w and z components are needed
+    w = aw * bw + ax * bx + ay * by + az * bz
+    z = -aw * bz - ax * by + ay * bx + az * bw
+    return (z * z + 0.25e-30) / (w * w + z * z + 0.5e-30)

@@ -26,7 +26,7 @@ from taichi_insect.rl.logger import ScalarLogger
 from taichi_insect.rl.networks import ActorCritic, RunningNorm, action_bound_loss, warm_start
 from taichi_insect.rl.ppo_config import PPOConfig
 from taichi_insect.rl.reward_weights import RewardWeights
-from taichi_insect.rl.rewards import progress_reward, span_axis_horizontal, turn_cost
+from taichi_insect.rl.rewards import progress_reward, turn_cost
 from taichi_insect.rl.success import EpisodeTracker
 from taichi_insect.rl.vector_env import TERM_NAMES
 
@@ -182,7 +182,7 @@ class Trainer:
         terms = torch.zeros(T, n, 5, device=dev)
         terminated, truncated = (torch.zeros(T, n, dtype=torch.bool, device=dev) for _ in range(2))
         dist = torch.zeros(T, n, 2, dtype=torch.float64, device=dev) if ppo.progress_bonus else None
-        span = torch.zeros(T, n, 2, 2, dtype=torch.float64, device=dev) if ppo.turn_penalty else None
+        attitude = torch.zeros(T, n, 2, 4, dtype=torch.float64, device=dev) if ppo.turn_penalty else None
         episodes = []
         obs = env.obs
         with torch.no_grad():
@@ -195,11 +195,11 @@ class Trainer:
                 actions[t], logprobs[t], values[t] = action, logp, value
                 if dist is not None:
                     dist[t, :, 0] = env.distance_m()
-                if span is not None:
-                    span[t, :, 0] = span_axis_horizontal(env.sim.quaternion.double())
+                if attitude is not None:
+                    attitude[t, :, 0] = env.sim.quaternion.double()
                 obs, reward, term, trunc, info = env.step(action)
-                if span is not None:  # after an auto-reset this is the next episode's: not charged
-                    span[t, :, 1] = span_axis_horizontal(env.sim.quaternion.double())
+                if attitude is not None:  # after an auto-reset this is the next episode's: not charged
+                    attitude[t, :, 1] = env.sim.quaternion.double()
                 if dist is not None:
                     dist[t, :, 1] = info["distance_m"].double()  # before any reset
                 terms[t], terminated[t], truncated[t] = info["reward_terms"], term, trunc
@@ -214,7 +214,7 @@ class Trainer:
             last_value = model.get_value(self._normalised(obs, update=False))
         return dict(obs=buf, actions=actions, logprobs=logprobs, values=values, final_values=final_values,
                     terms=terms, terminated=terminated, truncated=truncated, last_value=last_value,
-                    episodes=episodes, distances=dist, span_axes=span)
+                    episodes=episodes, distances=dist, attitudes=attitude)
 
     def update(self, ro) -> dict:
         ppo, model = self.ppo, self.model
@@ -229,7 +229,7 @@ class Trainer:
             if ppo.turn_penalty:
                 ended = ro["terminated"] | ro["truncated"]
                 turning = ppo.turn_penalty * torch.where(
-                    ended, 0.0, turn_cost(ro["span_axes"][..., 0, :], ro["span_axes"][..., 1, :]))
+                    ended, 0.0, turn_cost(ro["attitudes"][..., 0, :], ro["attitudes"][..., 1, :]))
                 rewards = rewards - turning.to(rewards.dtype)
             if ppo.reward_clip is not None:
                 rewards = rewards.clamp(-ppo.reward_clip, ppo.reward_clip)
