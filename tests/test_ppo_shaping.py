@@ -78,39 +78,29 @@ def test_action_bound_coef_must_not_be_negative():
 
 
 
-def _random_quats(n, seed):
-    g = torch.Generator().manual_seed(seed)
-    q = torch.randn(n, 4, generator=g, dtype=torch.float64)
-    return q / q.norm(dim=-1, keepdim=True)
-
-
-def _axis_angle(axis, angle):
-    axis = axis / axis.norm(dim=-1, keepdim=True)
-    return torch.cat([torch.cos(angle / 2)[:, None], torch.sin(angle / 2)[:, None] * axis], -1)
-
-
-def test_turn_cost_charges_the_twist_about_the_vertical_whatever_the_attitude():
-    from taichi_insect.frames import quat_multiply
+def test_turn_cost_is_half_one_minus_cos_of_a_turn_and_ignores_rotation_about_the_span():
+    from taichi_insect.frames import quat_from_euler, quat_multiply
     from taichi_insect.rl.rewards import turn_cost
     import numpy as np
+    g = np.random.default_rng(0)
     n = 64
-    q0 = _random_quats(n, 0)  # any attitude: rolled, pitched past 90 deg, upside down
-    g = torch.Generator().manual_seed(1)
-    angle = (torch.rand(n, generator=g, dtype=torch.float64) * 2 - 1) * np.pi
-    vertical = torch.tensor([[0.0, 0.0, 1.0]], dtype=torch.float64).expand(n, 3)
-    turned = torch.as_tensor(quat_multiply(_axis_angle(vertical, angle).numpy(), q0.numpy()))
-    torch.testing.assert_close(turn_cost(q0, turned), 0.5 * (1 - torch.cos(angle)))  # (1 - cos psi) / 2
-    torch.testing.assert_close(turn_cost(q0, -turned), 0.5 * (1 - torch.cos(angle)))  # q and -q alike
-    # a rotation about any horizontal axis (a pitch swing, a roll of a level body) has no twist
-    horizontal = torch.cat([torch.randn(n, 2, generator=g, dtype=torch.float64), torch.zeros(n, 1,
-                           dtype=torch.float64)], -1)
-    swung = torch.as_tensor(quat_multiply(_axis_angle(horizontal, 0.9 * angle).numpy(), q0.numpy()))
-    torch.testing.assert_close(turn_cost(q0, swung), torch.zeros(n, dtype=torch.float64), atol=1e-12, rtol=0)
-    # swing then twist: the twist alone is charged
-    both = torch.as_tensor(quat_multiply(_axis_angle(vertical, angle).numpy(), swung.numpy()))
-    torch.testing.assert_close(turn_cost(swung, both), 0.5 * (1 - torch.cos(angle)))
-    cost = turn_cost(q0, _random_quats(n, 2))
-    assert float(cost.min()) >= 0.0 and float(cost.max()) <= 1.0
+    q0 = np.asarray(quat_from_euler(g.uniform(-1.2, 1.2, n), g.uniform(-1.5, 1.5, n), g.uniform(-np.pi, np.pi, n)))
+    dpsi, alpha = g.uniform(-np.pi, np.pi, n), g.uniform(-np.pi, np.pi, n)
+    turn = np.stack([np.cos(dpsi / 2), 0 * dpsi, 0 * dpsi, np.sin(dpsi / 2)], -1)  # about world z
+    swing = np.stack([np.cos(alpha / 2), 0 * alpha, np.sin(alpha / 2), 0 * alpha], -1)  # about body y
+    t = lambda a: torch.as_tensor(a, dtype=torch.float64)
+    turned = quat_multiply(turn, q0)
+    torch.testing.assert_close(turn_cost(t(q0), t(turned)), t(0.5 * (1 - np.cos(dpsi))))
+    torch.testing.assert_close(turn_cost(t(q0), t(-turned)), t(0.5 * (1 - np.cos(dpsi))))  # q, -q alike
+    # the within-beat pitch swing, a rotation about the span axis, costs nothing at any attitude
+    torch.testing.assert_close(turn_cost(t(q0), t(quat_multiply(q0, swing))), t(np.zeros(n)), atol=1e-9, rtol=0)
+    # a swing and a turn: the turn alone
+    both = quat_multiply(turn, quat_multiply(q0, swing))
+    torch.testing.assert_close(turn_cost(t(q0), t(both)), t(0.5 * (1 - np.cos(dpsi))))
+    # a roll of a level body (about its horizontal long axis) leaves the span heading as it was
+    level = np.asarray(quat_from_euler(0 * dpsi, 0 * dpsi, dpsi))
+    rolled = np.asarray(quat_from_euler(g.uniform(-1.4, 1.4, n), 0 * dpsi, dpsi))
+    torch.testing.assert_close(turn_cost(t(level), t(rolled)), t(np.zeros(n)), atol=1e-9, rtol=0)
 
 
 def test_turn_penalty_enters_the_update_and_skips_episode_ends(tmp_path, f32):

@@ -77,13 +77,12 @@ class PPOConfig:
     hoverfly) the wide Gaussian r_g barely rewards hurrying across a 7 m course. Logged
     returns exclude it; insect environments only."""
     turn_penalty: float = 0.0
-    """Weight of the turn cost (rewards.turn_cost: (1 - cos psi) / 2 of the body's rotation psi
-    about the vertical over each step, in [0, 1]) subtracted from every step's reward in the
-    update (0: off, Eq 12 exactly). Ours, not the paper's: no Eq 12 term sees a steady spin (r_b
-    also charges the within-beat pitch swing, and raising w_b made crashing pay). The last step
-    of an episode is not charged (the state after it is the next episode's). Logged returns
-    exclude it; insect environments only. (A first form, the heading change of the span axis'
-    horizontal part, let a Morpho fine-tune halve its cost by rolling: roll SD 40 -> 58 deg.)"""
+    """Weight of the turn cost (rewards.turn_cost: (1 - cos dpsi) / 2 of the heading change dpsi
+    of the body's span axis over each step, in [0, 1]) subtracted from every step's reward in
+    the update (0: off, Eq 12 exactly). Ours, not the paper's: no Eq 12 term sees a steady spin
+    (r_b also charges the within-beat pitch swing, and raising w_b made crashing pay). Keep it
+    below `alive_bonus`, or crashing can pay. The last step of an episode is not charged (the
+    state after it is the next episode's). Logged returns exclude it; insect environments only."""
     action_bound_coef: float = 0.0
     """Weight of a loss on the actor's Gaussian mean outside [-1, 1] (the env clips actions there),
     the mean over the minibatch of the summed squared excess per action (0: off, plain PPO). Ours,

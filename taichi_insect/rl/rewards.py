@@ -62,19 +62,27 @@ def progress_reward(d_before, d_after, unit_m):
 
 
 
+
 def turn_cost(q_before, q_after):
-    """Cost of turning about the vertical between two control steps, in [0, 1], for body->world
-    unit quaternions (..., 4) (w, x, y, z) before and after: with q = q_after q_before^-1 (the
-    rotation between them, world frame) and its twist psi about the world z axis (swing-twist
-    decomposition: psi = 2 atan2(q_z, q_w)), the cost is (1 - cos psi) / 2 = q_z^2 / (q_w^2 + q_z^2).
-    Ours, not the paper's: no turn costs 0 and a half turn 1, bounded, so with an alive bonus
-    above its weight crashing early never pays; a rotation about any horizontal axis (the
-    within-beat pitch swing, a roll) has no twist and costs nothing, and a roll does not hide a
-    turn. Meant against spinning gaits (the Morpho `goal` policy's 260 deg/s, policies README).
-    A half turn about a horizontal axis (q_w = q_z = 0), where the twist is undefined, costs 1/2."""
-    bw, bx, by, bz = q_before.unbind(-1)
-    aw, ax, ay, az = q_after.unbind(-1)
-    # q_after * conj(q_before): only its w and z components are needed
-    w = aw * bw + ax * bx + ay * by + az * bz
-    z = -aw * bz - ax * by + ay * bx + az * bw
-    return (z * z + 0.25e-30) / (w * w + z * z + 0.5e-30)
+    """Cost of turning between two control steps, in [0, 1], for body->world unit quaternions
+    (..., 4) (w, x, y, z) before and after: (1 - cos dpsi) / 2 of the change dpsi of the heading
+    of the body's span axis (body y, the wings' axis), the heading of its horizontal part.
+    Ours, not the paper's: a turn dpsi about the vertical costs (1 - cos dpsi) / 2 at any
+    attitude, none 0 and a half turn 1; bounded, so with an alive bonus above its weight crashing
+    early never pays. The within-beat pitch swing (a rotation about the span axis) costs nothing,
+    and so does a roll of a level body; a span axis near the vertical has no defined heading
+    (the cost there is noisy, about 1/2 on average). Meant against
+    spinning gaits (the Morpho `goal` policy's 260 deg/s, policies README). Two forms were tried
+    first (policies README): the same change weighted by the axis' horizontal length, which a
+    fine-tune evaded by rolling, and the twist about the vertical of the rotation between the
+    steps, which the beat-to-beat pitch and roll wobble dominated."""
+    h0, h1 = span_heading(q_before), span_heading(q_after)
+    cos = (h0 * h1).sum(-1) / (h0.norm(dim=-1) * h1.norm(dim=-1) + 1e-12)
+    return 0.5 * (1.0 - cos)
+
+
+def span_heading(q):
+    """Horizontal (world x, y) part (..., 2) of the body's span axis (body y) for body->world unit
+    quaternions q (..., 4) (w, x, y, z); its length is the cosine of the axis' tilt."""
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z)], -1)
