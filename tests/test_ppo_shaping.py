@@ -65,7 +65,7 @@ def test_action_bound_coef_pulls_a_saturated_mean_back_into_the_box(tmp_path, f3
         with torch.no_grad():
             last.bias[2] = 3.0
         tr.update(tr.rollout())
-        return float(last.bias[2])
+        return float(last.bias[2].detach())
     pulled, free = 3.0 - mean_after_update(10.0), 3.0 - mean_after_update(0.0)
     print("moved with / without the bound loss", pulled, free)
     # 4 epochs x 4 minibatches of Adam at lr 1e-3 move a parameter at most about 0.016
@@ -105,7 +105,8 @@ def test_turn_cost_is_half_one_minus_cos_of_a_turn_and_ignores_rotation_about_th
 
 def test_turn_penalty_enters_the_update_and_skips_episode_ends(tmp_path, f32):
     from taichi_insect.rl.rewards import turn_cost
-    ppo = PPOConfig(seed=3, total_timesteps=4 * 6, num_steps=6, turn_penalty=2.0, save_every=1000)
+    ppo = PPOConfig(seed=3, total_timesteps=4 * 6, num_steps=6, turn_penalty=2.0, alive_bonus=2.0,
+                    save_every=1000)
     tr = Trainer(tmp_path / "t", ppo, "goal", {"num_envs": 4, "species": ("hoverfly",)}, progress=False)
     ro = tr.rollout()
     att, done = ro["attitudes"], ro["terminated"] | ro["truncated"]
@@ -118,3 +119,5 @@ def test_turn_penalty_enters_the_update_and_skips_episode_ends(tmp_path, f32):
     assert stats["rewards/turn"] == pytest.approx(float(expect), rel=1e-9)
     with pytest.raises(ValueError, match="turn_penalty"):
         Trainer(tmp_path / "x", PPOConfig(turn_penalty=1.0), "altitude", {"num_envs": 2}, progress=False)
+    with pytest.warns(UserWarning, match="turn_penalty 2.0 is above ppo.alive_bonus 0.0"):
+        Trainer(tmp_path / "w", PPOConfig(turn_penalty=2.0), "goal", {"num_envs": 2, "species": ("hoverfly",)}, progress=False)

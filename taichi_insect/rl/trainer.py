@@ -13,6 +13,7 @@ import json
 import random
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -74,6 +75,10 @@ class Trainer:
         env = self.env
         if ppo.turn_penalty and not hasattr(env, "sim"):
             raise ValueError(f"turn_penalty needs an insect environment (task {task!r} has no body)")
+        if ppo.turn_penalty > ppo.alive_bonus:
+            warnings.warn(f"ppo.turn_penalty {ppo.turn_penalty} is above ppo.alive_bonus {ppo.alive_bonus}: "
+                          "a step can then cost more than staying alive earns, and crashing early can pay "
+                          "(measured: a Morpho fine-tune at 3.0 against 1.0, policies README)", stacklevel=2)
         if ppo.progress_bonus and not hasattr(env, "top_speed_step_m"):
             raise ValueError(f"progress_bonus needs an insect environment (task {task!r} has no "
                              "species speeds)")
