@@ -79,21 +79,27 @@ def test_action_bound_coef_must_not_be_negative():
 
 
 def test_turn_cost_is_half_one_minus_cos_of_a_turn_and_ignores_rotation_about_the_span():
+    import numpy as np
+
     from taichi_insect.frames import quat_from_euler, quat_multiply
     from taichi_insect.rl.rewards import turn_cost
-    import numpy as np
+
+    def t(a):
+        return torch.as_tensor(a, dtype=torch.float64)
+
     g = np.random.default_rng(0)
     n = 64
-    q0 = np.asarray(quat_from_euler(g.uniform(-1.2, 1.2, n), g.uniform(-1.5, 1.5, n), g.uniform(-np.pi, np.pi, n)))
+    q0 = np.asarray(quat_from_euler(g.uniform(-1.2, 1.2, n), g.uniform(-1.5, 1.5, n),
+                                    g.uniform(-np.pi, np.pi, n)))
     dpsi, alpha = g.uniform(-np.pi, np.pi, n), g.uniform(-np.pi, np.pi, n)
     turn = np.stack([np.cos(dpsi / 2), 0 * dpsi, 0 * dpsi, np.sin(dpsi / 2)], -1)  # about world z
     swing = np.stack([np.cos(alpha / 2), 0 * alpha, np.sin(alpha / 2), 0 * alpha], -1)  # about body y
-    t = lambda a: torch.as_tensor(a, dtype=torch.float64)
     turned = quat_multiply(turn, q0)
     torch.testing.assert_close(turn_cost(t(q0), t(turned)), t(0.5 * (1 - np.cos(dpsi))))
     torch.testing.assert_close(turn_cost(t(q0), t(-turned)), t(0.5 * (1 - np.cos(dpsi))))  # q, -q alike
     # the within-beat pitch swing, a rotation about the span axis, costs nothing at any attitude
-    torch.testing.assert_close(turn_cost(t(q0), t(quat_multiply(q0, swing))), t(np.zeros(n)), atol=1e-9, rtol=0)
+    torch.testing.assert_close(turn_cost(t(q0), t(quat_multiply(q0, swing))), t(np.zeros(n)),
+                               atol=1e-9, rtol=0)
     # a swing and a turn: the turn alone
     both = quat_multiply(turn, quat_multiply(q0, swing))
     torch.testing.assert_close(turn_cost(t(q0), t(both)), t(0.5 * (1 - np.cos(dpsi))))
@@ -120,4 +126,5 @@ def test_turn_penalty_enters_the_update_and_skips_episode_ends(tmp_path, f32):
     with pytest.raises(ValueError, match="turn_penalty"):
         Trainer(tmp_path / "x", PPOConfig(turn_penalty=1.0), "altitude", {"num_envs": 2}, progress=False)
     with pytest.warns(UserWarning, match="turn_penalty 2.0 is above ppo.alive_bonus 0.0"):
-        Trainer(tmp_path / "w", PPOConfig(turn_penalty=2.0), "goal", {"num_envs": 2, "species": ("hoverfly",)}, progress=False)
+        Trainer(tmp_path / "w", PPOConfig(turn_penalty=2.0), "goal",
+                {"num_envs": 2, "species": ("hoverfly",)}, progress=False)

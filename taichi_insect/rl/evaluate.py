@@ -67,15 +67,15 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
         env.weights.copy_(rw.weights().to(env.weights.dtype))
     obs, _ = env.reset(seed=int(seed), options={"randomize_clocks": False})
     gen = torch.Generator().manual_seed(int(seed))
-    tracker = EpisodeTracker(n, envs.task_of(env), envs.body_length(env), env.max_steps,
-                             envs.control_period(env))
+    period = envs.control_period(env)
+    tracker = EpisodeTracker(n, envs.task_of(env), envs.body_length(env), env.max_steps, period)
     active = torch.ones(n, dtype=torch.bool)
     results = {}
     names = envs.species_names(env)
     cmd_amp, cmd_freq = {s: [] for s in set(names)}, {s: [] for s in set(names)}
     kinds = sorted(set(names))
     species_of = torch.tensor([kinds.index(s) for s in names])
-    period_s = envs.control_period(env).cpu()
+    period_s = period.cpu()
     motion = BodyMotion(n)
     w0 = rw.w0
     with torch.no_grad():

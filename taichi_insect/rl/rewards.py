@@ -67,13 +67,14 @@ def turn_cost(q_before, q_after):
     of the body's span axis (body y, the wings' axis), the heading of its horizontal part.
     Ours, not the paper's: a turn dpsi about the vertical costs (1 - cos dpsi) / 2 at any
     attitude, none 0 and a half turn 1; bounded, so an alive bonus above its weight outweighs it
-    at every step, and it alone cannot make crashing early pay. The within-beat pitch swing (a rotation about the span axis) costs nothing,
-    and so does a roll of a level body; a span axis near the vertical has no defined heading
-    (the cost there is noisy, about 1/2 on average). Meant against spinning gaits (the Morpho
-    `goal` policy's 260 deg/s); measured, it did not remove that spin (policies README). Two
-    forms were tried first: the same change weighted by the axis' horizontal length, which a
-    fine-tune evaded by rolling, and the twist about the vertical of the rotation between the
-    steps, which the beat-to-beat pitch and roll wobble dominated."""
+    at every step, and it alone cannot make crashing early pay. The within-beat pitch swing (a
+    rotation about the span axis) costs nothing, and so does a roll of a level body; a span axis
+    near the vertical has no defined heading (the cost there is noisy, about 1/2 on average).
+    Meant against spinning gaits (the Morpho `goal` policy's 260 deg/s); measured, it did not
+    remove that spin (policies README). Two forms were tried first: the same change weighted by
+    the axis' horizontal length, which a fine-tune evaded by rolling, and the twist about the
+    vertical of the rotation between the steps, which the beat-to-beat pitch and roll wobble
+    dominated."""
     h0, h1 = span_heading(q_before), span_heading(q_after)
     cos = (h0 * h1).sum(-1) / (h0.norm(dim=-1) * h1.norm(dim=-1) + 1e-12)
     return 0.5 * (1.0 - cos)

@@ -91,11 +91,12 @@ def fly_swarm(policies: dict, scene="pillars", insects: int = 256, seconds: floa
     for f in flights:
         env = f.env
         n = env.num_envs
-        tracker = EpisodeTracker(n, f.task, envs.body_length(env), env.max_steps, envs.control_period(env))
+        control_s = envs.control_period(env)
+        tracker = EpisodeTracker(n, f.task, envs.body_length(env), env.max_steps, control_s)
         obs = env.obs
         amp, freq, done_rec = [], [], {}
         motion = BodyMotion(n)
-        period_s = envs.control_period(env).cpu()
+        period_s = control_s.cpu()
         _record(f)
         with torch.no_grad():
             for k in range(steps[f.name]):

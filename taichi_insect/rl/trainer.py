@@ -73,7 +73,7 @@ class Trainer:
             torch.manual_seed(ppo.seed)
         self.env = envs.make_env(task, **self.env_overrides)
         env = self.env
-        if ppo.turn_penalty and not hasattr(env, "sim"):
+        if ppo.turn_penalty and envs.is_toy(env):
             raise ValueError(f"turn_penalty needs an insect environment (task {task!r} has no body)")
         if ppo.turn_penalty > ppo.alive_bonus:
             warnings.warn(f"ppo.turn_penalty {ppo.turn_penalty} is above ppo.alive_bonus {ppo.alive_bonus}: "
