@@ -13,6 +13,10 @@ W(phi) = a0 + r(t) sum_n [a_n cos(2 pi n phi) + b_n sin(2 pi n phi)], where
   printed jumps by 1/(1+e^(g/2)) of the step at both ends).
 - Commands (A*, f*) given at any time are latched at the next wingbeat boundary, per
   side (left and right wings commanded independently, the policy's A_l, A_r, f_l, f_r).
+  With `latches` = 2 (our option, not the paper's) they are latched at mid-beat too, and
+  each transition runs over the first `transition_fraction` of its half-beat: a
+  controller can then set the downstroke and the upstroke apart, as flies do when they
+  steer. The default, 1, is the paper's scheme.
 
 The `cosine` variant (Chen et al. 2022, the ablation of Table III) keeps only the first
 harmonic and switches amplitude and frequency abruptly at each wingbeat boundary.
@@ -55,20 +59,22 @@ def normalised_sigmoid(s, gamma):
     return (sig - s0) / span - d0 * p, d1 / span - d0 * p1, d2 / span - d0 * p2
 
 
-def transition_clock(wb, tau, gamma):
+def transition_clock(wb, tau, gamma, latches=1):
     """(g, dg/ds, d2g/ds2, ds/dt, d2s/dt2) of the Eq 2 transition at each side's phase.
 
-    s = (phase within the wingbeat) / tau; slopes are zero once the transition is over.
-    The frequency blends with g too, so ds/dt = f / tau and d2s/dt2 = (df/dt) / tau.
+    s = (phase within the latch interval, in intervals) / tau; slopes are zero once the
+    transition is over. The frequency blends with g too, so ds/dt = latches f / tau and
+    d2s/dt2 = latches (df/dt) / tau.
     """
-    phase = wb[..., PHASE]
-    s = (phase - np.floor(phase)) / tau
+    u = latches * wb[..., PHASE]
+    s = (u - np.floor(u)) / tau
     inside = s < 1.0
     g, g1, g2 = normalised_sigmoid(s, gamma)
     g1, g2 = np.where(inside, g1, 0.0), np.where(inside, g2, 0.0)
     d_freq = wb[..., FREQ_TO] - wb[..., FREQ_FROM]
-    s_dot = (wb[..., FREQ_FROM] + d_freq * g) / tau
-    return g, g1, g2, s_dot, d_freq * g1 * s_dot / tau
+    tau_l = tau / latches  # the transition's length in wingbeats
+    s_dot = (wb[..., FREQ_FROM] + d_freq * g) / tau_l
+    return g, g1, g2, s_dot, d_freq * g1 * s_dot / tau_l
 
 
 def blend(v_from, v_to, clock):
@@ -78,7 +84,7 @@ def blend(v_from, v_to, clock):
     return v_from + d * g, d * g1 * s_dot, d * (g2 * s_dot**2 + g1 * s_ddot)
 
 
-def command_profile(wb, tau, gamma, variant=0):
+def command_profile(wb, tau, gamma, variant=0, latches=1):
     """Amplitude and frequency of one side at its current phase.
 
     wb: (..., N_WB_STATE) side state. Returns A, dA/dt, d2A/dt2 (rad, rad/s, rad/s^2)
@@ -87,13 +93,13 @@ def command_profile(wb, tau, gamma, variant=0):
     if variant == VARIANTS["cosine"]:
         zero = np.zeros_like(wb[..., PHASE])
         return wb[..., AMP_TO], zero, zero, wb[..., FREQ_TO], zero
-    clock = transition_clock(wb, tau, gamma)
+    clock = transition_clock(wb, tau, gamma, latches)
     amp, amp_dot, amp_ddot = blend(wb[..., AMP_FROM], wb[..., AMP_TO], clock)
     f, f_dot, _ = blend(wb[..., FREQ_FROM], wb[..., FREQ_TO], clock)
     return amp, amp_dot, amp_ddot, f, f_dot
 
 
-def offset_profile(wb, tau, gamma, variant=0):
+def offset_profile(wb, tau, gamma, variant=0, latches=1):
     """Stroke-mean offset of one side and its two time derivatives (rad, rad/s, rad/s^2).
 
     Commanded like the amplitude: latched at the wingbeat boundary, blended over the
@@ -102,30 +108,29 @@ def offset_profile(wb, tau, gamma, variant=0):
     if variant == VARIANTS["cosine"]:
         zero = np.zeros_like(wb[..., PHASE])
         return wb[..., OFF_TO], zero, zero
-    return blend(wb[..., OFF_FROM], wb[..., OFF_TO], transition_clock(wb, tau, gamma))
+    return blend(wb[..., OFF_FROM], wb[..., OFF_TO], transition_clock(wb, tau, gamma, latches))
 
 
-def frequency_at(wb, phase, tau, gamma, variant=0):
-    """Blended frequency at a trial phase inside (or just past) the current wingbeat."""
+def frequency_at(wb, phase, tau, gamma, variant=0, latches=1):
+    """Blended frequency at a trial phase inside (or just past) the current latch interval."""
     if variant == VARIANTS["cosine"]:
         return wb[..., FREQ_TO]
-    beat = np.floor(wb[..., PHASE])
-    s = np.where(phase - beat >= 1.0, 1.0, (phase - beat) / tau)
+    u = latches * phase - np.floor(latches * wb[..., PHASE])
+    s = np.where(u >= 1.0, 1.0, u / tau)
     g, _, _ = normalised_sigmoid(s, gamma)
     return wb[..., FREQ_FROM] + (wb[..., FREQ_TO] - wb[..., FREQ_FROM]) * g
 
 
-def advance(wb, dt, tau, gamma, variant=0):
-    """One substep of the phase (midpoint rule), latching commands at beat boundaries.
-
-    Returns the new side state (copy), shape like `wb`.
+def advance(wb, dt, tau, gamma, variant=0, latches=1):
+    """One substep of the phase (midpoint rule), latching commands at latch boundaries
+    (`latches` per wingbeat). Returns the new side state (copy), shape like `wb`.
     """
     wb = np.array(wb, dtype=float, copy=True)
     phase = wb[..., PHASE]
-    f0 = frequency_at(wb, phase, tau, gamma, variant)
-    f_mid = frequency_at(wb, phase + 0.5 * dt * f0, tau, gamma, variant)
+    f0 = frequency_at(wb, phase, tau, gamma, variant, latches)
+    f_mid = frequency_at(wb, phase + 0.5 * dt * f0, tau, gamma, variant, latches)
     new_phase = phase + dt * f_mid
-    crossed = np.floor(new_phase) > np.floor(phase)
+    crossed = np.floor(latches * new_phase) > np.floor(latches * phase)
     wb[..., AMP_FROM] = np.where(crossed, wb[..., AMP_TO], wb[..., AMP_FROM])
     wb[..., AMP_TO] = np.where(crossed, wb[..., AMP_CMD], wb[..., AMP_TO])
     wb[..., FREQ_FROM] = np.where(crossed, wb[..., FREQ_TO], wb[..., FREQ_FROM])
@@ -192,7 +197,7 @@ def initial_side_state(phase0, amp, freq):
     return wb
 
 
-def trace(species, commands, dt, steps, phase0=0.0, variant=0, pair=0):
+def trace(species, commands, dt, steps, phase0=0.0, variant=0, pair=0, latches=1):
     """Angles of the left wing of `pair` over `steps` substeps for a command schedule.
 
     commands: callable step -> (amp_rad, freq_hz[, stroke_offset_rad]) or None (keep),
@@ -213,12 +218,12 @@ def trace(species, commands, dt, steps, phase0=0.0, variant=0, pair=0):
             wb[AMP_CMD], wb[FREQ_CMD] = cmd[0], cmd[1]
             if len(cmd) > 2:
                 wb[OFF_CMD] = cmd[2]
-        amp, amp_d, amp_dd, f, f_d = command_profile(wb, tau, gamma, variant)
+        amp, amp_d, amp_dd, f, f_d = command_profile(wb, tau, gamma, variant, latches)
         angle, rate, acc = wing_angles(coeffs, species.amplitude_scaled, amp_b, amp, amp_d,
                                        amp_dd, wb[PHASE], f, f_d, variant,
-                                       offset=offset_profile(wb, tau, gamma, variant))
+                                       offset=offset_profile(wb, tau, gamma, variant, latches))
         for k, v in zip(("time", "phase", "angle", "rate", "acc", "amp", "freq"),
                         (i * dt, wb[PHASE], angle, rate, acc, amp, f)):
             out[k].append(np.array(v, float))
-        wb = advance(wb, dt, tau, gamma, variant)
+        wb = advance(wb, dt, tau, gamma, variant, latches)
     return {k: np.array(v) for k, v in out.items()}

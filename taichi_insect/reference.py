@@ -147,7 +147,7 @@ def step(state, wb, diag, species_id, free, table, wind, external=None, variant=
     dt, steps = body[:, L.DT], body[:, L.STEPS].astype(int)
     mass = body[:, L.MASS, None]
     inertia = body[:, [L.IXX, L.IYY, L.IZZ]]
-    tau, gamma = body[:, L.TAU], body[:, L.GAMMA]
+    tau, gamma, latches = body[:, L.TAU], body[:, L.GAMMA], body[:, L.LATCHES]
     n_pairs = body[:, L.N_PAIRS].astype(int)
     free = np.asarray(free) != 0
     pos, vel = state[:, 0:3].copy(), state[:, 7:10].copy()
@@ -165,8 +165,8 @@ def step(state, wb, diag, species_id, free, table, wind, external=None, variant=
         u_air_b = np.einsum("nji,nj->ni", rot, np.asarray(wind)[None] - vel)
         f_body, tq, jac = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3))
         for side in (0, 1):
-            prof = kinematics.command_profile(wb[:, side], tau, gamma, variant)
-            off = kinematics.offset_profile(wb[:, side], tau, gamma, variant)
+            prof = kinematics.command_profile(wb[:, side], tau, gamma, variant, latches)
+            off = kinematics.offset_profile(wb[:, side], tau, gamma, variant, latches)
             for p in range(n_pairs.max()):
                 has = p < n_pairs
                 f, t, j = wing_loads(table, sid, p, side, prof, wb[:, side, kinematics.PHASE], w,
@@ -189,7 +189,7 @@ def step(state, wb, diag, species_id, free, table, wind, external=None, variant=
         wdot = np.where(move, _euler_rhs(x, t_eff + t_ext, inertia)[:, 4:], wdot)
         x = np.where(move, _rotate_rk4(x, t_eff + t_ext, inertia, dt), x)
         for side in (0, 1):
-            adv = kinematics.advance(wb[:, side], dt, tau, gamma, variant)
+            adv = kinematics.advance(wb[:, side], dt, tau, gamma, variant, latches)
             wb[:, side] = np.where(live[:, None], adv, wb[:, side])
     state[:, 0:3], state[:, 3:7], state[:, 7:10], state[:, 10:13] = pos, x[:, :4], vel, x[:, 4:]
     diag[:, L.AX:L.AZ + 1], diag[:, L.DWX:L.DWZ + 1] = acc, wdot

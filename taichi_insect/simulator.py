@@ -48,6 +48,8 @@ class Simulator:
     species: list of species (names, paths or Species); species_id: (N,) index into it.
     model: "full" | "qs" | "qs_am" (aerodynamic terms); kinematics: "fourier" | "cosine".
     control_wingbeats: control interval in baseline wingbeats (one `step`).
+    latches_per_wingbeat: 1 (commands take effect at each wingbeat start, the paper's) or
+    2 (at mid-beat too); one number or one per species.
     blade_elements / substeps_per_wingbeat / aero override the species' settings;
     wings=False simulates bare bodies (no aerodynamic force).
     """
@@ -55,7 +57,7 @@ class Simulator:
     def __init__(self, species, species_id, *, model="full", kinematics="fourier",
                  control_wingbeats=1.0, wind=(0.0, 0.0, 0.0), gravity=GRAVITY,
                  precision=None, arch=None, blade_elements=None, substeps_per_wingbeat=None,
-                 aero=None, wings=True):
+                 aero=None, wings=True, latches_per_wingbeat=1):
         if model not in MODELS:
             raise ValueError(f"model {model!r} unknown; allowed: {', '.join(MODELS)}")
         if kinematics not in VARIANTS:
@@ -65,7 +67,7 @@ class Simulator:
         self.dtype = self.config.torch_dtype
         self.species = [s if isinstance(s, Species) else load_species(s) for s in species]
         self.table = SpeciesTable.build(self.species, control_wingbeats, blade_elements,
-                                        substeps_per_wingbeat, aero)
+                                        substeps_per_wingbeat, aero, latches_per_wingbeat)
         if not wings:  # a bare body: no aerodynamic force (tests of the integrator)
             self.table.body[:, L.N_PAIRS] = 0
         ids = torch.as_tensor(np.asarray(species_id), dtype=torch.int32)
@@ -152,7 +154,7 @@ class Simulator:
     def set_commands(self, amplitude=None, frequency=None, stroke_offset=None):
         """Commanded amplitude (N, 2) rad, frequency (N, 2) Hz and stroke-mean offset (N, 2)
         rad (the extended action space; positive shifts the stroke toward the tail), latched
-        at each side's next wingbeat."""
+        at each side's next wingbeat (or half-beat, with latches_per_wingbeat = 2)."""
         if amplitude is not None:
             self.wingbeat[..., AMP_CMD] = torch.as_tensor(amplitude, device=self.device, dtype=self.dtype)
         if frequency is not None:

@@ -10,6 +10,7 @@ from taichi_insect.kernels import layout as L
 from taichi_insect.species import MAX_HARMONICS, Species
 
 N_COEFF = 2 * MAX_HARMONICS + 1
+LATCH_CHOICES = (1.0, 2.0)  # command latches per wingbeat (see kinematics.py)
 
 
 @dataclass
@@ -25,9 +26,10 @@ class SpeciesTable:
     @classmethod
     def build(cls, species: list[Species], control_wingbeats: float = 1.0,
               blade_elements: int | None = None, substeps_per_wingbeat: int | None = None,
-              aero: dict | None = None) -> SpeciesTable:
+              aero: dict | None = None, latches_per_wingbeat=1) -> SpeciesTable:
         """Tabulate species. control_wingbeats: control interval in baseline wingbeats (one
-        number, or one per species).
+        number, or one per species); latches_per_wingbeat: 1 (commands take effect at each
+        wingbeat start, the paper's) or 2 (also at mid-beat), one number or one per species.
 
         blade_elements / substeps_per_wingbeat override the species' settings (tests of
         convergence); aero overrides {"C_Pa", "C_D0", "C_r", "C_am"} for every species.
@@ -39,6 +41,10 @@ class SpeciesTable:
         coeff = np.zeros((s_count, 2, 3, N_COEFF))
         elem = np.zeros((s_count, 2, k_max, L.N_ELEM))
         beats = np.broadcast_to(np.asarray(control_wingbeats, float), (s_count,))
+        latches = np.broadcast_to(np.asarray(latches_per_wingbeat, float), (s_count,))
+        for sp, n_latch in zip(species, latches):
+            if n_latch not in LATCH_CHOICES:
+                raise ValueError(f"latches_per_wingbeat of {sp.name!r} is {n_latch:g}; allowed: 1 or 2")
         for s, sp in enumerate(species):
             subs = substeps_per_wingbeat or sp.substeps_per_wingbeat
             inertia = np.diag(sp.inertia_kg_m2)
@@ -47,6 +53,7 @@ class SpeciesTable:
             body[s, [L.MASS, L.IXX, L.IYY, L.IZZ]] = [sp.mass_kg, *inertia]
             body[s, L.AMP_B] = sp.baseline_amplitude_rad
             body[s, L.TAU], body[s, L.GAMMA] = sp.transition_fraction, sp.transition_gamma
+            body[s, L.LATCHES] = latches[s]
             body[s, [L.C_PA, L.C_D0, L.C_R]] = [c["C_Pa"], c["C_D0"], c["C_r"]]
             body[s, L.RHO] = sp.air_density
             body[s, L.DT] = 1.0 / (sp.baseline_frequency_hz * subs)

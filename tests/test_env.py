@@ -5,6 +5,7 @@ import math
 import pytest
 import torch
 
+from taichi_insect.kernels import layout as L
 from taichi_insect.rl.config import TASKS
 
 
@@ -219,3 +220,24 @@ def test_observed_target_displacement_is_capped_in_length_not_direction(f32):
     q = near.sim.quaternion.double()
     true = rotate_into_body(q, near._target() - near.sim.position.double())
     torch.testing.assert_close(obs["state"][:, :3].double(), true, atol=1e-5, rtol=0)
+
+
+def test_mid_beat_latches_and_the_observed_phase(f32):
+    """latches_per_wingbeat 2 with a half-beat control period: each step's command acts from
+    the next half-beat; observe_phase appends (cos, sin) of both sides' phases."""
+    env = make(task="hover", num_envs=2, species=("morpho",), action_set="extended",
+               latches_per_wingbeat={"morpho": 2}, control_wingbeats={"morpho": 0.5},
+               observe_phase=True)
+    assert env.single_observation_space["state"].shape == (25,)
+    assert float(env.sim.tables["body"][0, L.LATCHES]) == 2.0
+    obs, _ = env.reset(seed=0)
+    angle = 2 * math.pi * env.sim.wingbeat[..., 0].double()
+    want = torch.cat([torch.cos(angle), torch.sin(angle)], -1)
+    assert torch.allclose(obs["state"][:, 21:].double(), want, atol=1e-6)
+    a = env.trim_action.clone()
+    a[:, 0] = 1.0
+    env.step(a)  # half a baseline wingbeat: every side crosses one half-beat boundary
+    wb = env.sim.wingbeat.double()
+    assert torch.allclose(wb[:, 0, 2], wb[:, 0, 5])  # AMP_TO == AMP_CMD on the left
+    with pytest.raises(ValueError, match="latches_per_wingbeat"):
+        make(latches_per_wingbeat={"morpho": 4})

@@ -26,7 +26,7 @@ def schedule(sp, at_amp, at_freq):
     return cmd
 
 
-def taichi_trace(sp, commands, dt, steps, variant):
+def taichi_trace(sp, commands, dt, steps, variant, latches=1):
     from taichi_insect.kernels import wingbeat as W
 
     wp = sp.wing_pairs[0]
@@ -39,33 +39,35 @@ def taichi_trace(sp, commands, dt, steps, variant):
             assert len(c) == 2, "the Taichi trace kernel takes no offset commands"
     wb0 = K.initial_side_state(0.0, sp.baseline_amplitude_rad, sp.baseline_frequency_hz)
     out = np.zeros((steps, 11))
-    params = np.array([dt, sp.transition_fraction, sp.transition_gamma, sp.baseline_amplitude_rad])
+    params = np.array([dt, sp.transition_fraction, sp.transition_gamma, sp.baseline_amplitude_rad,
+                       latches])
     W.trace_wingbeat(coeffs, np.array(sp.amplitude_scaled, float), params, cmd, wb0, variant, out)
     return out
 
 
-@pytest.mark.parametrize("name", ["hoverfly", "morpho"])
+@pytest.mark.parametrize("name,latches", [("hoverfly", 1), ("morpho", 1), ("morpho", 2)])
 @pytest.mark.parametrize("variant", [0, 1])
-def test_taichi_matches_numpy_reference(ti64, name, variant):
+def test_taichi_matches_numpy_reference(ti64, name, variant, latches):
     sp = load_species(name)
     dt = 1.0 / (sp.baseline_frequency_hz * 64)
     full = schedule(sp, 70, 200)
     cmd = lambda i: None if full(i) is None else full(i)[:2]  # noqa: E731
-    ref = K.trace(sp, cmd, dt, 400, variant=variant)
-    out = taichi_trace(sp, cmd, dt, 400, variant)
+    ref = K.trace(sp, cmd, dt, 400, variant=variant, latches=latches)
+    out = taichi_trace(sp, cmd, dt, 400, variant, latches)
     assert np.allclose(out[:, 0], ref["phase"], rtol=0, atol=1e-12)
     for j, key in enumerate(("angle", "rate", "acc")):
         scale = np.abs(ref[key]).max()
         assert np.abs(out[:, 1 + 3 * j:4 + 3 * j] - ref[key]).max() <= 1e-12 * scale, key
 
 
-def test_analytic_derivatives_match_finite_differences():
+@pytest.mark.parametrize("latches", [1, 2])
+def test_analytic_derivatives_match_finite_differences(latches):
     sp = load_species("hoverfly")
     dt = 1.0 / (sp.baseline_frequency_hz * 4000)
-    tr = K.trace(sp, schedule(sp, 1500, 9000), dt, 12000)
+    tr = K.trace(sp, schedule(sp, 1500, 9000), dt, 12000, latches=latches)
     # accelerations may jump (finitely) where a transition starts or ends: skip those samples
-    frac = tr["phase"] - np.floor(tr["phase"])
-    stage = np.floor(tr["phase"]) * 2 + (frac >= sp.transition_fraction)
+    u = latches * tr["phase"]
+    stage = np.floor(u) * 2 + (u - np.floor(u) >= sp.transition_fraction)
     smooth = stage[2:] == stage[:-2]
     for key, deriv, mask in (("angle", "rate", np.ones_like(smooth)), ("rate", "acc", smooth)):
         fd = (tr[key][2:] - tr[key][:-2]) / (2 * dt)
@@ -78,11 +80,11 @@ def max_jump(series, dt, rate_scale):
     return np.abs(np.diff(series, axis=0)).max(0) / (rate_scale * dt)
 
 
-@pytest.mark.parametrize("name", ["hoverfly", "morpho"])
-def test_angles_and_rates_continuous_across_amplitude_and_frequency_steps(name):
+@pytest.mark.parametrize("name,latches", [("hoverfly", 1), ("morpho", 1), ("morpho", 2)])
+def test_angles_and_rates_continuous_across_amplitude_and_frequency_steps(name, latches):
     sp = load_species(name)
     dt = 1.0 / (sp.baseline_frequency_hz * 2000)
-    smooth = K.trace(sp, schedule(sp, 700, 4300), dt, 9000, variant=0)
+    smooth = K.trace(sp, schedule(sp, 700, 4300), dt, 9000, variant=0, latches=latches)
     cosine = K.trace(sp, schedule(sp, 700, 4300), dt, 9000, variant=1)
     # a continuous signal moves at most max|rate| * dt per sample (plus rounding)
     for tr, bound in ((smooth, 1.05),):
@@ -111,6 +113,39 @@ def test_amplitude_and_frequency_reach_their_commands():
     last = (tr["phase"] >= np.floor(tr["phase"][-1]) - 1) & (tr["phase"] < np.floor(tr["phase"][-1]))
     ptp = np.ptp(tr["angle"][last, 0])
     assert ptp == pytest.approx(STEP_AMP * amp_b, rel=2e-3)
+
+
+def test_mid_beat_latch_sets_the_two_half_strokes_apart():
+    """latches = 2: a command given in the downstroke acts from mid-beat on, so the stroke
+    of one wingbeat goes down with the old amplitude and back up with the new one."""
+    sp = load_species("morpho")
+    amp_b, f_b = sp.baseline_amplitude_rad, sp.baseline_frequency_hz
+    dt = 1.0 / (f_b * 400)
+    cmd = lambda i: (1.3 * amp_b, f_b) if i == 40 else None  # noqa: E731  (at phase 0.1)
+    two = K.trace(sp, cmd, dt, 800, latches=2)
+    one = K.trace(sp, cmd, dt, 800, latches=1)
+    before = two["phase"] < 0.5
+    assert np.allclose(two["amp"][before], amp_b, rtol=0, atol=1e-15)
+    assert np.allclose(one["amp"][one["phase"] < 1.0], amp_b, rtol=0, atol=1e-15)
+    # the new amplitude is reached after the transition of the half-beat (tau / 2 beats)
+    done = (two["phase"] >= 0.5 + sp.transition_fraction / 2 + 1e-9) & (two["phase"] < 1.5)
+    assert done.any() and np.allclose(two["amp"][done], 1.3 * amp_b, rtol=1e-12)
+    # stroke = a0 + r * a1 cos(2 pi phase) (Morpho: one cosine term): the bottom reversal at
+    # phase 0.5 keeps the old amplitude, the top one at phase 1 has the new one
+    a0 = sp.wing_pairs[0].stroke.a0
+    a1 = sp.wing_pairs[0].stroke.a[0]
+    i_mid = np.argmin(np.abs(two["phase"] - 0.5))
+    i_top = np.argmin(np.abs(two["phase"] - 1.0))
+    assert two["angle"][i_mid, 0] == pytest.approx(a0 - a1, abs=1e-3)
+    assert two["angle"][i_top, 0] == pytest.approx(a0 + 1.3 * a1, abs=1e-3)
+    assert one["angle"][i_top, 0] == pytest.approx(a0 + a1, abs=1e-3)
+
+
+def test_latches_other_than_one_or_two_are_refused():
+    from taichi_insect.species_table import SpeciesTable
+
+    with pytest.raises(ValueError, match="latches_per_wingbeat of 'morpho' is 3; allowed: 1 or 2"):
+        SpeciesTable.build([load_species("morpho")], latches_per_wingbeat=3)
 
 
 def test_normalised_sigmoid_hits_exact_ends():

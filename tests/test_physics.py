@@ -41,6 +41,28 @@ def test_taichi_f64_matches_numpy_reference(ti64, model, kinematics):
         assert np.all(np.abs(got - want) <= 1e-9 * scale + 1e-300), np.abs(got - want).max()
 
 
+def test_mid_beat_latches_match_numpy_reference(ti64):
+    """latches_per_wingbeat per species (1, 2, 2) over 1.3 wingbeats: the Taichi step and the
+    float64 reference agree, and the two-latch species took their commands at mid-beat."""
+    sim = make(ti64, ["hoverfly", "morpho", "bumblebee"], [0, 1, 2, 1], control_wingbeats=1.3,
+               latches_per_wingbeat=[1, 2, 2])
+    from taichi_insect.kinematics import AMP_CMD, AMP_TO, PHASE
+
+    stir(sim, seed=3)
+    sim.wingbeat[:, :, PHASE] = torch.tensor([0.1, 0.1, 0.1, 0.6], dtype=sim.dtype)[:, None]
+    ref = sim.reference_step()
+    sim.advance()
+    for got, want in zip(sim.numpy_state(), ref):
+        scale = np.abs(want).max(0) + 1e-300
+        assert np.all(np.abs(got - want) <= 1e-9 * scale + 1e-300), np.abs(got - want).max()
+
+    wb = sim.wingbeat.double()
+    assert (wb[:, :, AMP_TO] == wb[:, :, AMP_CMD]).all()  # every insect crossed a latch
+    # one latch per beat: the hoverfly (from 0.1) crossed phase 1 only; the two-latch insects
+    # at 0.1 crossed 0.5 and 1.0, the one at 0.6 crossed 1.0 and 1.5
+    assert float(wb[0, 0, PHASE]) > 1.0 and float(wb[3, 0, PHASE]) > 1.5
+
+
 def test_float32_agrees_with_float64_within_stated_tolerance(ti64):
     """f32 on the CPU: positions after one wingbeat within 1e-4 of the motion (stated)."""
     from taichi_insect import backend

@@ -17,7 +17,8 @@ MASS, IXX, IYY, IZZ, AMP_B, TAU, GAMMA, C_PA, C_D0, C_R, RHO, DT, STEPS, N_PAIRS
 SCALED0 = 14  # 14, 15, 16: stroke, deviation, rotation scale with A / A_b (1) or not (0)
 F_BASE = 17   # baseline frequency (Hz)
 C_AM = 18     # added-mass coefficient (1 = Sedov flat plate)
-N_BODY = 19
+LATCHES = 19  # command latches per wingbeat (1: at each wingbeat start; 2: also at mid-beat)
+N_BODY = 20
 
 # pair columns
 HX, HY, HZ, ETA0, N_ELEMS, ACTIVE = range(6)

@@ -139,7 +139,7 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
         n_pairs = ti.cast(body[sid, L.N_PAIRS], ti.i32)
         mass = body[sid, L.MASS]
         inertia = ti.Vector([body[sid, L.IXX], body[sid, L.IYY], body[sid, L.IZZ]])
-        tau, gamma = body[sid, L.TAU], body[sid, L.GAMMA]
+        tau, gamma, latches = body[sid, L.TAU], body[sid, L.GAMMA], body[sid, L.LATCHES]
         pos = ti.Vector([state[i, L.PX], state[i, L.PY], state[i, L.PZ]])
         vel = ti.Vector([state[i, L.VX], state[i, L.VY], state[i, L.VZ]])
         # rotational state x = (q_w, q_x, q_y, q_z, w_x, w_y, w_z)
@@ -168,8 +168,8 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
             jac = ti.Matrix.zero(float, 3, 3)
             for sd in ti.static(range(2)):
                 side_state = ti.Vector([sides[sd, j] for j in ti.static(range(wingbeat.N_WB_STATE))])
-                prof = wingbeat.command_profile(side_state, tau, gamma, variant)
-                off = wingbeat.offset_profile(side_state, tau, gamma, variant)
+                prof = wingbeat.command_profile(side_state, tau, gamma, latches, variant)
+                off = wingbeat.offset_profile(side_state, tau, gamma, latches, variant)
                 for p in range(n_pairs):
                     elements = ti.cast(pair[sid, p, L.N_ELEMS], ti.i32)
                     loads = wing_loads(body, pair, coeff, elem, sid, p, sd, prof, off,
@@ -193,7 +193,7 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
                 x = rotate_rk4(x, t_eff + t_ext, inertia, dt)
             for sd in ti.static(range(2)):
                 side_state = ti.Vector([sides[sd, j] for j in ti.static(range(wingbeat.N_WB_STATE))])
-                side_state = wingbeat.advance_side(side_state, dt, tau, gamma, variant)
+                side_state = wingbeat.advance_side(side_state, dt, tau, gamma, latches, variant)
                 for j in ti.static(range(wingbeat.N_WB_STATE)):
                     sides[sd, j] = side_state[j]
         for j in ti.static(range(3)):

@@ -4,6 +4,9 @@ See `taichi_insect.kinematics` for the model (Lu et al. Eqs 1-2 with an accumula
 phase and a normalised sigmoid). Side state vectors have N_WB_STATE = 10 components:
 phase (wingbeats), amp_from, amp_to (rad), freq_from, freq_to (Hz), amp_cmd (rad),
 freq_cmd (Hz), and the stroke-mean offset off_from, off_to, off_cmd (rad).
+`latches` (1 or 2, a float) is the number of command latches per wingbeat: 1 latches at
+each wingbeat start, 2 also at mid-beat; the Eq 2 transition runs over the first `tau`
+of each latch interval.
 """
 
 import taichi as ti
@@ -33,21 +36,23 @@ def normalised_sigmoid(s, gamma):
 
 
 @ti.func
-def transition_clock(wb, tau, gamma):
+def transition_clock(wb, tau, gamma, latches):
     """vec5 (g, dg/ds, d2g/ds2, ds/dt, d2s/dt2) of the Eq 2 transition at the side's phase.
 
-    s = (phase within the wingbeat) / tau; the slopes are zero once the transition is over.
-    The frequency itself blends with g, so ds/dt = f / tau and d2s/dt2 = (df/dt) / tau.
+    s = (phase within the latch interval, in intervals) / tau; the slopes are zero once the
+    transition is over. The frequency itself blends with g, so ds/dt = latches f / tau
+    and d2s/dt2 = latches (df/dt) / tau.
     """
-    phase = wb[PHASE]
-    s = (phase - ti.floor(phase)) / tau
+    u = latches * wb[PHASE]
+    s = (u - ti.floor(u)) / tau
     g = normalised_sigmoid(s, gamma)
     if s >= 1.0:
         g[1] = 0.0
         g[2] = 0.0
     d_freq = wb[FREQ_TO] - wb[FREQ_FROM]
-    s_dot = (wb[FREQ_FROM] + d_freq * g[0]) / tau
-    return ti.Vector([g[0], g[1], g[2], s_dot, d_freq * g[1] * s_dot / tau])
+    tau_l = tau / latches  # the transition's length in wingbeats
+    s_dot = (wb[FREQ_FROM] + d_freq * g[0]) / tau_l
+    return ti.Vector([g[0], g[1], g[2], s_dot, d_freq * g[1] * s_dot / tau_l])
 
 
 @ti.func
@@ -59,11 +64,11 @@ def blend(v_from, v_to, clk):
 
 
 @ti.func
-def command_profile(wb, tau, gamma, variant):
+def command_profile(wb, tau, gamma, latches, variant):
     """vec5 (A, dA/dt, d2A/dt2, f, df/dt) of one side at its current phase."""
     out = ti.Vector([wb[AMP_TO], 0.0, 0.0, wb[FREQ_TO], 0.0])
     if variant == FOURIER:
-        clk = transition_clock(wb, tau, gamma)
+        clk = transition_clock(wb, tau, gamma, latches)
         amp = blend(wb[AMP_FROM], wb[AMP_TO], clk)
         f = blend(wb[FREQ_FROM], wb[FREQ_TO], clk)
         out = ti.Vector([amp[0], amp[1], amp[2], f[0], f[1]])
@@ -71,36 +76,36 @@ def command_profile(wb, tau, gamma, variant):
 
 
 @ti.func
-def offset_profile(wb, tau, gamma, variant):
+def offset_profile(wb, tau, gamma, latches, variant):
     """vec3 (o, do/dt, d2o/dt2) stroke-mean offset of one side (rad, rad/s, rad/s^2)."""
     out = ti.Vector([wb[OFF_TO], 0.0, 0.0])
     if variant == FOURIER:
-        out = blend(wb[OFF_FROM], wb[OFF_TO], transition_clock(wb, tau, gamma))
+        out = blend(wb[OFF_FROM], wb[OFF_TO], transition_clock(wb, tau, gamma, latches))
     return out
 
 
 @ti.func
-def frequency_at(wb, phase, tau, gamma, variant):
-    """Blended frequency (Hz) at a trial phase in or just past the current wingbeat."""
+def frequency_at(wb, phase, tau, gamma, latches, variant):
+    """Blended frequency (Hz) at a trial phase in or just past the current latch interval."""
     f = wb[FREQ_TO]
     if variant == FOURIER:
-        beat = ti.floor(wb[PHASE])
-        s = (phase - beat) / tau
-        if phase - beat >= 1.0:
+        u = latches * phase - ti.floor(latches * wb[PHASE])
+        s = u / tau
+        if u >= 1.0:
             s = 1.0
         f = wb[FREQ_FROM] + (wb[FREQ_TO] - wb[FREQ_FROM]) * normalised_sigmoid(s, gamma)[0]
     return f
 
 
 @ti.func
-def advance_side(wb, dt, tau, gamma, variant):
-    """One midpoint substep of the phase; latch the commands at a wingbeat boundary."""
+def advance_side(wb, dt, tau, gamma, latches, variant):
+    """One midpoint substep of the phase; latch the commands at a latch boundary."""
     phase = wb[PHASE]
-    f0 = frequency_at(wb, phase, tau, gamma, variant)
-    f_mid = frequency_at(wb, phase + 0.5 * dt * f0, tau, gamma, variant)
+    f0 = frequency_at(wb, phase, tau, gamma, latches, variant)
+    f_mid = frequency_at(wb, phase + 0.5 * dt * f0, tau, gamma, latches, variant)
     new_phase = phase + dt * f_mid
     out = wb
-    if ti.floor(new_phase) > ti.floor(phase):
+    if ti.floor(latches * new_phase) > ti.floor(latches * phase):
         out[AMP_FROM] = wb[AMP_TO]
         out[AMP_TO] = wb[AMP_CMD]
         out[FREQ_FROM] = wb[FREQ_TO]
@@ -167,7 +172,8 @@ def trace_wingbeat(coeffs: ti.types.ndarray(), scaled: ti.types.ndarray(),
                    wb0: ti.types.ndarray(), variant: ti.i32, out: ti.types.ndarray()):
     """Trace one wing's angles over S substeps for a command schedule (tests, tools).
 
-    coeffs: (1, 1, 3, N_COEFF) rad; scaled: (3,); params: (4,) = dt s, tau, gamma, A_b rad;
+    coeffs: (1, 1, 3, N_COEFF) rad; scaled: (3,); params: (5,) = dt s, tau, gamma, A_b rad,
+    latches per wingbeat;
     commands: (S, 3) = amplitude rad, frequency Hz, apply flag (1: new command before
     this substep, 0: keep);
     wb0: (N_WB_STATE,) initial side state; out: (S, 11) = phase, 3 angles, 3 rates,
@@ -179,17 +185,17 @@ def trace_wingbeat(coeffs: ti.types.ndarray(), scaled: ti.types.ndarray(),
         for j in ti.static(range(N_WB_STATE)):
             wb[j] = wb0[j]
         sc = ti.Vector([scaled[0], scaled[1], scaled[2]])
-        dt, tau, gamma, amp_b = params[0], params[1], params[2], params[3]
+        dt, tau, gamma, amp_b, latches = params[0], params[1], params[2], params[3], params[4]
         for i in range(commands.shape[0]):
             if commands[i, 2] > 0.5:
                 wb[AMP_CMD] = commands[i, 0]
                 wb[FREQ_CMD] = commands[i, 1]
-            prof = command_profile(wb, tau, gamma, variant)
-            off = offset_profile(wb, tau, gamma, variant)
+            prof = command_profile(wb, tau, gamma, latches, variant)
+            off = offset_profile(wb, tau, gamma, latches, variant)
             ang = wing_angles(coeffs, 0, 0, sc, amp_b, prof, off, wb[PHASE], variant)
             out[i, 0] = wb[PHASE]
             for r in ti.static(range(3)):
                 for k in ti.static(range(3)):
                     out[i, 1 + 3 * r + k] = ang[r, k]
             out[i, 10] = prof[0]
-            wb = advance_side(wb, dt, tau, gamma, variant)
+            wb = advance_side(wb, dt, tau, gamma, latches, variant)

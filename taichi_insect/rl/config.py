@@ -59,6 +59,13 @@ class EnvConfig:
     """O of Eq 17: obstacle instances taken from the depth image."""
     control_wingbeats: dict = field(default_factory=lambda: dict(DEFAULT_CONTROL_WINGBEATS))
     """Control interval per species in baseline wingbeats (others: 2)."""
+    latches_per_wingbeat: dict = field(default_factory=dict)
+    """Command latches per wingbeat per species (others: 1, the paper's scheme): 2 latches
+    the commands at mid-beat too, so that each half-stroke can be set apart (use with
+    control_wingbeats 0.5 and observe_phase). Our option, not the paper's."""
+    observe_phase: bool = False
+    """Append (cos, sin) of 2 pi x each side's wingbeat phase (4 values) to `state`: where in
+    the wingbeat the next command will act. Our option, not the paper's."""
     episode_seconds: dict = field(default_factory=lambda: dict(DEFAULT_EPISODE_S))
     """Time limit per species (s) (others: 2); `avoid` extends it to 1.5 x the course length
     over the species' top speed."""
@@ -119,6 +126,9 @@ class EnvConfig:
             raise ValueError(f"action_set {self.action_set!r} unknown; allowed: paper, extended, symmetric")
         if not 0 < self.asymmetry_range <= 1:
             raise ValueError(f"asymmetry_range must be in (0, 1] (got {self.asymmetry_range})")
+        for name, n_latch in dict(self.latches_per_wingbeat).items():
+            if n_latch not in (1, 2):
+                raise ValueError(f"latches_per_wingbeat[{name!r}] is {n_latch!r}; allowed: 1 or 2")
         if self.stage not in (1, 2):
             raise ValueError("stage must be 1 or 2")
         if not (self.target_observation_max_m >= 0):

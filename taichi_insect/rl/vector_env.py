@@ -12,7 +12,8 @@ Observation (dict):
   roll, pitch (nose up), yaw (3, rad), velocity in the body frame (3, m/s), mean
   acceleration over the last control interval in the body frame (3, m/s^2), angular
   velocity (3, body, rad/s), current commands A_l, A_r, f_l, f_r mapped to [-1, 1] (4).
-  With `paper_state` only the first 12 (the paper's (d, b, v, a)).
+  With `paper_state` only the first 12 (the paper's (d, b, v, a)). With `observe_phase`,
+  then cos and sin of 2 pi x the left and the right wingbeat phase (4, last).
 - "depth" (N, 1, H, W) float32 in [0, 1] (1 = nothing within range), when vision is on.
 Action (N, 4) in [-1, 1]: A_l, A_r, f_l, f_r mapped linearly onto the species' allowed
 amplitude and frequency ranges (glide: frequency from 0, the wings may stop); latched at
@@ -40,7 +41,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from taichi_insect.kernels import layout as L
-from taichi_insect.kinematics import AMP_CMD, FREQ_CMD, OFF_CMD
+from taichi_insect.kinematics import AMP_CMD, FREQ_CMD, OFF_CMD, PHASE
 from taichi_insect.rl import hashing, tasks, trajectories
 from taichi_insect.rl.config import EnvConfig
 from taichi_insect.rl.reward_weights import weighted_reward
@@ -98,8 +99,9 @@ class InsectVectorEnv(VectorEnv):
         names = list(cfg.species)
         self.species_index = np.arange(n) % len(names)
         beats = [cfg.control_wingbeats.get(s, 2.0) for s in names]
+        latches = [cfg.latches_per_wingbeat.get(s, 1) for s in names]
         self.sim = Simulator(names, self.species_index, model=cfg.model, kinematics=cfg.kinematics,
-                             control_wingbeats=beats)
+                             control_wingbeats=beats, latches_per_wingbeat=latches)
         self.device, self.sim_dtype = self.sim.device, self.sim.dtype
         self.scene = load_scene(cfg.scene_name)
         sp = self.sim.species
@@ -178,6 +180,7 @@ class InsectVectorEnv(VectorEnv):
                                       mount_m=mounts, scene_arrays=arrays)
         # spaces
         dim = PAPER_STATE_DIM if cfg.paper_state else STATE_DIM + (2 if self.extended else 0)
+        dim += 4 if cfg.observe_phase else 0
         spaces = {"state": gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)}
         if self.camera is not None:
             h = cfg.image_size
@@ -330,6 +333,9 @@ class InsectVectorEnv(VectorEnv):
             parts += [self.sim.angular_velocity.double(), cmd_a, cmd_f]
             if self.extended:
                 parts.append(wb[..., OFF_CMD] / self.offset_range)
+        if self.config.observe_phase:
+            angle = 2 * math.pi * self.sim.wingbeat[..., PHASE].double()
+            parts += [torch.cos(angle), torch.sin(angle)]
         state = torch.cat(parts, -1)
         self.obs["state"].copy_(torch.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0))
         if self.camera is not None:

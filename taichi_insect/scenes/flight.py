@@ -30,9 +30,9 @@ def wing_matrices(sim: Simulator, wingbeat=None) -> np.ndarray:
 
     scaled = body[:, L.SCALED0:L.SCALED0 + 3] > 0.5
     for side in (0, 1):
-        amp, amp_d, amp_dd, f, f_d = kinematics.command_profile(wb[:, side], body[:, L.TAU], body[:, L.GAMMA],
-                                                                sim.variant)
-        off = kinematics.offset_profile(wb[:, side], body[:, L.TAU], body[:, L.GAMMA], sim.variant)
+        clock = (body[:, L.TAU], body[:, L.GAMMA], sim.variant, body[:, L.LATCHES])
+        amp, amp_d, amp_dd, f, f_d = kinematics.command_profile(wb[:, side], *clock)
+        off = kinematics.offset_profile(wb[:, side], *clock)
         for p in range(int(body[:, L.N_PAIRS].max())):
             coeff = table.coeff[sid, p]
             ang, _, _ = kinematics.wing_angles(coeff, scaled, body[:, L.AMP_B], amp, amp_d, amp_dd,
