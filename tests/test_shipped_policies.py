@@ -11,36 +11,35 @@ def policy(name) -> Path:
     return Path(str(importlib.resources.files("taichi_insect") / "data" / "policies" / name))
 
 
-@pytest.mark.parametrize("name, species, min_success, amplitude_deg", [
-    ("hoverfly_goal_extended.pt", "hoverfly", 0.8, 100.0),   # measured 1.00 over 256 episodes
-    ("morpho_goal_extended.pt", "morpho", 0.6, 130.0),       # measured 0.91 over 256 episodes
+# measured over 256 episodes (policies README): hoverfly 1.00 success, 100.8 deg, 186.5 Hz;
+# Morpho 0.977 success, 117.8 deg, 6.56 Hz (the species' measured 186 and 6.5 Hz)
+@pytest.mark.parametrize("name, species, min_success, amplitude_deg, frequency_hz, frequency_tol_hz", [
+    ("hoverfly_goal_extended.pt", "hoverfly", 0.8, 100.0, 186.0, 15.0),
+    ("morpho_goal_extended.pt", "morpho", 0.8, 130.0, 6.5, 0.9),
 ])
-def test_shipped_goal_policy_reaches_goals(name, species, min_success, amplitude_deg, f32):
+def test_shipped_goal_policy_reaches_goals_with_measured_kinematics(
+        name, species, min_success, amplitude_deg, frequency_hz, frequency_tol_hz, f32):
     from taichi_insect.rl.evaluate import evaluate
 
     res = evaluate(policy(name), episodes=16, seed=7)
     assert res["collision_rate"] <= 0.1
     assert res["success_rate"] >= min_success
-    assert res["kinematics"][species]["amplitude_mean_deg"] == pytest.approx(amplitude_deg, abs=20)
+    kin = res["kinematics"][species]
+    assert kin["amplitude_mean_deg"] == pytest.approx(amplitude_deg, abs=20)
+    assert kin["frequency_mean_hz"] == pytest.approx(frequency_hz, abs=frequency_tol_hz)
 
 
-def test_shipped_hoverfly_policies_fly_without_spinning(f32):
-    """Net heading turn rate per episode; measured 75 deg/s (goal, 256 episodes) and 31 deg/s
-    (avoid, 128); the Morpho goal policy turns 261 deg/s (below)."""
+@pytest.mark.parametrize("name, species", [("hoverfly_goal_extended.pt", "hoverfly"),
+                                           ("hoverfly_avoid_extended.pt", "hoverfly"),
+                                           ("morpho_goal_extended.pt", "morpho")])
+def test_shipped_policies_fly_without_spinning(name, species, f32):
+    """Net heading turn rate per episode; measured 75 deg/s (hoverfly goal, 256 episodes),
+    31 deg/s (hoverfly avoid, 128) and 49 deg/s (Morpho goal, 256). The Morpho goal policy
+    shipped before the mid-beat latches turned 261 deg/s."""
     from taichi_insect.rl.evaluate import evaluate
 
-    for name in ("hoverfly_goal_extended.pt", "hoverfly_avoid_extended.pt"):
-        motion = evaluate(policy(name), episodes=8, seed=7)["body_motion"]["hoverfly"]
-        assert motion["heading_turn_rate_mean_deg_s"] < 150.0, (name, motion)
-
-
-@pytest.mark.xfail(strict=True, reason="known limit: the shipped Morpho goal policy reaches its goals "
-                   "spinning about its vertical axis (about 260 deg/s of net heading turn; policies README)")
-def test_shipped_morpho_goal_policy_flies_without_spinning(f32):
-    from taichi_insect.rl.evaluate import evaluate
-
-    motion = evaluate(policy("morpho_goal_extended.pt"), episodes=16, seed=7)["body_motion"]["morpho"]
-    assert motion["heading_turn_rate_mean_deg_s"] < 150.0, motion
+    motion = evaluate(policy(name), episodes=8, seed=7)["body_motion"][species]
+    assert motion["heading_turn_rate_mean_deg_s"] < 150.0, (name, motion)
 
 
 def test_shipped_hoverfly_avoid_policy_crosses_the_pillars(f32):

@@ -3,8 +3,10 @@
 Sampled at every control step, before the step, for the insects still in their first
 episode: the body angular speed |omega| (rad/s, body frame) and the roll angle (deg). Per
 episode: the net heading turn rate (deg/s), the summed wrapped yaw change between control
-steps over the episode's duration. A goal within 0.5 m needs no net turn; the shipped Morpho
-`goal` policy turns about 260 deg/s (policies README). For a species with a large within-beat
+steps over the episode's duration (it reads a spin right while it turns under 180 deg per
+step). A goal within 0.5 m needs no net turn; a Morpho `goal` policy latching once per
+wingbeat turned about 260 deg/s, one with mid-beat latches and no turn cost 930 deg/s
+(policies README). For a species with a large within-beat
 pitch swing (the Morpho: `taichi-insect trim`, `pitch_swing_deg`) the angular speed is mostly
 that swing, and the heading turn rate is the spin indicator.
 """

@@ -99,8 +99,9 @@ class EnvConfig:
     asymmetry_range: float = 0.25
     """`symmetric` actions: the largest half-difference between the sides, in action units
     ([-1, 1] spans each command's range); 0.25 lets the sides differ by a quarter of the range
-    (amplitude: 20 deg of the Morpho's 80, frequency 1 Hz of its 4). Ours: the Morpho's
-    `extended` goal policy flies with 170 deg on one side and 100 on the other, spinning."""
+    (amplitude: 20 deg of the Morpho's 80, frequency 1 Hz of its 4). Ours: a Morpho `extended`
+    goal policy latching once per wingbeat flew with 170 deg on one side and 100 on the other,
+    spinning (policies README)."""
     stroke_offset_range_deg: float = 15.0
     """Extended actions: o in [-1, 1] maps to +/- this stroke-mean offset (deg; positive
     shifts the stroke toward the tail, pitching the nose down)."""

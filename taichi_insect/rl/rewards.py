@@ -70,8 +70,9 @@ def turn_cost(q_before, q_after):
     at every step, and it alone cannot make crashing early pay. The within-beat pitch swing (a
     rotation about the span axis) costs nothing, and so does a roll of a level body; a span axis
     near the vertical has no defined heading (the cost there is noisy, about 1/2 on average).
-    Meant against spinning gaits (the Morpho `goal` policy's 260 deg/s); measured, it did not
-    remove that spin (policies README). Two forms were tried first: the same change weighted by
+    Meant against spinning gaits. With commands latched once per wingbeat it did not remove the
+    Morpho's (260 deg/s); with mid-beat latches and this cost from the start, the shipped Morpho
+    `goal` policy turns 49 deg/s (policies README). Two forms were tried first: the same change weighted by
     the axis' horizontal length, which a fine-tune evaded by rolling, and the twist about the
     vertical of the rotation between the steps, which the beat-to-beat pitch and roll wobble
     dominated."""
