@@ -78,3 +78,12 @@ def test_bad_files_are_refused(tmp_path, edit, field, words):
 def test_unknown_name_lists_builtins():
     with pytest.raises(DataFileError, match="built-in scenes: empty"):
         load_scene("atlantis")
+
+
+def test_open_course_is_the_pillars_course_without_obstacles():
+    open_course, pillars = load_scene("open_course"), load_scene("pillars")
+    assert len(open_course.kinds) == 0 and len(pillars.kinds) > 0
+    for key in ("goals", "spawns"):
+        np.testing.assert_array_equal(getattr(open_course, key), getattr(pillars, key))
+    np.testing.assert_array_equal(open_course.bounds_min, pillars.bounds_min)
+    np.testing.assert_array_equal(open_course.bounds_max, pillars.bounds_max)
