@@ -45,3 +45,23 @@ def test_variants_run_adaptive_kl_clipped_value_loss_fixed_weights(tmp_path):
     assert res["iteration"] == 3
     assert tr.optimizer.param_groups[0]["lr"] < ppo.learning_rate  # KL above 2 x desired: lr shrinks
     torch.testing.assert_close(tr.reward_weights.weights(), tr.reward_weights.w0)  # fixed weights
+
+
+def test_episode_records_hold_the_closest_approach_and_reset_it():
+    """Two insects, body length 1 cm: insect 0 comes within 0.03 m and ends (a timeout),
+    insect 1 flies on; the next episode of insect 0 starts its closest approach afresh."""
+    n = 2
+    tr = EpisodeTracker(n, "goal", torch.full((n,), 0.01), torch.tensor([3, 10]), torch.full((n,), 0.1))
+    zeros, no = torch.zeros(n), torch.zeros(n, dtype=torch.bool)
+
+    def step(d, terminated=no, truncated=no):
+        return tr.step(zeros, torch.zeros(n, 5), torch.tensor(d, dtype=torch.float64), no,
+                       terminated, truncated)
+
+    assert step([0.5, 0.4]) is None and step([0.03, 0.2]) is None
+    rec = step([0.3, 0.1], truncated=torch.tensor([True, False]))
+    assert rec["index"].tolist() == [0] and rec["closest_m"].tolist() == [0.03]
+    assert not bool(rec["success"][0])  # 0.03 m is 3 body lengths: no success
+    step([0.7, 0.05])
+    rec = step([0.6, 0.3], terminated=torch.tensor([True, True]))
+    assert rec["closest_m"].tolist() == [0.6, 0.05]

@@ -17,6 +17,8 @@ LEVELS = {"beginner": ("hover", "forward", "climb", "glide", "turn", "goal"),
 
 # Control interval (baseline wingbeats) per species: tens to a few hundred decisions per
 # episode. Hoverfly 4 beats = 21.5 ms; Morpho 1 beat = 154 ms; bumblebee 4 beats = 26 ms.
+# The paper's scheme is the default; the shipped Morpho policies decide every half beat
+# (control_wingbeats 0.5) with latches_per_wingbeat 2 and observe_phase (policies README).
 DEFAULT_CONTROL_WINGBEATS = {"hoverfly": 4.0, "morpho": 1.0, "bumblebee": 4.0}
 DEFAULT_EPISODE_S = {"hoverfly": 2.0, "morpho": 6.0, "bumblebee": 2.0}
 

@@ -2,12 +2,13 @@
 
 K episodes = K sub-environments each flying its first episode from an aligned clock, with
 the deterministic policy (the Gaussian mean, clipped to [-1, 1]). Success as defined in
-success.py. Returns are reported under the policy's learned reward weights (the ones it was
-trained with at the checkpoint) and under the configured initial weights. Commanded amplitude
-(deg, both sides) and frequency (Hz) are averaged over every control step of every episode,
-per species, next to the species' measured mean and SD; so is the body motion (body_motion.py:
-angular speed, roll, net heading turn rate), which tells a policy that flies level from one
-that reaches its goals spinning.
+success.py; `closest_approach_m` gives the percentiles of each episode's nearest distance to
+its target (m), how near the failures came. Returns are reported under the policy's learned
+reward weights (the ones it was trained with at the checkpoint) and under the configured
+initial weights. Commanded amplitude (deg, both sides) and frequency (Hz) are averaged over
+every control step of every episode, per species, next to the species' measured mean and
+SD; so is the body motion (body_motion.py: angular speed, roll, net heading turn rate), which
+tells a policy that flies level from one that reaches its goals spinning.
 """
 
 from __future__ import annotations
@@ -53,6 +54,12 @@ def checkpoint_env(path, task=None, **overrides):
 
 def _mean_sd(x: torch.Tensor) -> tuple[float, float]:
     return (float(x.mean()), float(x.std())) if x.numel() > 1 else (float("nan"), float("nan"))
+
+
+def _quantiles(x: torch.Tensor) -> dict:
+    """10th, 50th and 90th percentiles of per-episode values (m)."""
+    q = torch.quantile(x.double(), torch.tensor([0.1, 0.5, 0.9], dtype=torch.float64)).tolist()
+    return {"p10": q[0], "median": q[1], "p90": q[2]}
 
 
 def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = None,
@@ -122,6 +129,7 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
            "collision_rate": float(cat["collision"].double().mean()),
            "termination_rate": float(cat["terminated"].double().mean()),
            "time_to_goal_s": float(ttg.mean()) if len(ttg) else float("nan"),
+           "closest_approach_m": _quantiles(cat["closest_m"]),
            "mean_return": float(cat["return"].mean()), "mean_return_initial_weights": float(ret0.mean()),
            "mean_length_steps": float(cat["length"].double().mean()),
            "reward_weights": rw.as_dict(), "kinematics": {}}

@@ -10,6 +10,8 @@ step (info["distance_m"]):
 - forward, climb, glide, turn, track (moving targets): mean d over the second half < 2 L,
   reaching the time limit.
 - altitude (the point-mass stand-in): as hover.
+Each record also holds the episode's closest approach, min d (m), a diagnostic of how near
+a failed episode came.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ class EpisodeTracker:
     """Running sums per sub-environment; `step` returns the finished episodes' records."""
 
     FIELDS = ("ret", "terms", "length", "reached", "first_reach", "hold_ok", "track_sum", "track_n",
-              "collided")
+              "collided", "closest")
 
     def __init__(self, num_envs, task, body_length, max_steps, period):
         n = num_envs
@@ -40,6 +42,7 @@ class EpisodeTracker:
         self.track_sum = torch.zeros(n, dtype=torch.float64)
         self.track_n = torch.zeros(n, dtype=torch.int64)
         self.collided = torch.zeros(n, dtype=torch.bool)
+        self.closest = torch.full((n,), float("inf"), dtype=torch.float64)
 
     def step(self, reward, terms, distance, collision, terminated, truncated) -> dict | None:
         """All (N,) (terms (N, 5)) tensors of one env step; None when no episode ended."""
@@ -56,6 +59,7 @@ class EpisodeTracker:
         self.track_sum += torch.where(late, d, torch.zeros_like(d))
         self.track_n += late.long()
         self.collided |= collision.cpu()
+        self.closest = torch.minimum(self.closest, d)
         done = terminated | truncated
         if not bool(done.any()):
             return None
@@ -71,10 +75,12 @@ class EpisodeTracker:
         rec = {"return": self.ret[done].clone(), "terms": self.terms[done].clone(),
                "length": self.length[done].clone(), "success": success[done].clone(),
                "collision": self.collided[done].clone(), "terminated": terminated[done].clone(),
-               "time_to_goal_s": ttg[done].clone(), "index": torch.nonzero(done).flatten()}
+               "time_to_goal_s": ttg[done].clone(), "closest_m": self.closest[done].clone(),
+               "index": torch.nonzero(done).flatten()}
         self.ret[done], self.terms[done], self.length[done] = 0.0, 0.0, 0
         self.reached[done], self.first_reach[done], self.hold_ok[done] = False, -1, True
         self.track_sum[done], self.track_n[done], self.collided[done] = 0.0, 0, False
+        self.closest[done] = float("inf")
         return rec
 
     def state_dict(self) -> dict:
@@ -82,4 +88,5 @@ class EpisodeTracker:
 
     def load_state_dict(self, state: dict):
         for k in self.FIELDS:
-            getattr(self, k).copy_(state[k])
+            if k in state or k != "closest":  # checkpoints before the closest approach lack it
+                getattr(self, k).copy_(state[k])

@@ -8,8 +8,8 @@ insect is frozen at its last pose instead of being re-spawned, and its outcome i
 with the same definitions as `eval` (success.py).
 
 Frames are taken every `frame_period_s` (default: the shortest control interval, the
-hoverfly's 21.5 ms). A species with a longer control interval (the Morpho: one wingbeat,
-154 ms) has its body pose interpolated between its control steps for display (linear
+hoverfly's 21.5 ms). A species with a longer control interval (the shipped Morpho policies:
+half a baseline wingbeat, 77 ms) has its body pose interpolated between its control steps for display (linear
 position, normalised-linear quaternion) and its wings drawn at the wingbeat phase reached
 at the frame time, so that its flapping shows; the physics is not interpolated.
 
