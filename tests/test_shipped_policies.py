@@ -50,3 +50,22 @@ def test_shipped_hoverfly_avoid_policy_crosses_the_pillars(f32):
     assert res["task"] == "avoid"
     assert res["success_rate"] >= 0.6 and res["collision_rate"] <= 0.3, res
     assert res["kinematics"]["hoverfly"]["frequency_mean_hz"] == pytest.approx(186.0, abs=15)
+
+
+def test_shipped_morpho_avoid_policy_crosses_the_pillars_without_colliding(f32):
+    """Measured over 128 episodes: 1.6 % collisions, closest approach to the target point
+    0.40 m (median), 6.60 Hz; success 0 % (policies README)."""
+    from taichi_insect.rl.evaluate import evaluate
+
+    res = evaluate(policy("morpho_avoid_extended.pt"), episodes=16, seed=7)
+    assert res["task"] == "avoid" and res["collision_rate"] <= 0.2, res
+    assert res["closest_approach_m"]["median"] < 0.7, res["closest_approach_m"]
+    assert res["kinematics"]["morpho"]["frequency_mean_hz"] == pytest.approx(6.5, abs=0.9)
+
+
+@pytest.mark.xfail(strict=True, reason="target not met: the Morpho avoid policy ends about 0.4 m from "
+                   "its target point, success needs 6 cm (policies README)")
+def test_shipped_morpho_avoid_policy_reaches_its_target_point(f32):
+    from taichi_insect.rl.evaluate import evaluate
+
+    assert evaluate(policy("morpho_avoid_extended.pt"), episodes=16, seed=7)["success_rate"] >= 0.6
