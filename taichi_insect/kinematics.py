@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 VARIANTS = {"fourier": 0, "cosine": 1}
+LATCHES_PER_WINGBEAT = (1, 2)  # allowed command latches per wingbeat (the paper's is 1)
 
 # Per-side wingbeat state columns (array shape (..., 2 sides, N_WB_STATE)). OFF_* is the
 # stroke-mean offset (rad) of the extended action space, blended like the amplitude.

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from taichi_insect.kernels import layout as L
+from taichi_insect.kinematics import LATCHES_PER_WINGBEAT
 from taichi_insect.species import MAX_HARMONICS, Species
 
 N_COEFF = 2 * MAX_HARMONICS + 1
-LATCH_CHOICES = (1.0, 2.0)  # command latches per wingbeat (see kinematics.py)
 
 
 @dataclass
@@ -42,10 +42,9 @@ class SpeciesTable:
         elem = np.zeros((s_count, 2, k_max, L.N_ELEM))
         beats = np.broadcast_to(np.asarray(control_wingbeats, float), (s_count,))
         latches = np.broadcast_to(np.asarray(latches_per_wingbeat, float), (s_count,))
-        for sp, n_latch in zip(species, latches):
-            if n_latch not in LATCH_CHOICES:
-                raise ValueError(f"latches_per_wingbeat of {sp.name!r} is {n_latch:g}; allowed: 1 or 2")
         for s, sp in enumerate(species):
+            if latches[s] not in LATCHES_PER_WINGBEAT:
+                raise ValueError(f"latches_per_wingbeat of {sp.name!r} is {latches[s]:g}; allowed: 1 or 2")
             subs = substeps_per_wingbeat or sp.substeps_per_wingbeat
             inertia = np.diag(sp.inertia_kg_m2)
             c = dict(C_Pa=sp.C_Pa, C_D0=sp.C_D0, C_r=sp.C_r, C_am=sp.C_am) | (aero or {})

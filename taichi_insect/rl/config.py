@@ -6,6 +6,8 @@ import dataclasses
 import sys
 from dataclasses import dataclass, field
 
+from taichi_insect.kinematics import LATCHES_PER_WINGBEAT
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -130,7 +132,7 @@ class EnvConfig:
         if not 0 < self.asymmetry_range <= 1:
             raise ValueError(f"asymmetry_range must be in (0, 1] (got {self.asymmetry_range})")
         for name, n_latch in dict(self.latches_per_wingbeat).items():
-            if n_latch not in (1, 2):
+            if n_latch not in LATCHES_PER_WINGBEAT:
                 raise ValueError(f"latches_per_wingbeat[{name!r}] is {n_latch!r}; allowed: 1 or 2")
         if self.stage not in (1, 2):
             raise ValueError("stage must be 1 or 2")

@@ -72,10 +72,10 @@ def turn_cost(q_before, q_after):
     near the vertical has no defined heading (the cost there is noisy, about 1/2 on average).
     Meant against spinning gaits. With commands latched once per wingbeat it did not remove the
     Morpho's (260 deg/s); with mid-beat latches and this cost from the start, the shipped Morpho
-    `goal` policy turns 49 deg/s (policies README). Two forms were tried first: the same change weighted by
-    the axis' horizontal length, which a fine-tune evaded by rolling, and the twist about the
-    vertical of the rotation between the steps, which the beat-to-beat pitch and roll wobble
-    dominated."""
+    `goal` policy turns 49 deg/s (policies README). Two forms were tried first: the same change
+    weighted by the axis' horizontal length, which a fine-tune evaded by rolling, and the twist
+    about the vertical of the rotation between the steps, which the beat-to-beat pitch and roll
+    wobble dominated."""
     h0, h1 = span_heading(q_before), span_heading(q_after)
     cos = (h0 * h1).sum(-1) / (h0.norm(dim=-1) * h1.norm(dim=-1) + 1e-12)
     return 0.5 * (1.0 - cos)

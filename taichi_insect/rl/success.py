@@ -27,6 +27,7 @@ class EpisodeTracker:
 
     FIELDS = ("ret", "terms", "length", "reached", "first_reach", "hold_ok", "track_sum", "track_n",
               "collided", "closest")
+    ADDED_FIELDS = ("closest",)  # absent from older checkpoints: those keep their fresh value
 
     def __init__(self, num_envs, task, body_length, max_steps, period):
         n = num_envs
@@ -88,5 +89,5 @@ class EpisodeTracker:
 
     def load_state_dict(self, state: dict):
         for k in self.FIELDS:
-            if k in state or k != "closest":  # checkpoints before the closest approach lack it
+            if k in state or k not in self.ADDED_FIELDS:
                 getattr(self, k).copy_(state[k])

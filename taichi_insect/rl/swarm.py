@@ -9,8 +9,8 @@ with the same definitions as `eval` (success.py).
 
 Frames are taken every `frame_period_s` (default: the shortest control interval, the
 hoverfly's 21.5 ms). A species with a longer control interval (the shipped Morpho policies:
-half a baseline wingbeat, 77 ms) has its body pose interpolated between its control steps for display (linear
-position, normalised-linear quaternion) and its wings drawn at the wingbeat phase reached
+half a baseline wingbeat, 77 ms) has its body pose interpolated between its control steps
+for display (linear position, normalised-linear quaternion) and its wings drawn at the wingbeat phase reached
 at the frame time, so that its flapping shows; the physics is not interpolated.
 
 Arrays: positions (T, N, 3) world m; quaternions (T, N, 4) body->world (w, x, y, z);
