@@ -241,3 +241,23 @@ def test_mid_beat_latches_and_the_observed_phase(f32):
     assert torch.allclose(wb[:, 0, 2], wb[:, 0, 5])  # AMP_TO == AMP_CMD on the left
     with pytest.raises(ValueError, match="latches_per_wingbeat"):
         make(latches_per_wingbeat={"morpho": 4})
+
+
+def test_observe_time_appends_the_fraction_of_the_episode_left(f32):
+    env = make(task="goal", num_envs=3, species=("hoverfly",), observe_time=True)
+    plain = make(task="goal", num_envs=3, species=("hoverfly",))
+    dim = env.single_observation_space["state"].shape[0]
+    assert dim == plain.single_observation_space["state"].shape[0] + 1
+    obs, _ = env.reset(seed=0)  # desynchronised clocks: episodes start part-way through
+    limit = env.max_steps.double()
+    torch.testing.assert_close(obs["state"][:, -1].double(), 1.0 - env.steps.double() / limit)
+    assert bool((env.steps > 0).any())
+    obs, _ = env.reset(seed=0, options={"randomize_clocks": False})
+    assert torch.all(obs["state"][:, -1] == 1.0)
+    for k in range(1, 4):
+        obs, *_ = env.step(env.trim_action.clone())
+        torch.testing.assert_close(obs["state"][:, -1].double(), 1.0 - k / limit, atol=1e-7, rtol=0)
+    env.steps[0] = env.max_steps[0] - 1  # the last step: truncated, then the reset starts at 1
+    obs, _, term, trunc, info = env.step(env.trim_action.clone())
+    assert bool(trunc[0] | term[0]) and float(obs["state"][0, -1]) == 1.0
+    assert float(info["final_obs"]["state"][0, -1]) == 0.0

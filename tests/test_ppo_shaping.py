@@ -128,3 +128,71 @@ def test_turn_penalty_enters_the_update_and_skips_episode_ends(tmp_path, f32):
     with pytest.warns(UserWarning, match="turn_penalty 2.0 is above ppo.alive_bonus 0.0"):
         Trainer(tmp_path / "w", PPOConfig(turn_penalty=2.0), "goal",
                 {"num_envs": 2, "species": ("hoverfly",)}, progress=False)
+
+
+def test_reach_bonus_is_paid_once_per_episode_at_the_first_reach(tmp_path, f32):
+    """The bonus marks exactly the steps where an episode first comes within 2 body lengths:
+    recomputed here from the rollout's own distances and episode ends, then checked in the update."""
+    ppo = PPOConfig(seed=3, total_timesteps=4 * 12, num_steps=12, reach_bonus=2.0, progress_bonus=0.5,
+                    save_every=1000)
+    tr = Trainer(tmp_path / "r", ppo, "goal", {"num_envs": 4, "species": ("hoverfly",),
+                                               "goal_radius_m": 0.03}, progress=False)
+    ro = tr.rollout()
+    d_after, done = ro["distances"][..., 1], ro["terminated"] | ro["truncated"]
+    radius = 2 * tr.tracker.body_length
+    expect = torch.zeros_like(ro["reached"])
+    seen = torch.zeros(4, dtype=torch.bool)
+    for t in range(12):  # a plain loop: first step within the radius in each episode
+        near = d_after[t] < radius
+        expect[t] = near & ~seen
+        seen = (seen | near) & ~done[t]
+    assert bool(expect.any()), "no episode reached its goal: the check would be empty"
+    assert torch.equal(ro["reached"], expect)
+    stats = tr.update(ro)
+    assert stats["rewards/reach"] == pytest.approx(2.0 * float(expect.double().mean()), rel=1e-12)
+
+
+def test_reach_bonus_refused_without_a_target_to_reach(tmp_path):
+    with pytest.raises(ValueError, match="reach_bonus"):
+        Trainer(tmp_path / "x", PPOConfig(reach_bonus=1.0), "hover", {"num_envs": 2}, progress=False)
+    with pytest.raises(ValueError, match="reach_bonus must be >= 0"):
+        PPOConfig(reach_bonus=-1.0)
+
+
+def test_observed_time_ends_the_return_at_the_limit(tmp_path, f32):
+    """observe_time: a truncated step's bootstrap value is dropped (the limit is part of the
+    task); without it the final observation's value is used. Poisoning those values tells."""
+    env = {"num_envs": 3, "species": ("hoverfly",), "episode_seconds": {"hoverfly": 0.03}}
+
+    def poisoned_change(observe_time):
+        ppo = PPOConfig(seed=3, total_timesteps=3 * 8, num_steps=8, save_every=1000)
+        tr = Trainer(tmp_path / f"t{observe_time}", ppo, "goal", {**env, "observe_time": observe_time},
+                     progress=False)
+        ro = tr.rollout()
+        assert bool(ro["truncated"].any()), "no time limit in the rollout: the check would be empty"
+        adv, ret, _ = tr.advantages(ro)
+        ro["final_values"] = torch.where(ro["truncated"], 1e6, ro["final_values"])
+        adv2, ret2, _ = tr.advantages(ro)
+        return float((ret2 - ret).abs().max())
+
+    assert poisoned_change(True) == 0.0
+    assert poisoned_change(False) > 1e4
+
+
+def test_critic_warmup_leaves_the_actor_unchanged_then_lets_it_learn(tmp_path, f32):
+    ppo = PPOConfig(seed=3, total_timesteps=4 * 6 * 2, num_steps=6, critic_warmup_iterations=1,
+                    save_every=1000)
+    tr = Trainer(tmp_path / "w", ppo, "goal", {"num_envs": 4, "species": ("hoverfly",)}, progress=False)
+
+    def actor():
+        params = list(tr.model.actor.parameters()) + [tr.model.actor_logstd]
+        return [p.detach().clone() for p in params]
+
+    actor0 = actor()
+    critic0 = [p.detach().clone() for p in tr.model.critic.parameters()]
+    tr.train(until_iteration=1)
+    actor1 = actor()
+    assert all(torch.equal(a, b) for a, b in zip(actor0, actor1))
+    assert not all(torch.equal(a, b) for a, b in zip(critic0, tr.model.critic.parameters()))
+    tr.train(until_iteration=2)
+    assert not all(torch.equal(a, b) for a, b in zip(actor1, actor()))

@@ -70,6 +70,13 @@ class EnvConfig:
     observe_phase: bool = False
     """Append (cos, sin) of 2 pi x each side's wingbeat phase (4 values) to `state`: where in
     the wingbeat the next command will act. Our option, not the paper's."""
+    observe_time: bool = False
+    """Append the fraction of the episode left, 1 - step / time limit in [0, 1] (1 value, last),
+    to `state`, and make the time limit part of the task: the trainer then ends the return at
+    the limit instead of bootstrapping it (Pardo et al. 2018, ICML, "Time limits in
+    reinforcement learning"). For tasks whose success needs arrival before the limit (`avoid`):
+    without it the policy cannot know time is short, and a bootstrapped critic values arriving
+    after the limit as much as before it. Our option, not the paper's."""
     episode_seconds: dict = field(default_factory=lambda: dict(DEFAULT_EPISODE_S))
     """Time limit per species (s) (others: 2); `avoid` extends it to 1.5 x the course length
     over the species' top speed."""

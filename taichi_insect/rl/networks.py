@@ -122,6 +122,27 @@ def action_bound_loss(mean: torch.Tensor) -> torch.Tensor:
     return (excess * excess).sum(-1).mean()
 
 
+def grow_state_inputs(model_state: dict, norm_state: dict, old_dim: int, dim: int):
+    """(model_state, norm_state) of a policy whose state vector had `old_dim` values, widened to
+    `dim` by values appended to the state (before any depth features): each tower's first trunk
+    weight gets zero columns there, the normaliser mean 0 and variance 1 for them, so the
+    widened policy acts as before. Returns new dicts; the inputs are not changed."""
+    if not 0 < old_dim <= dim:
+        raise ValueError(f"cannot widen a state of {old_dim} values to {dim}")
+    model_state, norm_state = dict(model_state), dict(norm_state)
+    for tower in ("actor", "critic"):
+        key = f"{tower}.trunk.0.weight"
+        w = model_state[key]
+        if w.shape[1] < old_dim:
+            raise ValueError(f"{key} has {w.shape[1]} inputs, fewer than the state's {old_dim}")
+        zeros = torch.zeros(w.shape[0], dim - old_dim, dtype=w.dtype)
+        model_state[key] = torch.cat([w[:, :old_dim], zeros, w[:, old_dim:]], 1)
+    mean, var = norm_state["mean"], norm_state["var"]
+    norm_state["mean"] = torch.cat([mean, torch.zeros(dim - old_dim, dtype=mean.dtype)])
+    norm_state["var"] = torch.cat([var, torch.ones(dim - old_dim, dtype=var.dtype)])
+    return model_state, norm_state
+
+
 def warm_start(model: nn.Module, source: dict) -> list[str]:
     """Copy `source` (a state dict) into `model` where names match; a 2-D weight whose input
     width grew (a depth encoder added after the state) gets the old columns and zeros for the

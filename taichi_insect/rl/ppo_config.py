@@ -83,6 +83,21 @@ class PPOConfig:
     (r_b also charges the within-beat pitch swing, and raising w_b made crashing pay). Keep it
     below `alive_bonus`, or crashing can pay. The last step of an episode is not charged (the
     state after it is the next episode's). Logged returns exclude it; insect environments only."""
+    critic_warmup_iterations: int = 0
+    """The first this many iterations of a run (fresh or warm-started; a resumed run counts on)
+    update only the critic: the actor keeps its parameters while the value function catches
+    up. For warm starts whose returns change meaning (a new reward term, `observe_time`): then
+    the warm-started critic's values are wrong, and the advantages it gives are noise.
+    Measured (policies README): a Morpho `avoid` policy warm-started with `observe_time` and
+    no warm-up lost two thirds of its speed within 15 iterations (explained variance 0.02 at
+    the first, clip fraction 0.64)."""
+    reach_bonus: float = 0.0
+    """Reward added once per episode, at the first control step within the success radius of the
+    target (two body lengths, `success.py`; `goal` and `avoid` only), in the update (0: off, Eq 12
+    exactly). Ours, not the paper's: the shaped terms barely tell 0.4 m from the 6 cm the Morpho's
+    success needs (r_g's fine Gaussian is about 0 at 0.4 m), so a policy can end every episode
+    short of its target; the bonus pays for exactly what `eval` counts. It is not paid again
+    after the target is left and re-entered. Logged returns exclude it."""
     action_bound_coef: float = 0.0
     """Weight of a loss on the actor's Gaussian mean outside [-1, 1] (the env clips actions there),
     the mean over the minibatch of the summed squared excess per action (0: off, plain PPO). Ours,
@@ -101,14 +116,23 @@ class PPOConfig:
     """L2 coefficient pulling each weight toward its initial value (in units of that value)."""
     save_every: int = 10
     """Checkpoint every this many iterations (and at the end): a killed run loses at most this."""
-    threads: int | None = 1
-    """torch CPU threads (None: torch's default). 1 is the fastest for these small networks on a
-    2-core CPU (measured: a (2048, 128) tanh takes 0.2 ms on 1 thread, 6 ms on 2) and leaves the
-    cores to Taichi's physics threads."""
+    threads: int | None = 0
+    """torch CPU threads: 0 (auto) = 1 without a depth image, min(2, cores) with one; None =
+    torch's default. 1 is the fastest for the small state-only networks on a 2-core CPU
+    (measured: a (2048, 128) tanh takes 0.2 ms on 1 thread, 6 ms on 2) and leaves the cores to
+    Taichi's physics threads; the conv encoder gains from 2 (measured on this 2-core CPU, a Morpho
+    `avoid` iteration of 64 x 64 steps with 32x32 depth: update 1.9 s on 2 threads against 3.3 s
+    on 1, rollout 2.6-2.9 s on either; 700 training SPS against 520)."""
 
     def __post_init__(self):
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule {self.lr_schedule!r} unknown; allowed: {', '.join(LR_SCHEDULES)}")
+        if self.threads is not None and self.threads < 0:
+            raise ValueError(f"threads must be >= 0 or None (got {self.threads})")
+        if self.critic_warmup_iterations < 0:
+            raise ValueError(f"critic_warmup_iterations must be >= 0 (got {self.critic_warmup_iterations})")
+        if not self.reach_bonus >= 0:
+            raise ValueError(f"reach_bonus must be >= 0 (got {self.reach_bonus})")
         if not self.action_bound_coef >= 0:
             raise ValueError(f"action_bound_coef must be >= 0 (got {self.action_bound_coef})")
         if self.num_steps < 1 or self.num_minibatches < 1 or self.update_epochs < 1:

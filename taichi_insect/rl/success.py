@@ -45,6 +45,11 @@ class EpisodeTracker:
         self.collided = torch.zeros(n, dtype=torch.bool)
         self.closest = torch.full((n,), float("inf"), dtype=torch.float64)
 
+    def newly_reached(self, distance) -> torch.Tensor:
+        """(N,) bool: which episodes come within the reach radius (2 L) for the first time at this
+        step, for the distance (N,) m of the step about to be recorded with `step`."""
+        return ~self.reached & (distance.double().cpu() < 2 * self.body_length)
+
     def step(self, reward, terms, distance, collision, terminated, truncated) -> dict | None:
         """All (N,) (terms (N, 5)) tensors of one env step; None when no episode ended."""
         reward, terms, d = reward.double().cpu(), terms.double().cpu(), distance.double().cpu()

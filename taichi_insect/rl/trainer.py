@@ -10,6 +10,7 @@ Run directory: config.json, scalars.csv, tb/ (TensorBoard), checkpoints/latest.p
 from __future__ import annotations
 
 import json
+import os
 import random
 import sys
 import time
@@ -24,11 +25,17 @@ from taichi_insect.rl import checkpoint as ckpt
 from taichi_insect.rl import envs
 from taichi_insect.rl.gae import gae, next_values
 from taichi_insect.rl.logger import ScalarLogger
-from taichi_insect.rl.networks import ActorCritic, RunningNorm, action_bound_loss, warm_start
+from taichi_insect.rl.networks import (
+    ActorCritic,
+    RunningNorm,
+    action_bound_loss,
+    grow_state_inputs,
+    warm_start,
+)
 from taichi_insect.rl.ppo_config import PPOConfig
 from taichi_insect.rl.reward_weights import RewardWeights
 from taichi_insect.rl.rewards import progress_reward, turn_cost
-from taichi_insect.rl.success import EpisodeTracker
+from taichi_insect.rl.success import REACH_TASKS, EpisodeTracker
 from taichi_insect.rl.vector_env import TERM_NAMES
 
 
@@ -38,6 +45,13 @@ def _jsonable(x):
     if isinstance(x, (list, tuple)):
         return [_jsonable(v) for v in x]
     return x
+
+
+def torch_threads(setting: int | None, vision: bool) -> int | None:
+    """torch's CPU thread count for PPOConfig.threads (see there); None: leave torch's."""
+    if setting == 0:
+        return min(2, os.cpu_count() or 1) if vision else 1
+    return setting
 
 
 def build_policy(env, ppo: PPOConfig):
@@ -65,14 +79,15 @@ class Trainer:
         self.ppo, self.task = ppo, task
         self.env_overrides = env_overrides_for(task, env_overrides or {}, ppo.seed)
         self.progress = progress
-        if ppo.threads:
-            torch.set_num_threads(int(ppo.threads))
         if _resume_data is None:
             random.seed(ppo.seed)
             np.random.seed(ppo.seed)
             torch.manual_seed(ppo.seed)
         self.env = envs.make_env(task, **self.env_overrides)
         env = self.env
+        threads = torch_threads(ppo.threads, "depth" in env.single_observation_space.spaces)
+        if threads:
+            torch.set_num_threads(threads)
         if ppo.turn_penalty and envs.is_toy(env):
             raise ValueError(f"turn_penalty needs an insect environment (task {task!r} has no body)")
         if ppo.turn_penalty > ppo.alive_bonus:
@@ -82,6 +97,10 @@ class Trainer:
         if ppo.progress_bonus and not hasattr(env, "top_speed_step_m"):
             raise ValueError(f"progress_bonus needs an insect environment (task {task!r} has no "
                              "species speeds)")
+        if ppo.reach_bonus and envs.task_of(env) not in REACH_TASKS:
+            raise ValueError(f"reach_bonus needs a task with a target to reach ({', '.join(REACH_TASKS)}), "
+                             f"not {envs.task_of(env)!r}")
+        self.time_aware = bool(getattr(getattr(env, "config", None), "observe_time", False))
         self.device = env.device
         self.model, self.norm = build_policy(env, ppo)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=ppo.learning_rate, eps=1e-5)
@@ -125,12 +144,16 @@ class Trainer:
 
     def _warm_start(self, path):
         data = ckpt.load(path)
-        fresh = warm_start(self.model, data["model"])
+        old_dim, dim = int(data["normalizer"]["mean"].shape[0]), int(self.norm.mean.shape[0])
+        model_state, norm_state = data["model"], data["normalizer"]
+        if old_dim < dim:  # state values appended (observe_phase, observe_time): zero weights
+            model_state, norm_state = grow_state_inputs(model_state, norm_state, old_dim, dim)
+        fresh = warm_start(self.model, model_state)
         if self.ppo.warm_start_log_std is not None:
             with torch.no_grad():
                 self.model.actor_logstd.fill_(float(self.ppo.warm_start_log_std))
-        if data["normalizer"]["mean"].shape == self.norm.mean.shape:
-            self.norm.load_state_dict(data["normalizer"])
+        if norm_state["mean"].shape == self.norm.mean.shape:
+            self.norm.load_state_dict(norm_state)
         self.warm_started_from = str(ckpt.resolve(path))
         print(f"warm start from {self.warm_started_from}; fresh: {fresh or 'none'}", file=sys.stderr)
 
@@ -188,6 +211,7 @@ class Trainer:
         terminated, truncated = (torch.zeros(T, n, dtype=torch.bool, device=dev) for _ in range(2))
         dist = torch.zeros(T, n, 2, dtype=torch.float64, device=dev) if ppo.progress_bonus else None
         attitude = torch.zeros(T, n, 2, 4, dtype=torch.float64, device=dev) if ppo.turn_penalty else None
+        reached = torch.zeros(T, n, dtype=torch.bool, device=dev) if ppo.reach_bonus else None
         episodes = []
         obs = env.obs
         with torch.no_grad():
@@ -212,6 +236,8 @@ class Trainer:
                     mask = info["_final_obs"].to(dev)
                     fo = self._normalised({k: v[mask] for k, v in info["final_obs"].items()}, update=False)
                     final_values[t, mask] = model.get_value(fo)
+                if reached is not None:
+                    reached[t] = self.tracker.newly_reached(info["distance_m"]).to(dev)
                 rec = self.tracker.step(reward, info["reward_terms"], info["distance_m"],
                                         info["collision"], term, trunc)
                 if rec is not None:
@@ -219,10 +245,12 @@ class Trainer:
             last_value = model.get_value(self._normalised(obs, update=False))
         return dict(obs=buf, actions=actions, logprobs=logprobs, values=values, final_values=final_values,
                     terms=terms, terminated=terminated, truncated=truncated, last_value=last_value,
-                    episodes=episodes, distances=dist, attitudes=attitude)
+                    episodes=episodes, distances=dist, attitudes=attitude, reached=reached)
 
-    def update(self, ro) -> dict:
-        ppo, model = self.ppo, self.model
+    def advantages(self, ro) -> tuple[torch.Tensor, torch.Tensor, dict]:
+        """(advantages (T, N), returns (T, N), shaping stats) of a rollout: the weighted Eq 12
+        reward plus the PPO options' shaping terms, clipped, then GAE."""
+        ppo, stats = self.ppo, {}
         with torch.no_grad():
             rewards = self.reward_weights.rewards(ro["terms"])
             if ppo.alive_bonus:
@@ -231,27 +259,38 @@ class Trainer:
                 shaping = ppo.progress_bonus * progress_reward(
                     ro["distances"][..., 0], ro["distances"][..., 1], self.env.top_speed_step_m())
                 rewards = rewards + shaping.to(rewards.dtype)
+                stats["rewards/progress"] = float(shaping.mean())
             if ppo.turn_penalty:
                 ended = ro["terminated"] | ro["truncated"]
                 turning = ppo.turn_penalty * torch.where(
                     ended, 0.0, turn_cost(ro["attitudes"][..., 0, :], ro["attitudes"][..., 1, :]))
                 rewards = rewards - turning.to(rewards.dtype)
+                stats["rewards/turn"] = float(turning.mean())
+            if ppo.reach_bonus:
+                rewards = rewards + ppo.reach_bonus * ro["reached"].to(rewards.dtype)
+                stats["rewards/reach"] = float(ppo.reach_bonus * ro["reached"].double().mean())
             if ppo.reward_clip is not None:
                 rewards = rewards.clamp(-ppo.reward_clip, ppo.reward_clip)
-            nv = next_values(ro["values"], ro["last_value"], ro["final_values"], ro["terminated"],
-                             ro["truncated"])
+            # time observed: the limit ends the task's return (no bootstrap); else it is a cut
+            limit_ends = ro["truncated"] & self.time_aware
+            nv = next_values(ro["values"], ro["last_value"], ro["final_values"],
+                             ro["terminated"] | limit_ends, ro["truncated"] & ~limit_ends)
             adv, returns = gae(rewards, ro["values"], nv, ro["terminated"] | ro["truncated"],
                                ppo.gamma, ppo.gae_lambda)
+        return adv, returns, stats
+
+    def update(self, ro) -> dict:
+        ppo, model = self.ppo, self.model
+        adv, returns, shaping_stats = self.advantages(ro)
         B = self.batch_size
         b_obs = {k: v.reshape((B,) + v.shape[2:]) for k, v in ro["obs"].items()}
         b_act = ro["actions"].reshape((B,) + ro["actions"].shape[2:])
         b_logp, b_adv = ro["logprobs"].reshape(B), adv.reshape(B)
         b_ret, b_val = returns.reshape(B), ro["values"].reshape(B)
-        clipfracs, stats = [], {}
-        if ppo.progress_bonus:
-            stats["rewards/progress"] = float(shaping.mean())
-        if ppo.turn_penalty:
-            stats["rewards/turn"] = float(turning.mean())
+        clipfracs, stats = [], dict(shaping_stats)
+        critic_only = 0 < self.iteration <= ppo.critic_warmup_iterations  # 1-based in train()
+        if ppo.critic_warmup_iterations:
+            stats["charts/critic_only"] = float(critic_only)
         for _epoch in range(ppo.update_epochs):
             perm = torch.randperm(B, device=self.device)
             for start in range(0, B, self.minibatch_size):
@@ -281,6 +320,8 @@ class Trainer:
                 if ppo.action_bound_coef:
                     bound_loss = action_bound_loss(mean)
                     loss = loss + ppo.action_bound_coef * bound_loss
+                if critic_only:  # the actor's parameters get no gradient, so Adam leaves them
+                    loss = v_loss * ppo.vf_coef
                 self.optimizer.zero_grad()
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), ppo.max_grad_norm)

@@ -13,7 +13,8 @@ Observation (dict):
   acceleration over the last control interval in the body frame (3, m/s^2), angular
   velocity (3, body, rad/s), current commands A_l, A_r, f_l, f_r mapped to [-1, 1] (4).
   With `paper_state` only the first 12 (the paper's (d, b, v, a)). With `observe_phase`,
-  then cos and sin of 2 pi x the left and the right wingbeat phase (4, last).
+  then cos and sin of 2 pi x the left and the right wingbeat phase (4). With `observe_time`,
+  then the fraction of the episode left, 1 - step / time limit (1, last).
 - "depth" (N, 1, H, W) float32 in [0, 1] (1 = nothing within range), when vision is on.
 Action (N, 4) in [-1, 1]: A_l, A_r, f_l, f_r mapped linearly onto the species' allowed
 amplitude and frequency ranges (glide: frequency from 0, the wings may stop); latched at
@@ -181,6 +182,7 @@ class InsectVectorEnv(VectorEnv):
         # spaces
         dim = PAPER_STATE_DIM if cfg.paper_state else STATE_DIM + (2 if self.extended else 0)
         dim += 4 if cfg.observe_phase else 0
+        dim += 1 if cfg.observe_time else 0
         spaces = {"state": gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)}
         if self.camera is not None:
             h = cfg.image_size
@@ -307,6 +309,10 @@ class InsectVectorEnv(VectorEnv):
         current observation (after any reset)."""
         return (self._target() - self.sim.position.double()).norm(dim=-1)
 
+    def time_left(self) -> torch.Tensor:
+        """(N,) float64: the fraction of each insect's episode left, 1 - step / time limit."""
+        return (1.0 - self.steps.double() / self.max_steps.double()).clamp(0.0, 1.0)
+
     def top_speed_step_m(self) -> torch.Tensor:
         """(N,) float64 m: one control period's travel at the species' top speed (the upper end
         of its measured speed range); the unit of the trainer's progress reward."""
@@ -336,6 +342,8 @@ class InsectVectorEnv(VectorEnv):
         if self.config.observe_phase:
             angle = 2 * math.pi * self.sim.wingbeat[..., PHASE].double()
             parts += [torch.cos(angle), torch.sin(angle)]
+        if self.config.observe_time:
+            parts.append(self.time_left()[:, None])
         state = torch.cat(parts, -1)
         self.obs["state"].copy_(torch.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0))
         if self.camera is not None:
