@@ -1,5 +1,7 @@
 """Progress reward (ppo.progress_bonus): capped at the top speed, no closed path pays, in the update."""
 
+import math
+
 import pytest
 import torch
 
@@ -155,7 +157,7 @@ def test_reach_bonus_is_paid_once_per_episode_at_the_first_reach(tmp_path, f32):
 def test_reach_bonus_refused_without_a_target_to_reach(tmp_path):
     with pytest.raises(ValueError, match="reach_bonus"):
         Trainer(tmp_path / "x", PPOConfig(reach_bonus=1.0), "hover", {"num_envs": 2}, progress=False)
-    with pytest.raises(ValueError, match="reach_bonus must be >= 0"):
+    with pytest.raises(ValueError, match="reach_bonus and approach_bonus must be >= 0"):
         PPOConfig(reach_bonus=-1.0)
 
 
@@ -196,3 +198,29 @@ def test_critic_warmup_leaves_the_actor_unchanged_then_lets_it_learn(tmp_path, f
     assert not all(torch.equal(a, b) for a, b in zip(critic0, tr.model.critic.parameters()))
     tr.train(until_iteration=2)
     assert not all(torch.equal(a, b) for a, b in zip(actor1, actor()))
+
+
+def test_approach_reward_pays_each_halving_alike_and_nothing_inside_the_radius():
+    from taichi_insect.rl.rewards import approach_reward
+    r = 0.0625
+    d = torch.tensor([4.0, 2.0, 1.0, 0.5, 0.25, 0.125, 0.0625, 0.03, 0.0625, 0.5], dtype=torch.float64)
+    step = approach_reward(d[:-1], d[1:], r)
+    torch.testing.assert_close(step[:6], torch.full((6,), math.log(2.0), dtype=torch.float64))
+    assert float(step[6]) == 0.0 and float(step[7]) == 0.0  # within the radius: nothing
+    assert float(step[8]) == pytest.approx(-float(torch.log(torch.tensor(8.0))))  # leaving costs
+    assert float(step.sum()) == pytest.approx(float(torch.log(torch.tensor(4.0 / 0.5))))  # telescopes
+
+
+def test_approach_bonus_enters_the_update(tmp_path, f32):
+    from taichi_insect.rl.rewards import approach_reward
+    ppo = PPOConfig(seed=3, total_timesteps=4 * 6, num_steps=6, approach_bonus=0.7, save_every=1000)
+    tr = Trainer(tmp_path / "a", ppo, "goal", {"num_envs": 4, "species": ("hoverfly",)}, progress=False)
+    ro = tr.rollout()
+    dist = ro["distances"]
+    stats = tr.update(ro)
+    radius = 2 * tr.tracker.body_length
+    expect = 0.7 * approach_reward(dist[..., 0], dist[..., 1], radius).mean()
+    assert stats["rewards/approach"] == pytest.approx(float(expect), rel=1e-9)
+    assert float(radius[0]) == pytest.approx(2 * 0.014, rel=0.2)  # two hoverfly body lengths
+    with pytest.raises(ValueError, match="approach_bonus"):
+        Trainer(tmp_path / "h", PPOConfig(approach_bonus=1.0), "hover", {"num_envs": 2}, progress=False)

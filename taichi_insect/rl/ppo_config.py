@@ -83,6 +83,13 @@ class PPOConfig:
     (r_b also charges the within-beat pitch swing, and raising w_b made crashing pay). Keep it
     below `alive_bonus`, or crashing can pay. The last step of an episode is not charged (the
     state after it is the next episode's). Logged returns exclude it; insect environments only."""
+    approach_bonus: float = 0.0
+    """Weight of the approach reward (rewards.approach_reward: the step's progress in log
+    distance to the target, floored at the success radius of two body lengths) added to every
+    step's reward in the update (0: off, Eq 12 exactly); `goal` and `avoid` only. Ours, not the
+    paper's: dense where `reach_bonus` is sparse, it pays for the last half metre to a target
+    as much as for the course before it, where the linear `progress_bonus` pays little for it.
+    Logged returns exclude it."""
     critic_warmup_iterations: int = 0
     """The first this many iterations of a run (fresh or warm-started; a resumed run counts on)
     update only the critic: the actor keeps its parameters while the value function catches
@@ -131,8 +138,9 @@ class PPOConfig:
             raise ValueError(f"threads must be >= 0 or None (got {self.threads})")
         if self.critic_warmup_iterations < 0:
             raise ValueError(f"critic_warmup_iterations must be >= 0 (got {self.critic_warmup_iterations})")
-        if not self.reach_bonus >= 0:
-            raise ValueError(f"reach_bonus must be >= 0 (got {self.reach_bonus})")
+        if not (self.reach_bonus >= 0 and self.approach_bonus >= 0):
+            raise ValueError(f"reach_bonus and approach_bonus must be >= 0 (got {self.reach_bonus}, "
+                             f"{self.approach_bonus})")
         if not self.action_bound_coef >= 0:
             raise ValueError(f"action_bound_coef must be >= 0 (got {self.action_bound_coef})")
         if self.num_steps < 1 or self.num_minibatches < 1 or self.update_epochs < 1:

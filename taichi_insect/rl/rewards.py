@@ -61,6 +61,17 @@ def progress_reward(d_before, d_after, unit_m):
     return torch.clamp((d_before - d_after) / unit_m, max=1.0)
 
 
+def approach_reward(d_before, d_after, radius_m):
+    """Progress toward the target in log distance over one step, floored at the success radius:
+    log max(d_before, r) - log max(d_after, r), for distances (m, any shape) and r (m,
+    broadcast). Ours, not the paper's. Its sum over an episode is log(max(d_0, r) / max(d_T,
+    r)): every halving of the distance pays the same, so the last half metre pays as much as
+    the course before it, and nothing is paid within r. With `observe_time` (the return ends at
+    the limit) the sum is the log of how far from its target the insect is at the limit."""
+    lo = torch.as_tensor(radius_m, dtype=torch.as_tensor(d_before).dtype)
+    return torch.log(torch.maximum(d_before, lo)) - torch.log(torch.maximum(d_after, lo))
+
+
 def turn_cost(q_before, q_after):
     """Cost of turning between two control steps, in [0, 1], for body->world unit quaternions
     (..., 4) (w, x, y, z) before and after: (1 - cos dpsi) / 2 of the change dpsi of the heading

@@ -34,7 +34,7 @@ from taichi_insect.rl.networks import (
 )
 from taichi_insect.rl.ppo_config import PPOConfig
 from taichi_insect.rl.reward_weights import RewardWeights
-from taichi_insect.rl.rewards import progress_reward, turn_cost
+from taichi_insect.rl.rewards import approach_reward, progress_reward, turn_cost
 from taichi_insect.rl.success import REACH_TASKS, EpisodeTracker
 from taichi_insect.rl.vector_env import TERM_NAMES
 
@@ -97,9 +97,10 @@ class Trainer:
         if ppo.progress_bonus and not hasattr(env, "top_speed_step_m"):
             raise ValueError(f"progress_bonus needs an insect environment (task {task!r} has no "
                              "species speeds)")
-        if ppo.reach_bonus and envs.task_of(env) not in REACH_TASKS:
-            raise ValueError(f"reach_bonus needs a task with a target to reach ({', '.join(REACH_TASKS)}), "
-                             f"not {envs.task_of(env)!r}")
+        for name in ("reach_bonus", "approach_bonus"):
+            if getattr(ppo, name) and envs.task_of(env) not in REACH_TASKS:
+                raise ValueError(f"{name} needs a task with a target to reach ({', '.join(REACH_TASKS)}), "
+                                 f"not {envs.task_of(env)!r}")
         self.time_aware = bool(getattr(getattr(env, "config", None), "observe_time", False))
         self.device = env.device
         self.model, self.norm = build_policy(env, ppo)
@@ -209,7 +210,8 @@ class Trainer:
         logprobs, values, final_values = (torch.zeros(T, n, device=dev) for _ in range(3))
         terms = torch.zeros(T, n, 5, device=dev)
         terminated, truncated = (torch.zeros(T, n, dtype=torch.bool, device=dev) for _ in range(2))
-        dist = torch.zeros(T, n, 2, dtype=torch.float64, device=dev) if ppo.progress_bonus else None
+        dist = torch.zeros(T, n, 2, dtype=torch.float64, device=dev) \
+            if ppo.progress_bonus or ppo.approach_bonus else None
         attitude = torch.zeros(T, n, 2, 4, dtype=torch.float64, device=dev) if ppo.turn_penalty else None
         reached = torch.zeros(T, n, dtype=torch.bool, device=dev) if ppo.reach_bonus else None
         episodes = []
@@ -266,6 +268,12 @@ class Trainer:
                     ended, 0.0, turn_cost(ro["attitudes"][..., 0, :], ro["attitudes"][..., 1, :]))
                 rewards = rewards - turning.to(rewards.dtype)
                 stats["rewards/turn"] = float(turning.mean())
+            if ppo.approach_bonus:
+                radius = 2 * self.tracker.body_length.to(self.device)  # the reach radius (success.py)
+                approach = ppo.approach_bonus * approach_reward(
+                    ro["distances"][..., 0], ro["distances"][..., 1], radius)
+                rewards = rewards + approach.to(rewards.dtype)
+                stats["rewards/approach"] = float(approach.mean())
             if ppo.reach_bonus:
                 rewards = rewards + ppo.reach_bonus * ro["reached"].to(rewards.dtype)
                 stats["rewards/reach"] = float(ppo.reach_bonus * ro["reached"].double().mean())
