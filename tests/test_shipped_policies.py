@@ -31,11 +31,12 @@ def test_shipped_goal_policy_reaches_goals_with_measured_kinematics(
 
 @pytest.mark.parametrize("name, species", [("hoverfly_goal_extended.pt", "hoverfly"),
                                            ("hoverfly_avoid_extended.pt", "hoverfly"),
-                                           ("morpho_goal_extended.pt", "morpho")])
+                                           ("morpho_goal_extended.pt", "morpho"),
+                                           ("morpho_avoid_extended.pt", "morpho")])
 def test_shipped_policies_fly_without_spinning(name, species, f32):
     """Net heading turn rate per episode; measured 75 deg/s (hoverfly goal, 256 episodes),
-    31 deg/s (hoverfly avoid, 128) and 49 deg/s (Morpho goal, 256). The Morpho goal policy
-    shipped before the mid-beat latches turned 261 deg/s."""
+    31 deg/s (hoverfly avoid, 128), 49 deg/s (Morpho goal, 256) and 24 deg/s (Morpho avoid,
+    128). The Morpho goal policy shipped before the mid-beat latches turned 261 deg/s."""
     from taichi_insect.rl.evaluate import evaluate
 
     motion = evaluate(policy(name), episodes=8, seed=7)["body_motion"][species]
@@ -52,20 +53,14 @@ def test_shipped_hoverfly_avoid_policy_crosses_the_pillars(f32):
     assert res["kinematics"]["hoverfly"]["frequency_mean_hz"] == pytest.approx(186.0, abs=15)
 
 
-def test_shipped_morpho_avoid_policy_crosses_the_pillars_without_colliding(f32):
-    """Measured over 128 episodes: 1.6 % collisions, closest approach to the target point
-    0.40 m (median), 6.60 Hz; success 0 % (policies README)."""
+def test_shipped_morpho_avoid_policy_crosses_the_pillars_to_its_target_point(f32):
+    """Stage 1 with depth vision, within the Morpho's 6 s; measured over 128 episodes (policies
+    README): 94.5 % success, 0.8 % collisions, closest approach to the target point 1.7 cm (median),
+    6.60 Hz. The policy shipped before `observe_time` reached 0 %, ending 0.4 m short."""
     from taichi_insect.rl.evaluate import evaluate
 
     res = evaluate(policy("morpho_avoid_extended.pt"), episodes=16, seed=7)
     assert res["task"] == "avoid" and res["collision_rate"] <= 0.2, res
-    assert res["closest_approach_m"]["median"] < 0.7, res["closest_approach_m"]
+    assert res["success_rate"] >= 0.6, res
+    assert res["closest_approach_m"]["median"] < 0.06, res["closest_approach_m"]
     assert res["kinematics"]["morpho"]["frequency_mean_hz"] == pytest.approx(6.5, abs=0.9)
-
-
-@pytest.mark.xfail(strict=True, reason="target not met: the Morpho avoid policy ends about 0.4 m from "
-                   "its target point, success needs 6 cm (policies README)")
-def test_shipped_morpho_avoid_policy_reaches_its_target_point(f32):
-    from taichi_insect.rl.evaluate import evaluate
-
-    assert evaluate(policy("morpho_avoid_extended.pt"), episodes=16, seed=7)["success_rate"] >= 0.6

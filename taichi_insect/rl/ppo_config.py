@@ -89,7 +89,9 @@ class PPOConfig:
     step's reward in the update (0: off, Eq 12 exactly); `goal` and `avoid` only. Ours, not the
     paper's: dense where `reach_bonus` is sparse, it pays for the last half metre to a target
     as much as for the course before it, where the linear `progress_bonus` pays little for it.
-    Logged returns exclude it."""
+    Logged returns exclude it. Measured with `observe_time` (policies README): added to a
+    Morpho `avoid` fine-tune whose training success was 10-25 %, it took that to 75-97 % in
+    1.8 M steps (`eval`: 94.5 %)."""
     critic_warmup_iterations: int = 0
     """The first this many iterations of a run (fresh or warm-started; a resumed run counts on)
     update only the critic: the actor keeps its parameters while the value function catches
@@ -104,7 +106,9 @@ class PPOConfig:
     exactly). Ours, not the paper's: the shaped terms barely tell 0.4 m from the 6 cm the Morpho's
     success needs (r_g's fine Gaussian is about 0 at 0.4 m), so a policy can end every episode
     short of its target; the bonus pays for exactly what `eval` counts. It is not paid again
-    after the target is left and re-entered. Logged returns exclude it."""
+    after the target is left and re-entered. Logged returns exclude it. Alone it was too sparse
+    (Morpho `avoid`: two reaches in 0.33 M steps); with `observe_time` and `approach_bonus` the
+    shipped Morpho `avoid` policy learned (policies README)."""
     action_bound_coef: float = 0.0
     """Weight of a loss on the actor's Gaussian mean outside [-1, 1] (the env clips actions there),
     the mean over the minibatch of the summed squared excess per action (0: off, plain PPO). Ours,
