@@ -44,7 +44,8 @@ class SpeciesTable:
         latches = np.broadcast_to(np.asarray(latches_per_wingbeat, float), (s_count,))
         for s, sp in enumerate(species):
             if latches[s] not in LATCHES_PER_WINGBEAT:
-                raise ValueError(f"latches_per_wingbeat of {sp.name!r} is {latches[s]:g}; allowed: 1 or 2")
+                raise ValueError(f"latches_per_wingbeat of {sp.name!r} is {latches[s]:g}; allowed: "
+                                 f"{' or '.join(map(str, LATCHES_PER_WINGBEAT))}")
             subs = substeps_per_wingbeat or sp.substeps_per_wingbeat
             inertia = np.diag(sp.inertia_kg_m2)
             c = dict(C_Pa=sp.C_Pa, C_D0=sp.C_D0, C_r=sp.C_r, C_am=sp.C_am) | (aero or {})

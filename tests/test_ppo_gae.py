@@ -106,15 +106,13 @@ def test_warm_start_into_a_vision_policy_acts_as_before():
 def test_widened_state_keeps_the_warm_started_policy_acting_as_before():
     """Values appended to the state (observe_time) between the old state and the depth
     features: zero weights and a unit normaliser for them, the rest copied."""
-    from taichi_insect.rl.networks import grow_state_inputs
     torch.manual_seed(1)
     src = ActorCritic(21, 6, (32, 32), image_size=16, encoder_dim=8)
     norm = RunningNorm(21)
     norm.update(torch.randn(50, 21) * 3 + 1)
-    model_state, norm_state = grow_state_inputs(src.state_dict(), norm.state_dict(), 21, 22)
     dst, dst_norm = ActorCritic(22, 6, (32, 32), image_size=16, encoder_dim=8), RunningNorm(22)
-    assert warm_start(dst, model_state) == []
-    dst_norm.load_state_dict(norm_state)
+    assert warm_start(dst, src.state_dict(), state_dims=(21, 22)) == []
+    dst_norm.load_widened(norm.state_dict())
     raw = torch.randn(5, 21) * 3
     depth = torch.rand(5, 1, 16, 16)
     wide = torch.cat([raw, torch.rand(5, 1)], -1)  # any value of the new input
@@ -124,4 +122,6 @@ def test_widened_state_keeps_the_warm_started_policy_acting_as_before():
     torch.testing.assert_close(dst.get_value(after), src.get_value(before))
     assert float(dst_norm(wide)[0, -1]) == pytest.approx(float(wide[0, -1]), rel=1e-6)
     with pytest.raises(ValueError, match="widen"):
-        grow_state_inputs(src.state_dict(), norm.state_dict(), 21, 20)
+        warm_start(dst, src.state_dict(), state_dims=(21, 20))
+    with pytest.raises(ValueError, match="widen"):
+        RunningNorm(20).load_widened(norm.state_dict())

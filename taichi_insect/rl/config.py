@@ -140,7 +140,8 @@ class EnvConfig:
             raise ValueError(f"asymmetry_range must be in (0, 1] (got {self.asymmetry_range})")
         for name, n_latch in dict(self.latches_per_wingbeat).items():
             if n_latch not in LATCHES_PER_WINGBEAT:
-                raise ValueError(f"latches_per_wingbeat[{name!r}] is {n_latch!r}; allowed: 1 or 2")
+                raise ValueError(f"latches_per_wingbeat[{name!r}] is {n_latch!r}; allowed: "
+                                 f"{' or '.join(map(str, LATCHES_PER_WINGBEAT))}")
         if self.stage not in (1, 2):
             raise ValueError("stage must be 1 or 2")
         if not (self.target_observation_max_m >= 0):

@@ -45,6 +45,18 @@ class RunningNorm(nn.Module):
         self.var.copy_(m2 / tot)
         self.count.copy_(tot)
 
+    @torch.no_grad()
+    def load_widened(self, state: dict):
+        """Load a normaliser of the first len(state["mean"]) of these values (the state before
+        values were appended to it); the appended ones keep mean 0 and variance 1."""
+        k = state["mean"].shape[0]
+        if k > self.mean.shape[0]:
+            raise ValueError(f"cannot widen a state of {k} values to {self.mean.shape[0]}")
+        self.mean.zero_()
+        self.var.fill_(1.0)
+        self.mean[:k], self.var[:k] = state["mean"], state["var"]
+        self.count.copy_(state["count"])
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = (x.double() - self.mean) / torch.sqrt(self.var + self.eps)
         return torch.clamp(y, -self.clip, self.clip).to(x.dtype)
@@ -122,31 +134,16 @@ def action_bound_loss(mean: torch.Tensor) -> torch.Tensor:
     return (excess * excess).sum(-1).mean()
 
 
-def grow_state_inputs(model_state: dict, norm_state: dict, old_dim: int, dim: int):
-    """(model_state, norm_state) of a policy whose state vector had `old_dim` values, widened to
-    `dim` by values appended to the state (before any depth features): each tower's first trunk
-    weight gets zero columns there, the normaliser mean 0 and variance 1 for them, so the
-    widened policy acts as before. Returns new dicts; the inputs are not changed."""
-    if not 0 < old_dim <= dim:
-        raise ValueError(f"cannot widen a state of {old_dim} values to {dim}")
-    model_state, norm_state = dict(model_state), dict(norm_state)
-    for tower in ("actor", "critic"):
-        key = f"{tower}.trunk.0.weight"
-        w = model_state[key]
-        if w.shape[1] < old_dim:
-            raise ValueError(f"{key} has {w.shape[1]} inputs, fewer than the state's {old_dim}")
-        zeros = torch.zeros(w.shape[0], dim - old_dim, dtype=w.dtype)
-        model_state[key] = torch.cat([w[:, :old_dim], zeros, w[:, old_dim:]], 1)
-    mean, var = norm_state["mean"], norm_state["var"]
-    norm_state["mean"] = torch.cat([mean, torch.zeros(dim - old_dim, dtype=mean.dtype)])
-    norm_state["var"] = torch.cat([var, torch.ones(dim - old_dim, dtype=var.dtype)])
-    return model_state, norm_state
-
-
-def warm_start(model: nn.Module, source: dict) -> list[str]:
-    """Copy `source` (a state dict) into `model` where names match; a 2-D weight whose input
-    width grew (a depth encoder added after the state) gets the old columns and zeros for the
-    new ones, so the warm-started policy acts as before. Returns the names left at their init."""
+def warm_start(model: nn.Module, source: dict, state_dims: tuple[int, int] | None = None) -> list[str]:
+    """Copy `source` (a state dict) into `model` where names match. A 2-D weight whose input
+    width grew (the first trunk layer) gets the old columns and zeros for the new inputs, so
+    the warm-started policy acts as before: a depth encoder added after the state, and, with
+    state_dims = (old, new), new - old values appended to the state (observe_phase,
+    observe_time), whose zero columns go between the old state's and any depth features'.
+    Returns the names left at their init."""
+    old_s, new_s = state_dims or (0, 0)
+    if old_s > new_s:
+        raise ValueError(f"cannot widen a state of {old_s} values to {new_s}")
     own = model.state_dict()
     fresh = []
     for name, value in own.items():
@@ -158,7 +155,8 @@ def warm_start(model: nn.Module, source: dict) -> list[str]:
         elif value.ndim == 2 and src.ndim == 2 and src.shape[0] == value.shape[0] \
                 and src.shape[1] < value.shape[1]:
             value.zero_()
-            value[:, :src.shape[1]] = src
+            value[:, :old_s] = src[:, :old_s]
+            value[:, new_s:new_s + src.shape[1] - old_s] = src[:, old_s:]
         else:
             fresh.append(name)
     model.load_state_dict(own)

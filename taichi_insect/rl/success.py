@@ -44,11 +44,9 @@ class EpisodeTracker:
         self.track_n = torch.zeros(n, dtype=torch.int64)
         self.collided = torch.zeros(n, dtype=torch.bool)
         self.closest = torch.full((n,), float("inf"), dtype=torch.float64)
-
-    def newly_reached(self, distance) -> torch.Tensor:
-        """(N,) bool: which episodes come within the reach radius (2 L) for the first time at this
-        step, for the distance (N,) m of the step about to be recorded with `step`."""
-        return ~self.reached & (distance.double().cpu() < 2 * self.body_length)
+        self.just_reached = torch.zeros(n, dtype=torch.bool)
+        """(N,) bool: the episodes that came within the reach radius (2 L) for the first time at
+        the last `step` (transient: not part of the saved state)."""
 
     def step(self, reward, terms, distance, collision, terminated, truncated) -> dict | None:
         """All (N,) (terms (N, 5)) tensors of one env step; None when no episode ended."""
@@ -58,7 +56,8 @@ class EpisodeTracker:
         self.ret += reward
         self.terms += terms
         near = d < 2 * self.body_length
-        self.first_reach = torch.where(~self.reached & near, self.length, self.first_reach)
+        self.just_reached = ~self.reached & near
+        self.first_reach = torch.where(self.just_reached, self.length, self.first_reach)
         self.reached |= near
         late = self.length * 2 > self.max_steps
         self.hold_ok &= ~(late & (d >= self.body_length))

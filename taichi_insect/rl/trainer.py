@@ -25,13 +25,7 @@ from taichi_insect.rl import checkpoint as ckpt
 from taichi_insect.rl import envs
 from taichi_insect.rl.gae import gae, next_values
 from taichi_insect.rl.logger import ScalarLogger
-from taichi_insect.rl.networks import (
-    ActorCritic,
-    RunningNorm,
-    action_bound_loss,
-    grow_state_inputs,
-    warm_start,
-)
+from taichi_insect.rl.networks import ActorCritic, RunningNorm, action_bound_loss, warm_start
 from taichi_insect.rl.ppo_config import PPOConfig
 from taichi_insect.rl.reward_weights import RewardWeights
 from taichi_insect.rl.rewards import approach_reward, progress_reward, turn_cost
@@ -101,7 +95,7 @@ class Trainer:
             if getattr(ppo, name) and envs.task_of(env) not in REACH_TASKS:
                 raise ValueError(f"{name} needs a task with a target to reach ({', '.join(REACH_TASKS)}), "
                                  f"not {envs.task_of(env)!r}")
-        self.time_aware = bool(getattr(getattr(env, "config", None), "observe_time", False))
+        self.time_aware = not envs.is_toy(env) and env.config.observe_time
         self.device = env.device
         self.model, self.norm = build_policy(env, ppo)
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=ppo.learning_rate, eps=1e-5)
@@ -146,15 +140,12 @@ class Trainer:
     def _warm_start(self, path):
         data = ckpt.load(path)
         old_dim, dim = int(data["normalizer"]["mean"].shape[0]), int(self.norm.mean.shape[0])
-        model_state, norm_state = data["model"], data["normalizer"]
-        if old_dim < dim:  # state values appended (observe_phase, observe_time): zero weights
-            model_state, norm_state = grow_state_inputs(model_state, norm_state, old_dim, dim)
-        fresh = warm_start(self.model, model_state)
+        fresh = warm_start(self.model, data["model"], state_dims=(old_dim, dim) if old_dim < dim else None)
         if self.ppo.warm_start_log_std is not None:
             with torch.no_grad():
                 self.model.actor_logstd.fill_(float(self.ppo.warm_start_log_std))
-        if norm_state["mean"].shape == self.norm.mean.shape:
-            self.norm.load_state_dict(norm_state)
+        if old_dim <= dim:  # values appended to the state (observe_phase, observe_time) or none
+            self.norm.load_widened(data["normalizer"])
         self.warm_started_from = str(ckpt.resolve(path))
         print(f"warm start from {self.warm_started_from}; fresh: {fresh or 'none'}", file=sys.stderr)
 
@@ -238,10 +229,10 @@ class Trainer:
                     mask = info["_final_obs"].to(dev)
                     fo = self._normalised({k: v[mask] for k, v in info["final_obs"].items()}, update=False)
                     final_values[t, mask] = model.get_value(fo)
-                if reached is not None:
-                    reached[t] = self.tracker.newly_reached(info["distance_m"]).to(dev)
                 rec = self.tracker.step(reward, info["reward_terms"], info["distance_m"],
                                         info["collision"], term, trunc)
+                if reached is not None:
+                    reached[t] = self.tracker.just_reached.to(dev)
                 if rec is not None:
                     episodes.append(rec)
             last_value = model.get_value(self._normalised(obs, update=False))
