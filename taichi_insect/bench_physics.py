@@ -5,6 +5,7 @@ Prints one JSON object. Compile time (first launch) is reported apart from run t
 every built-in species: v1 (the rigid-body step with the species files of
 data/species/legacy/v1) and v2 (the coupled multibody step, current files): the cost of an
 insect-substep, the substeps per wingbeat and the cost of one simulated second per insect.
+`models` compares the aerodynamic models: the paper's (full) and qsm, per insect-substep.
 """
 
 from __future__ import annotations
@@ -62,6 +63,25 @@ def versions(species=("hoverfly", "morpho", "bumblebee"), n=4096, precision="f32
     return {"n": n, "species": out}
 
 
+def models(species=("hoverfly", "bumblebee"), n=4096, precision="f32") -> dict:
+    """Per species: ns per insect-substep of the coupled step with the paper's model (full) and
+    with qsm (the species' own coefficients), measured in the same run, and their ratio."""
+    backend.ensure(precision=precision)
+    out = {}
+    for name in species:
+        row = {}
+        for model in ("full", "qsm"):
+            sim = Simulator([name], np.zeros(n, int), model=model)
+            g = np.random.default_rng(0)
+            sim.reset(phase=g.uniform(0, 1, n), velocity=g.normal(0, 0.1, (n, 3)))
+            sim.advance()
+            t = _timed(sim.advance, min_seconds=0.5, max_reps=50)
+            row[model] = 1e9 * t / (n * sim.table.steps(0))
+        row["qsm_over_full"] = row["qsm"] / row["full"]
+        out[name] = row
+    return {"n": n, "ns_per_insect_substep": out}
+
+
 def run(species="hoverfly", sizes=SIZES, reference_max=REFERENCE_MAX, precision="f32",
         version_n=4096) -> dict:
     cfg = backend.ensure(precision=precision)
@@ -104,4 +124,5 @@ def run(species="hoverfly", sizes=SIZES, reference_max=REFERENCE_MAX, precision=
         "rows": rows,
         "per_insect_cost_spread_1024_up": (max(flat) / min(flat)) if flat else None,
         "versions": versions(n=version_n, precision=precision),
+        "models": models(n=version_n, precision=precision),
     }

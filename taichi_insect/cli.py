@@ -189,7 +189,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "climb and glide checks of a species")
     tr.add_argument("species")
     tr.add_argument("--speed", type=float, default=0.0, help="forward flight speed (m/s); 0 = hover")
-    tr.add_argument("--model", choices=("full", "qs", "qs_am"), default="full")
+    tr.add_argument("--model", choices=("full", "qs", "qs_am", "qsm"), default="full",
+                    help="aerodynamic model: the paper's (full), its ablations, or qsm")
     tr.add_argument("--kinematics", choices=("fourier", "cosine"), default="fourier")
     tr.add_argument("--dynamics", choices=("coupled", "rigid"), default="coupled",
                     help="the free-flight checks' dynamics (the trim itself holds the body)")
@@ -199,7 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("stability", help="Floquet modes of the one-wingbeat map around the trim")
     st.add_argument("species")
     st.add_argument("--speed", type=float, default=0.0, help="forward flight speed (m/s); 0 = hover")
-    st.add_argument("--model", choices=("full", "qs", "qs_am"), default="full")
+    st.add_argument("--model", choices=("full", "qs", "qs_am", "qsm"), default="full")
     st.add_argument("--json", action="store_true")
     st.set_defaults(func=cmd_stability)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from taichi_insect import frames, kinematics
+from taichi_insect import frames, kinematics, qsm
 from taichi_insect.kernels import layout as L
 
 GRAVITY = 9.80665
@@ -55,6 +55,27 @@ def combine_terms(terms, c_pa, c_d0, c_r, model, c_am=1.0):
     return f
 
 
+def element_force(model, body, v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr):
+    """(N, K, 3) element forces of any model (kernels/aero.py element_force); body: (N, N_BODY)
+    rows; the other arrays broadcast to (N, K, 1) or (N, K, 3)."""
+    rho = body[:, L.RHO, None, None]
+    if model == qsm.MODEL_ID:
+        q = body[:, L.QSM0:L.QSM0 + L.N_QSM]
+        terms = qsm.element_terms(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr, rho)
+        return np.einsum("nkjc,nj->nkc", terms, q)
+    terms = element_force_terms(v, a_n, w_span, t, n, chord, dr, rho)
+    cpa, cd0, cr, cam = (body[:, k, None, None] for k in (L.C_PA, L.C_D0, L.C_R, L.C_AM))
+    return combine_terms(terms, cpa, cd0, cr, model, cam)
+
+
+def damping_coefficients(model, body):
+    """(C_Pa, C_D0), each (N,), of the paper-form Jacobian of the implicit damping (kernels/aero.py)."""
+    if model == qsm.MODEL_ID:
+        q = body[:, L.QSM0:L.QSM0 + L.N_QSM]
+        return np.maximum(q[:, 5] - q[:, 3], 0.0), q[:, 3]
+    return body[:, L.C_PA], body[:, L.C_D0]
+
+
 def skew(p):
     """(..., 3) -> (..., 3, 3) matrices of p x (.)."""
     z = np.zeros(p.shape[:-1])
@@ -84,7 +105,7 @@ def implicit_damping_torque(x, torque, t_ext, jac, inertia, dt):
     return torque + np.einsum("nij,nj->ni", jac, np.linalg.solve(lhs, rhs[..., None])[..., 0])
 
 
-def element_motion(m, w_w, wd_w, hinge, omega_b, u_air_b, x_mid, r):
+def element_motion(m, w_w, wd_w, hinge, omega_b, u_air_b, x_mid, r, qsm_sources=False):
     """What the blade-element terms need of each element's half-chord point, body frame.
 
     m: (n, 3, 3) body->wing; w_w, wd_w: (n, 3) wing angular velocity / acceleration relative
@@ -92,7 +113,10 @@ def element_motion(m, w_w, wd_w, hinge, omega_b, u_air_b, x_mid, r):
     velocity at the body centre (m/s); x_mid, r: (n, K) or (1, K) chordwise and spanwise
     element position in the wing frame (m). Returns pos (n, K, 3) m from the centre of mass,
     v (n, K, 3) velocity relative to the air, a_n (n, K, 1) signed rate of change of the
-    normal velocity, w_span (n,) angular velocity about the span axis.
+    normal velocity, w_span (n,) angular velocity about the span axis. With qsm_sources,
+    also what the qsm model splits a_n by (taichi_insect/qsm.py): vn_dot (n, K, 1) = v.dn/dt,
+    wd_span (n, 1, 1) the wing's angular acceleration about its span axis, a_t (n, K, 1) the
+    rate of change of the chordwise velocity.
     """
     t_ax, s_ax, n_ax = m[:, 0], m[:, 1], m[:, 2]
     w_span = ((w_w + omega_b) * s_ax).sum(-1)
@@ -101,8 +125,14 @@ def element_motion(m, w_w, wd_w, hinge, omega_b, u_air_b, x_mid, r):
     pos = np.asarray(hinge, float).reshape(-1, 1, 3) + lever
     v = -u_air_b[:, None] + np.cross(omega_b[:, None], pos) + np.cross(w_w[:, None], lever)
     acc_rel = np.cross(wd_w[:, None], lever) + np.cross(w_w[:, None], np.cross(w_w[:, None], lever))
-    a_n = (acc_rel * n_ax[:, None]).sum(-1, keepdims=True) + (v * n_dot[:, None]).sum(-1, keepdims=True)
-    return pos, v, a_n, w_span
+    vn_dot = (v * n_dot[:, None]).sum(-1, keepdims=True)
+    a_n = (acc_rel * n_ax[:, None]).sum(-1, keepdims=True) + vn_dot
+    if not qsm_sources:
+        return pos, v, a_n, w_span
+    t_dot = np.cross(w_w, t_ax)
+    a_t = (acc_rel * t_ax[:, None]).sum(-1, keepdims=True) + (v * t_dot[:, None]).sum(-1, keepdims=True)
+    wd_span = (wd_w * s_ax).sum(-1)[:, None, None]
+    return pos, v, a_n, w_span, vn_dot, wd_span, a_t
 
 
 def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, model, offset=None):
@@ -121,15 +151,14 @@ def wing_loads(table, sid, p, side, prof, phase, omega_b, u_air_b, variant, mode
     t_ax, n_ax = m[:, 0], m[:, 2]
     mirror = 1.0 - 2.0 * side
     hinge = pair[:, [L.HX, L.HY, L.HZ]] * np.array([1.0, mirror, 1.0])
-    pos, v, a_n, w_span = element_motion(m, w_w, wd_w, hinge, omega_b, u_air_b, elem[..., L.EXMID],
-                                         elem[..., L.ER])
-    terms = element_force_terms(v, a_n, w_span[:, None, None], t_ax[:, None], n_ax[:, None],
-                                elem[..., L.ECHORD, None], elem[..., L.EDR, None],
-                                body[:, L.RHO, None, None])
-    cpa, cd0, cr, cam = (body[:, k, None, None] for k in (L.C_PA, L.C_D0, L.C_R, L.C_AM))
-    f_el = combine_terms(terms, cpa, cd0, cr, model, cam)
+    pos, v, a_n, w_span, vn_dot, wd_span, a_t = element_motion(
+        m, w_w, wd_w, hinge, omega_b, u_air_b, elem[..., L.EXMID], elem[..., L.ER], qsm_sources=True)
+    f_el = element_force(model, body, v, a_n, vn_dot, wd_span, a_t, w_span[:, None, None], t_ax[:, None],
+                         n_ax[:, None], elem[..., L.ECHORD, None], elem[..., L.EXMID, None],
+                         elem[..., L.EXLE, None], elem[..., L.EDR, None])
     active = (np.arange(elem.shape[1])[None] < pair[:, L.N_ELEMS, None])[..., None]
     f_el = np.where(active, f_el, 0.0)
+    cpa, cd0 = (x[:, None, None] for x in damping_coefficients(model, body))
     m_qs = ((cpa + cd0)[..., None] * (n_ax[:, :, None] * n_ax[:, None, :])[:, None]
             + cd0[..., None] * (t_ax[:, :, None] * t_ax[:, None, :])[:, None])
     p_cn = (n_ax[:, :, None] * n_ax[:, None, :] + t_ax[:, :, None] * t_ax[:, None, :])[:, None]

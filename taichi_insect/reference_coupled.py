@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from taichi_insect import frames, kinematics
+from taichi_insect import frames, kinematics, qsm
 from taichi_insect.kernels import layout as L
-from taichi_insect.reference import combine_terms, element_force_terms, interval_inputs, skew, store
+from taichi_insect.reference import damping_coefficients, element_force, interval_inputs, skew, store
 
 GRAVITY = 9.80665
 ROS2_GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
@@ -71,7 +71,11 @@ def system(table, sid, sides, pos, vel, q, w, wind, external, variant, model, gr
     m_b = body[:, L.MASS_BODY]
     i_b = _sym(body, (L.IBXX, L.IBYY, L.IBZZ, L.IBXY, L.IBXZ, L.IBYZ))
     rho = body[:, L.RHO]
-    cpa, cd0, cr, cam = (body[:, k] for k in (L.C_PA, L.C_D0, L.C_R, L.C_AM))
+    cpa_w, cd0_w = damping_coefficients(model, body)
+    # the added-mass coefficients of the body's own acceleration, normal and tangential
+    am_normal, am_tangential = body[:, L.C_AM], np.zeros(n)
+    if model == qsm.MODEL_ID:
+        am_normal, am_tangential = body[:, L.QSM0 + L.QSM_AM_ACC], body[:, L.QSM0 + L.QSM_AM_TAN]
     tau, gamma, latches = body[:, L.TAU], body[:, L.GAMMA], body[:, L.LATCHES]
     big_m = np.zeros((n, 6, 6))
     big_m[:, :3, :3] = m_b[:, None, None] * eye
@@ -135,13 +139,15 @@ def system(table, sid, sides, pos, vel, q, w, wind, external, variant, model, gr
             a_k = np.cross(w[:, None], np.cross(w[:, None], pe)) + 2 * np.cross(w[:, None], w_lev) \
                 + np.cross(wd_w[:, None], lever) + np.cross(w_w[:, None], w_lev)
             n_dot = np.cross(w_w + w, n_ax)
-            a_n = _dot(a_k, n_ax[:, None]) + _dot(v, n_dot[:, None])
+            t_dot = np.cross(w_w + w, t_ax)
+            vn_dot = _dot(v, n_dot[:, None])
+            a_n = _dot(a_k, n_ax[:, None]) + vn_dot
+            a_t = _dot(a_k, t_ax[:, None]) + _dot(v, t_dot[:, None])
             w_span = _dot(w_w + w, s_ax)
-            terms = element_force_terms(v, a_n[..., None], w_span[:, None, None], t_ax[:, None],
-                                        n_ax[:, None], chord[..., None], dr[..., None],
-                                        rho[:, None, None])
-            f_el = combine_terms(terms, cpa[:, None, None], cd0[:, None, None], cr[:, None, None], model,
-                                 cam[:, None, None])
+            f_el = element_force(model, body, v, a_n[..., None], vn_dot[..., None],
+                                 _dot(wd_w, s_ax)[:, None, None], a_t[..., None], w_span[:, None, None],
+                                 t_ax[:, None], n_ax[:, None], chord[..., None], elem[..., L.EXMID, None],
+                                 elem[..., L.EXLE, None], dr[..., None])
             f_el = np.where(active[..., None], f_el, 0.0)
             tq = np.cross(pe, f_el)
             f_gen += f_el.sum(1)
@@ -152,12 +158,14 @@ def system(table, sid, sides, pos, vel, q, w, wind, external, variant, model, gr
             p_aero += el_power
             p_total += wing_power + el_power
             if model >= 1:
-                k_am = np.where(active, cam[:, None] * 0.25 * np.pi * rho[:, None] * chord**2 * dr, 0.0)
-                normal = np.broadcast_to(n_ax[:, None], pe.shape)
-                g6 = np.concatenate([normal, np.cross(pe, n_ax[:, None])], -1)
-                big_m += np.einsum("nk,nki,nkj->nij", k_am, g6, g6)
+                for coef, axis in ((am_normal, n_ax), (am_tangential, t_ax)):
+                    k_am = np.where(active, coef[:, None] * 0.25 * np.pi * rho[:, None] * chord**2 * dr,
+                                    0.0)
+                    along = np.broadcast_to(axis[:, None], pe.shape)
+                    g6 = np.concatenate([along, np.cross(pe, axis[:, None])], -1)
+                    big_m += np.einsum("nk,nki,nkj->nij", k_am, g6, g6)
             if with_damping:
-                jv = qs_velocity_jacobian(v, t_ax[:, None], n_ax[:, None], cpa[:, None], cd0[:, None],
+                jv = qs_velocity_jacobian(v, t_ax[:, None], n_ax[:, None], cpa_w[:, None], cd0_w[:, None],
                                           chord, dr, rho[:, None])
                 jv = np.where(active[..., None, None], jv, 0.0)
                 sk_e = skew(pe)

@@ -39,7 +39,7 @@ from taichi_insect.kinematics import (
 from taichi_insect.species import Species, load_species
 from taichi_insect.species_table import SpeciesTable
 
-MODELS = {"qs": 0, "qs_am": 1, "full": 2}
+MODELS = {"qs": 0, "qs_am": 1, "full": 2, "qsm": 3}  # kernels/aero.py MODELS (checked by a test)
 DYNAMICS = ("coupled", "rigid")
 GRAVITY = 9.80665
 
@@ -48,7 +48,8 @@ class Simulator:
     """N insects of one or more species flying in uniform wind.
 
     species: list of species (names, paths or Species); species_id: (N,) index into it.
-    model: "full" | "qs" | "qs_am" (aerodynamic terms); kinematics: "fourier" | "cosine".
+    model: "full" | "qs" | "qs_am" | "qsm" (aerodynamic terms; qsm: taichi_insect/qsm.py);
+    kinematics: "fourier" | "cosine".
     control_wingbeats: control interval in baseline wingbeats (one `step`).
     latches_per_wingbeat: 1 (commands take effect at each wingbeat start, the paper's) or
     2 (at mid-beat too); one number or one per species.
@@ -182,7 +183,7 @@ class Simulator:
         t = self.tables
         step_insects(self.state, self.wingbeat, self.diag, self.species_id, self.free,
                      t["body"], t["pair"], t["coeff"], t["elem"], self.wind, self.external,
-                     self.variant, self.model_id, self.gravity)
+                     self.variant, self.model_id, self.gravity, self.model == "qsm")
         self.time += self.control_period
 
     def step(self, amplitude=None, frequency=None, stroke_offset=None):

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_insect import qsm as qsm_model
 from taichi_insect.errors import DataFileError
 from taichi_insect.planform import BladeElements, Planform
 from taichi_insect.validation import Field, read_toml, validate
@@ -68,6 +69,8 @@ _WING_PAIR = {
     "rotation_deg": _FOURIER,
 }
 
+_QSM = {t.name: Field("number", lo=t.lo, hi=t.hi) for t in qsm_model.TERMS}
+
 _SEGMENT = {
     "name": Field("str"),
     "mass_fraction": Field("number", lo=0.0, hi=1.0),
@@ -110,6 +113,9 @@ SCHEMA = {
         "C_am": Field("number", lo=0.0, hi=5.0, required=False, default=1.0),
         "air_density_kg_m3": Field("number", lo=0.01, hi=2000.0, unit="kg/m^3",
                                    required=False, default=1.225),
+        # [aerodynamics.qsm]: the qsm model's 13 coefficients (taichi_insect/qsm.py); absent,
+        # the species flies qsm with the coefficients equivalent to its paper set above
+        "qsm": Field("table", required=False, default=None),
     },
     "statistics": {
         "amplitude_mean_deg": Field("number", lo=0.0, hi=360.0, unit="deg"),
@@ -240,8 +246,16 @@ class Species:
     C_D0: float = 0.0
     C_r: float = 0.0
     C_am: float = 1.0
+    qsm: dict | None = None           # [aerodynamics.qsm] coefficients, None: paper-equivalent
     air_density: float = 1.225
     statistics: dict = field(default_factory=dict)
+
+    @property
+    def qsm_coefficients(self) -> dict:
+        """The qsm model's coefficients: the species file's, or the paper-equivalent set."""
+        if self.qsm is not None:
+            return dict(self.qsm)
+        return qsm_model.paper_equivalent(self.C_Pa, self.C_D0, self.C_r, self.C_am)
 
     @property
     def n_wings(self) -> int:
@@ -328,7 +342,8 @@ class Species:
             "baseline_amplitude_deg": math.degrees(self.baseline_amplitude_rad),
             "amplitude_range_deg": [math.degrees(a) for a in self.amplitude_range_rad],
             "frequency_range_hz": list(self.frequency_range_hz),
-            "aerodynamics": {"C_Pa": self.C_Pa, "C_D0": self.C_D0, "C_r": self.C_r, "C_am": self.C_am},
+            "aerodynamics": {"C_Pa": self.C_Pa, "C_D0": self.C_D0, "C_r": self.C_r, "C_am": self.C_am,
+                             "qsm": self.qsm_coefficients, "qsm_fitted": self.qsm is not None},
             "blade_elements": [len(p.elements.r) for p in self.wing_pairs],
         }
 
@@ -484,6 +499,7 @@ def load_species(name_or_path) -> Species:
         C_D0=aero["C_D0"],
         C_r=aero["C_r"],
         C_am=aero["C_am"],
+        qsm=None if aero["qsm"] is None else validate(aero["qsm"], _QSM, path, "aerodynamics.qsm."),
         air_density=aero["air_density_kg_m3"],
         statistics=stats,
     )

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taichi_insect import qsm
 from taichi_insect.kernels import layout as L
 from taichi_insect.kinematics import LATCHES_PER_WINGBEAT
 from taichi_insect.species import MAX_HARMONICS, Species
@@ -32,7 +33,8 @@ class SpeciesTable:
         wingbeat start, the paper's) or 2 (also at mid-beat), one number or one per species.
 
         blade_elements / substeps_per_wingbeat override the species' settings (tests of
-        convergence); aero overrides {"C_Pa", "C_D0", "C_r", "C_am"} for every species.
+        convergence); aero overrides {"C_Pa", "C_D0", "C_r", "C_am"} and "qsm" (a {name: value}
+        mapping of all 13 qsm coefficients) for every species.
         """
         s_count = len(species)
         k_max = blade_elements or max(len(p.elements.r) for sp in species for p in sp.wing_pairs)
@@ -48,13 +50,15 @@ class SpeciesTable:
                                  f"{' or '.join(map(str, LATCHES_PER_WINGBEAT))}")
             subs = substeps_per_wingbeat or sp.substeps_per_wingbeat
             inertia = np.diag(sp.inertia_kg_m2)
-            c = dict(C_Pa=sp.C_Pa, C_D0=sp.C_D0, C_r=sp.C_r, C_am=sp.C_am) | (aero or {})
+            c = dict(C_Pa=sp.C_Pa, C_D0=sp.C_D0, C_r=sp.C_r, C_am=sp.C_am) | {
+                k: v for k, v in (aero or {}).items() if k != "qsm"}
             body[s, L.C_AM] = c["C_am"]
             body[s, [L.MASS, L.IXX, L.IYY, L.IZZ]] = [sp.mass_kg, *inertia]
             body[s, L.AMP_B] = sp.baseline_amplitude_rad
             body[s, L.TAU], body[s, L.GAMMA] = sp.transition_fraction, sp.transition_gamma
             body[s, L.LATCHES] = latches[s]
             body[s, [L.C_PA, L.C_D0, L.C_R]] = [c["C_Pa"], c["C_D0"], c["C_r"]]
+            body[s, L.QSM0:L.QSM0 + L.N_QSM] = qsm.vector((aero or {}).get("qsm", sp.qsm_coefficients))
             body[s, L.RHO] = sp.air_density
             body[s, L.DT] = 1.0 / (sp.baseline_frequency_hz * subs)
             body[s, L.STEPS] = max(1, int(round(beats[s] * subs)))
@@ -82,6 +86,7 @@ class SpeciesTable:
                 elem[s, p, :k, L.EDR] = el.dr
                 elem[s, p, :k, L.ECHORD] = el.chord
                 elem[s, p, :k, L.EXMID] = el.x_mid
+                elem[s, p, :k, L.EXLE] = el.x_le
                 w2 = el.chord**2 * el.dr
                 pair[s, p, [L.AM0, L.AMX, L.AMR, L.AMXX, L.AMRR, L.AMXR]] = [
                     w2.sum(), (w2 * el.x_mid).sum(), (w2 * el.r).sum(), (w2 * el.x_mid**2).sum(),

@@ -1,4 +1,5 @@
-"""`taichi-insect fit-aero`: fit C_Pa, C_D0, C_r on recorded forces (seed paper Eq 9, Table II).
+"""`taichi-insect fit-aero`: fit the paper's C_Pa, C_D0, C_r (seed paper Eq 9, Table II) and the qsm
+model's 13 bounded coefficients (taichi_insect/qsm.py) on recorded forces.
 
 `add_commands(subparsers)` registers the command on the main parser. With `--json` it
 prints exactly one JSON object on stdout (progress goes to stderr).
@@ -60,7 +61,8 @@ def run_fit_aero(args) -> int:
 
 
 def add_commands(subparsers):
-    p = subparsers.add_parser("fit-aero", help="fit aerodynamic coefficients (PSO + least squares) to forces")
+    p = subparsers.add_parser("fit-aero", help="fit aerodynamic coefficients of the paper's model and of qsm "
+                          "(PSO + least squares) to forces")
     p.add_argument("--dataset", default="bumblebee-cfd",
                    help="bumblebee-cfd (../shared/data/bumblebee_cfd), a WABBIT case folder, or a CSV "
                         "in the layout of taichi_insect.aero_fit.dataset.CSV_LAYOUT")

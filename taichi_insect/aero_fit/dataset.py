@@ -89,7 +89,10 @@ class ForceCase:
     scale: dict | None = None
     meta: dict = field(default_factory=dict)
 
-    def window(self, which: str) -> np.ndarray:
+    def window(self, which) -> np.ndarray:
+        """(n,) bool samples of "train", "test", or a given (n,) bool mask (returned as is)."""
+        if not isinstance(which, str):
+            return np.asarray(which, bool)
         t0, t1 = self.train if which == "train" else self.test
         return (self.t >= t0) & (self.t < t1)
 
@@ -107,14 +110,15 @@ class ForceCase:
 
 
 def window_weights(t: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Trapezoid time weights of the samples inside `mask` (zero elsewhere), (n,)."""
+    """Trapezoid time weights of the samples inside `mask` (zero elsewhere), (n,): each
+    interval between two neighbouring samples that are both inside counts, so a mask of
+    several separate runs (half-strokes) weighs each run over its own span only."""
     w = np.zeros_like(t)
-    idx = np.flatnonzero(mask)
-    if len(idx) < 2:
-        return w
-    dt = np.diff(t[idx])
-    w[idx[:-1]] += 0.5 * dt
-    w[idx[1:]] += 0.5 * dt
+    mask = np.asarray(mask, bool)
+    both = mask[:-1] & mask[1:]
+    dt = np.where(both, np.diff(t), 0.0)
+    w[:-1] += 0.5 * dt
+    w[1:] += 0.5 * dt
     return w
 
 

@@ -10,9 +10,13 @@ Variants (the columns of the basis in `prescribed.TERMS` order):
 - qs:    C_Pa, C_D0 fitted; no added mass, no rotational term (like Chen et al. 2022).
 - qs_am: plus added mass (Sedov plate, coefficient 1; like Walker & Taylor 2021).
 - full:  plus rotational circulation C_r (the seed paper's model).
+- qsm:   the 13-coefficient model of taichi_insect/qsm.py (columns after the paper's),
+         every coefficient bounded to its physical sign; PSO and bounded least squares
+         (`box_least_squares`) within the bounds, unconstrained least squares reported next
+         to them; its ablations qsm_no_rotational and qsm_no_added_mass drop a force group.
 Also reported: full_am_fitted, the full model with the added-mass term's coefficient
-C_am fitted too (the simulator and species files carry C_am, default 1 = Sedov plate);
-on the bumblebee CFD it is the best set and the one the bumblebee species uses.
+C_am fitted too (the simulator and species files carry C_am, default 1 = Sedov plate).
+Every fitted variant also gets the half-stroke cross-validation (`half_stroke_validation`).
 """
 
 from __future__ import annotations
@@ -21,7 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taichi_insect import qsm
 from taichi_insect.aero_fit.dataset import ForceCase, window_weights
+from taichi_insect.aero_fit.prescribed import QSM0
 from taichi_insect.aero_fit.pso import pso
 
 
@@ -43,9 +49,22 @@ VARIANTS = {
     "qs_am": Variant("qs_am", ("C_Pa", "C_D0"), (0, 1), (2,), (0.0, 0.0), (10.0, 3.0)),
     "full": Variant("full", ("C_Pa", "C_D0", "C_r"), (0, 1, 3), (2,), (0.0, 0.0, -5.0), (10.0, 3.0, 5.0)),
 }
+
+
+def qsm_variant(groups=qsm.GROUPS, name="qsm") -> Variant:
+    """The qsm model (taichi_insect/qsm.py) with the terms of `groups`, physically bounded."""
+    keep = np.flatnonzero(qsm.group_mask(groups))
+    return Variant(name, tuple(qsm.NAMES[k] for k in keep), tuple(int(QSM0 + k) for k in keep), (),
+                   tuple(qsm.LOWER[keep]), tuple(qsm.UPPER[keep]))
+
+
+VARIANTS["qsm"] = qsm_variant()
 DIAGNOSTIC_VARIANTS = {
     "full_am_fitted": Variant("full_am_fitted", ("C_Pa", "C_D0", "C_am", "C_r"), (0, 1, 2, 3), (),
                               (0.0, 0.0, -3.0, -5.0), (10.0, 3.0, 3.0, 5.0)),
+    # ablations of qsm: one force group left out
+    "qsm_no_rotational": qsm_variant(("translational", "added_mass"), "qsm_no_rotational"),
+    "qsm_no_added_mass": qsm_variant(("translational", "rotational"), "qsm_no_added_mass"),
 }
 
 
@@ -113,6 +132,45 @@ class LinearProblem:
         c, *_ = np.linalg.lstsq(self.a * sw[:, None], self.y * sw, rcond=None)
         return c
 
+    def bounded_least_squares(self, lo=None, hi=None):
+        """The minimum of Eq 9 inside the box [lo, hi] (default: the variant's bounds)."""
+        lo = np.asarray(self.variant.lo if lo is None else lo, float)
+        hi = np.asarray(self.variant.hi if hi is None else hi, float)
+        return box_least_squares(self.gram, self.h, lo, hi, start=self.least_squares())
+
+
+def box_least_squares(gram, h, lo, hi, start=None, rounds=200, sweeps=50):
+    """argmin c G c - 2 h.c over lo <= c <= hi (G symmetric positive definite).
+
+    Cyclic coordinate descent (each coordinate's exact minimiser, clipped) finds the active
+    set; then the free coordinates are solved exactly with the active ones on their bounds,
+    and the result is returned once it is feasible and satisfies the KKT conditions (the
+    gradient 2 (G c - h) points out of the box at every active bound).
+    """
+    k = len(h)
+    c = np.clip(np.zeros(k) if start is None else np.asarray(start, float), lo, hi)
+    diag = np.diag(gram)
+    scale = np.abs(h).max() + np.abs(gram).max() + 1e-300
+    for _ in range(rounds):
+        for _ in range(sweeps):
+            for j in range(k):
+                c[j] = np.clip(c[j] + (h[j] - gram[j] @ c) / diag[j], lo[j], hi[j])
+        grad = gram @ c - h
+        active = ((c <= lo) & (grad >= 0)) | ((c >= hi) & (grad <= 0))
+        free = ~active
+        trial = c.copy()
+        if free.any():
+            rhs = h[free] - gram[np.ix_(free, active)] @ c[active]
+            trial[free] = np.linalg.solve(gram[np.ix_(free, free)], rhs)
+        if np.all(trial >= lo - 1e-12) and np.all(trial <= hi + 1e-12):
+            trial = np.clip(trial, lo, hi)
+            g = gram @ trial - h
+            tol = 1e-10 * scale
+            if np.all(g[trial <= lo] >= -tol) and np.all(g[trial >= hi] <= tol) \
+                    and np.all(np.abs(g[(trial > lo) & (trial < hi)]) <= tol):
+                return trial
+    return c
+
 
 def coefficient_vector(variant: Variant, coeffs: dict):
     return np.array([coeffs.get(n, 1.0 if n == "C_am" else 0.0) for n in variant.names])
@@ -153,15 +211,20 @@ def metrics(case: ForceCase, pred_f, pred_m, window: str) -> dict:
 def heldout_floor(case: ForceCase, basis_f, basis_m, variant: Variant) -> dict:
     """The best any coefficients of a variant can do on the held-out window.
 
-    Least squares of Eq 9 on the held-out window itself (a model-form bound, not a fit: a
+    Least squares of Eq 9 on the held-out window itself, inside the variant's bounds (a
+    model-form bound, not a fit: a
     fit on the training window cannot beat it on held-out data). It tells model error from
     fitting error: when a variant's held-out error is near its floor, better fitting cannot
     help and only a different model form can. Returns the coefficients and the held-out
-    normalised error per wing there.
+    normalised error per wing there, and that error without the bounds.
     """
-    c = LinearProblem(basis_f, case, variant, "test").least_squares()
+    problem = LinearProblem(basis_f, case, variant, "test")
+    c = problem.bounded_least_squares()
     m = metrics(case, predict(basis_f, variant, c), predict(basis_m, variant, c), "test")
-    return {"coefficients": dict(zip(variant.names, map(float, c))), "nerr": m["nerr"], "mse": m["mse_mean"]}
+    c_free = problem.least_squares()
+    m_free = metrics(case, predict(basis_f, variant, c_free), predict(basis_m, variant, c_free), "test")
+    return {"coefficients": dict(zip(variant.names, map(float, c))), "nerr": m["nerr"], "mse": m["mse_mean"],
+            "unconstrained_nerr": m_free["nerr"]}
 
 
 def fit_variant(case: ForceCase, basis_f, basis_m, variant: Variant, particles=100, iterations=500, seed=0):
@@ -169,16 +232,51 @@ def fit_variant(case: ForceCase, basis_f, basis_m, variant: Variant, particles=1
     the variant's held-out floor (`heldout_floor`)."""
     train = LinearProblem(basis_f, case, variant, "train")
     c_ls = train.least_squares()
+    c_bls = train.bounded_least_squares()
     res = pso(train.mse, variant.lo, variant.hi, particles=particles, iterations=iterations, seed=seed)
-    ls_mse, pso_mse = train.mse_direct(c_ls), train.mse_direct(res.best)
+    ls_mse, bls_mse, pso_mse = train.mse_direct(c_ls), train.mse_direct(c_bls), train.mse_direct(res.best)
+    free = metrics(case, predict(basis_f, variant, c_ls), predict(basis_m, variant, c_ls), "test")
     return _row(case, basis_f, basis_m, variant, res.best, {
         "ls": dict(zip(variant.names, map(float, c_ls))),
-        "train_mse_ls": ls_mse, "train_mse_pso": pso_mse,
-        "pso_over_ls": pso_mse / ls_mse - 1.0,
+        "bls": dict(zip(variant.names, map(float, c_bls))),
+        "train_mse_ls": ls_mse, "train_mse_bls": bls_mse, "train_mse_pso": pso_mse,
+        "pso_over_ls": pso_mse / bls_mse - 1.0,
         "ls_inside_bounds": bool(np.all((c_ls >= variant.lo) & (c_ls <= variant.hi))),
+        "unconstrained_test_nerr": free["nerr"],
         "pso_history": res.history,
         "heldout_floor": heldout_floor(case, basis_f, basis_m, variant),
+        "half_strokes": half_stroke_validation(case, basis_f, variant),
     })
+
+
+def half_stroke_masks(case: ForceCase):
+    """(down, up): (n,) bool samples of the fit and held-out windows together in which the
+    first wing's tip moves forward (body x increasing: the downstroke) or backward."""
+    from taichi_insect.aero_fit.prescribed import tip_path
+
+    forward = np.gradient(tip_path(case, 0)[:, 0], case.t) > 0
+    inside = case.window("train") | case.window("test")
+    return inside & forward, inside & ~forward
+
+
+def half_stroke_validation(case: ForceCase, basis_f, variant: Variant) -> dict:
+    """Fit (bounded least squares) on every downstroke, test on every upstroke, and the
+    reverse: the cross-validation the near-identical wingbeats cannot give. Normalised force
+    error per wing on each half, and the angle-of-attack range each half covers."""
+    from taichi_insect.aero_fit.prescribed import angle_of_attack
+
+    down, up = half_stroke_masks(case)
+    alpha = np.degrees(angle_of_attack(case))
+    out = {"alpha_deg_at_70_percent_span": {
+        half: dict(zip(("p10", "p50", "p90"), map(float, np.percentile(alpha[mask], [10, 50, 90]))))
+        for half, mask in (("down", down), ("up", up))}}
+    for name, fit_on, test_on in (("down_to_up", down, up), ("up_to_down", up, down)):
+        c = LinearProblem(basis_f, case, variant, fit_on).bounded_least_squares()
+        pred = predict(basis_f, variant, c)
+        out[name] = {"fit_nerr": metrics(case, pred, pred, fit_on)["nerr"],
+                     "test_nerr": metrics(case, pred, pred, test_on)["nerr"],
+                     "coefficients": dict(zip(variant.names, map(float, c)))}
+    return out
 
 
 def evaluate_fixed(case: ForceCase, basis_f, basis_m, coeffs: dict, variant: Variant = VARIANTS["full"]):

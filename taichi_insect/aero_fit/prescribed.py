@@ -5,20 +5,24 @@ to the body (body coordinates) and the air velocity seen by the tethered body gi
 element's relative velocity v, signed normal acceleration a_n and span angular velocity
 from `reference.element_motion` (shared with the simulator's reference); the force terms per
 unit coefficient come from `reference.element_force_terms` (Eqs 3-7). Because the total force is linear
-in (C_Pa, C_D0, C_r) with the added-mass term fixed, the per-unit-coefficient element
-terms, summed over the span, form a basis that fitting computes once.
+in (C_Pa, C_D0, C_r) with the added-mass term fixed, and the qsm model's force linear in
+its 13 coefficients, the per-unit-coefficient element terms, summed over the span, form a
+basis that fitting computes once.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from taichi_insect import frames
+from taichi_insect import frames, qsm
 from taichi_insect.planform import BladeElements
 from taichi_insect.reference import element_force_terms, element_motion
 
-TERMS = ("C_Pa", "C_D0", "added_mass", "C_r")
-"""Basis order: coefficient of C_Pa, of C_D0, added mass (coefficient 1), coefficient of C_r."""
+PAPER_TERMS = ("C_Pa", "C_D0", "added_mass", "C_r")
+TERMS = PAPER_TERMS + tuple(f"qsm.{name}" for name in qsm.NAMES)
+"""Basis order: the paper's terms (coefficient of C_Pa, of C_D0, added mass (coefficient 1),
+coefficient of C_r), then the 13 qsm terms (taichi_insect/qsm.py) per unit coefficient."""
+QSM0 = len(PAPER_TERMS)
 
 
 def wing_basis(wing_matrix, omega, omega_dot, hinge, u_air_b, elements: BladeElements, rho, omega_body=None):
@@ -29,16 +33,22 @@ def wing_basis(wing_matrix, omega, omega_dot, hinge, u_air_b, elements: BladeEle
         body coordinates. hinge: (3,) body frame. u_air_b: (n, 3) air velocity relative to
         the body centre, body coordinates. omega_body: (n, 3) body angular velocity (None:
         tethered, zero).
-    Returns (force, moment), each (n, 4, 3) in body coordinates, moment about the body
-    origin, in the order of `TERMS`.
+    Returns (force, moment), each (n, len(TERMS), 3) in body coordinates, moment about the
+    body origin, in the order of `TERMS`.
     """
     n = len(wing_matrix)
     omega_body = np.zeros((n, 3)) if omega_body is None else omega_body
     t_ax, n_ax = wing_matrix[:, 0], wing_matrix[:, 2]
-    pos, v, a_n, w_span = element_motion(wing_matrix, omega, omega_dot, hinge, omega_body, u_air_b,
-                                         elements.x_mid[None], elements.r[None])
-    terms = element_force_terms(v, a_n, w_span[:, None, None], t_ax[:, None], n_ax[:, None],
-                                elements.chord[None, :, None], elements.dr[None, :, None], rho)
+    pos, v, a_n, w_span, vn_dot, wd_span, a_t = element_motion(
+        wing_matrix, omega, omega_dot, hinge, omega_body, u_air_b, elements.x_mid[None], elements.r[None],
+        qsm_sources=True)
+    chord, dr = elements.chord[None, :, None], elements.dr[None, :, None]
+    paper = element_force_terms(v, a_n, w_span[:, None, None], t_ax[:, None], n_ax[:, None], chord, dr,
+                                rho)
+    rich = qsm.element_terms(v, a_n, vn_dot, wd_span, a_t, w_span[:, None, None], t_ax[:, None],
+                             n_ax[:, None], chord, elements.x_mid[None, :, None],
+                             elements.x_le[None, :, None], dr, rho)
+    terms = np.concatenate([paper, rich], -2)
     force = terms.sum(1)
     moment = np.cross(pos[:, :, None], terms).sum(1)
     return force, moment
@@ -57,7 +67,7 @@ def wing_pose(angles, rates, accs, eta, side):
 def case_basis(case):
     """Force and moment bases of every wing of a ForceCase, GLOBAL frame.
 
-    Returns (force, moment), each (n_wings, n, 4, 3); moments about the body centre.
+    Returns (force, moment), each (n_wings, n, len(TERMS), 3); moments about the body centre.
     """
     u_air_b = np.einsum("nij,j->ni", case.body_matrix, case.wind)
     fs, ms = [], []
@@ -75,3 +85,18 @@ def tip_path(case, side_index: int, tip_point=None):
     m, _, _ = wing_pose(w.angles, w.rates, w.accs, case.eta, w.side)
     p = tip_point if tip_point is not None else np.array([case.elements.x_mid[-1], case.elements.r[-1], 0.0])
     return w.hinge + np.einsum("nji,j->ni", m, p)
+
+
+def angle_of_attack(case, side_index: int = 0, span_fraction: float = 0.7):
+    """(n,) angle of attack (rad, 0..pi/2) of one wing's blade element nearest `span_fraction`
+    of the span: atan(|v.n| / |v.t|) of its half chord's velocity relative to the air."""
+    w = case.wings[side_index]
+    m, om, omd = wing_pose(w.angles, w.rates, w.accs, case.eta, w.side)
+    u_air_b = np.einsum("nij,j->ni", case.body_matrix, case.wind)
+    el = case.elements
+    k = int(np.argmin(np.abs(el.r - (el.r[0] + span_fraction * (el.r[-1] - el.r[0])))))
+    _, v, _, _ = element_motion(m, om, omd, w.hinge, np.zeros_like(om), u_air_b, el.x_mid[None, k:k + 1],
+                                el.r[None, k:k + 1])
+    v_n = (v[:, 0] * m[:, 2]).sum(-1)
+    v_t = (v[:, 0] * m[:, 0]).sum(-1)
+    return np.arctan2(np.abs(v_n), np.abs(v_t))

@@ -9,9 +9,10 @@ import numpy as np
 
 from taichi_insect.aero_fit.dataset import ForceCase
 
-MODEL_ROWS = ("qs", "qs_am", "full")
+MODEL_ROWS = ("qs", "qs_am", "full", "qsm")
 FIXED_ROWS = ("seed_paper", "dickinson_1999")
-DIAG_ROWS = ("full_am_fitted",)
+DIAG_ROWS = ("full_am_fitted", "qsm_no_rotational", "qsm_no_added_mass")
+QSM_ROWS = ("qsm", "qsm_no_rotational", "qsm_no_added_mass")
 
 
 def _fmt(x, p=3):
@@ -54,9 +55,12 @@ def table_markdown(case: ForceCase, rows: dict) -> str:
             label = name + (f" (C_am = {c['C_am']:.3f})" if "C_am" in c else "")
             if name in FIXED_ROWS:
                 label += " [fixed, full model]"
-            if name in DIAG_ROWS:
+            if name == "full_am_fitted":
                 label += " [full model, C_am fitted too]"
-            cells = [label, _fmt(c["C_Pa"]), _fmt(c["C_D0"]), "-" if cr is None else _fmt(cr),
+            if name in QSM_ROWS:
+                label += " [13-term model, coefficients below]" if name == "qsm" else " [qsm ablation]"
+            cells = [label, _fmt(c.get("C_Pa")), _fmt(c.get("C_D0")) if "C_Pa" in c else "-",
+                     "-" if cr is None else _fmt(cr),
                      _fmt(r["train_mse"], 4), _fmt(r["test_mse"], 4), _fmt(r["test_mse_mN2"], 4)]
             cells += [_fmt(x) for x in te["nerr"]]
             cells += ["/".join(f"{v:.2f}" for v in r2) for r2 in te["r2"]]
@@ -70,7 +74,46 @@ def table_markdown(case: ForceCase, rows: dict) -> str:
                     if n in rows and rows[n]["test"]["moment_nerr"])
     if mom:
         lines += ["", f"Held-out normalised moment error (about the body centre, {'/'.join(wings)}): {mom}."]
+    lines += qsm_markdown(case, rows)
     return "\n".join(lines) + "\n"
+
+
+def qsm_markdown(case: ForceCase, rows: dict) -> list:
+    """The qsm rows' coefficients (bounded fit = PSO, and unconstrained least squares), their
+    held-out errors both ways, and the half-stroke cross-validation."""
+    from taichi_insect import qsm
+
+    present = [n for n in QSM_ROWS if n in rows]
+    if not present:
+        return []
+    wings = "/".join(w.name for w in case.wings)
+    out = ["", "qsm coefficients (taichi_insect/qsm.py; bounds keep each physically signed). "
+           "PSO within the bounds; LS = unconstrained least squares on the fit window.", "",
+           "| coefficient | bounds | " + " | ".join(f"{n} PSO | {n} LS" for n in present) + " |",
+           "|---|---|" + "---|---|" * len(present)]
+    for t in qsm.TERMS:
+        cells = [t.name, f"[{t.lo:g}, {t.hi:g}]"]
+        for n in present:
+            c, ls = rows[n]["coefficients"], rows[n].get("ls", {})
+            cells += [_fmt(c[t.name]) if t.name in c else "-", _fmt(ls[t.name]) if t.name in ls else "-"]
+        out.append("| " + " | ".join(cells) + " |")
+    out += ["", f"| qsm variant | held-out error {wings} (bounded) | unconstrained | floor bounded / "
+            "unconstrained | fit downstrokes: down / up | fit upstrokes: up / down |",
+            "|---|---|---|---|---|---|"]
+    for n in present:
+        r = rows[n]
+        hs, fl = r["half_strokes"], r["heldout_floor"]
+        j = lambda xs: "/".join(_fmt(x) for x in xs)  # noqa: E731
+        out.append(f"| {n} | {j(r['test']['nerr'])} | {j(r['unconstrained_test_nerr'])} | {j(fl['nerr'])} / "
+                   f"{j(fl['unconstrained_nerr'])} | {j(hs['down_to_up']['fit_nerr'])} / "
+                   f"{j(hs['down_to_up']['test_nerr'])} | {j(hs['up_to_down']['fit_nerr'])} / "
+                   f"{j(hs['up_to_down']['test_nerr'])} |")
+    alpha = rows[present[0]]["half_strokes"]["alpha_deg_at_70_percent_span"]
+    out += ["", "Angle of attack at 70 % span, 10/50/90th percentiles (deg): downstrokes "
+            + "/".join(f"{alpha['down'][k]:.1f}" for k in ("p10", "p50", "p90")) + ", upstrokes "
+            + "/".join(f"{alpha['up'][k]:.1f}" for k in ("p10", "p50", "p90"))
+            + ": a fit on one half extrapolates the lift and drag curves on the other."]
+    return out
 
 
 def write_csv(path, case: ForceCase, rows: dict):
@@ -109,17 +152,54 @@ def write_png(path, case: ForceCase, rows: dict):
             ref = w.moment if is_m else w.force
             if ref is not None:
                 ax.plot(t, ref[mask, j], "k", lw=2, label="CFD")
-            for name in (*MODEL_ROWS, "seed_paper", *DIAG_ROWS):
+            for name in (*MODEL_ROWS, "seed_paper", "full_am_fitted"):
                 if name in rows:
                     pred = rows[name]["pred_moment" if is_m else "pred_force"][i]
-                    ax.plot(t, pred[mask, j], lw=1, ls="--" if name in DIAG_ROWS + ("seed_paper",) else "-",
-                            label=name)
+                    dashed = name in ("full_am_fitted", "seed_paper")
+                    ax.plot(t, pred[mask, j], lw=1, ls="--" if dashed else "-", label=name)
             ax.set_ylabel(label + (" (about body centre)" if is_m else ""))
             ax.grid(alpha=0.3)
             if k == 0:
                 ax.set_title(f"{w.name} wing, held-out wingbeat (global frame)")
         axes[-1, i].set_xlabel("time (wingbeats)")
     axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def write_curves_png(path, rows: dict):
+    """The fitted qsm lift and drag curves against Dickinson, Lehmann & Sane 1999's robofly fits
+    (their Eqs: C_L = 0.225 + 1.58 sin(2.13 a - 7.20 deg), C_D = 1.92 - 1.55 cos(2.04 a - 9.82 deg))
+    and the paper-form curves of the `full` fit."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from taichi_insect import qsm
+
+    a_deg = np.linspace(0.0, 90.0, 181)
+    a = np.radians(a_deg)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    robofly = (0.225 + 1.58 * np.sin(np.radians(2.13 * a_deg - 7.20)),
+               1.92 - 1.55 * np.cos(np.radians(2.04 * a_deg - 9.82)))
+    for ax, k, label in ((axes[0], 0, "C_L"), (axes[1], 1, "C_D")):
+        ax.plot(a_deg, robofly[k], "k", lw=2, label="Dickinson et al. 1999 (robofly)")
+        for name in QSM_ROWS:
+            if name in rows and "C_L0" in rows[name]["coefficients"]:
+                ax.plot(a_deg, qsm.curves(rows[name]["coefficients"], a)[k],
+                        label=f"{name} (bounded fit)")
+        if "qsm" in rows:
+            ax.plot(a_deg, qsm.curves(rows["qsm"]["ls"], a)[k], ":", label="qsm (unconstrained LS)")
+        if "full" in rows:
+            c = rows["full"]["coefficients"]
+            paper = qsm.paper_equivalent(c["C_Pa"], c["C_D0"], c["C_r"])
+            ax.plot(a_deg, qsm.curves(paper, a)[k], "--", label="full (paper form, fitted)")
+        ax.set_xlabel("angle of attack (deg)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -136,4 +216,7 @@ def write_all(out_dir, case: ForceCase, rows: dict, settings: dict) -> dict:
     paths["json"].write_text(json.dumps(summary(case, rows, settings), indent=1, default=float))
     write_csv(paths["csv"], case, rows)
     write_png(paths["png"], case, rows)
+    if "qsm" in rows:
+        paths["curves_png"] = out / f"{stem}_qsm_curves.png"
+        write_curves_png(paths["curves_png"], rows)
     return {k: str(v) for k, v in paths.items()}

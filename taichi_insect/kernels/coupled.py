@@ -99,13 +99,14 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                          species_id: ti.types.ndarray(), free: ti.types.ndarray(),
                          body: ti.types.ndarray(), pair: ti.types.ndarray(), coeff: ti.types.ndarray(),
                          elem: ti.types.ndarray(), wind: ti.types.ndarray(), external: ti.types.ndarray(),
-                         variant: ti.i32, model: ti.i32, gravity: ti.f64):
+                         variant: ti.i32, model: ti.i32, gravity: ti.f64, rich: ti.template()):
     """Advance all insects by one control interval with the coupled dynamics (module doc).
 
     Arrays as in `step.step_insects`: state (N, 13), wb (N, 2, 10), diag (N, 21),
     species_id (N,), free (N,) (0 holds the body still: forces and powers still computed),
     the species table (kernels/layout.py), wind (3,) world m/s, external (N, 6) force (world,
-    N) and torque (body, N m). variant 0 fourier / 1 cosine; model 0 qs, 1 qs_am, 2 full.
+    N) and torque (body, N m). variant 0 fourier / 1 cosine; model 0 qs, 1 qs_am, 2 full,
+    3 qsm; rich: model == 3, the compile-time flag of kernels/aero.py.
     """
     for i in range(state.shape[0]):
         sid = species_id[i]
@@ -119,6 +120,14 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
         tau, gamma, latches = body[sid, L.TAU], body[sid, L.GAMMA], body[sid, L.LATCHES]
         rho = body[sid, L.RHO]
         c_pa, c_d0, c_r, c_am = body[sid, L.C_PA], body[sid, L.C_D0], body[sid, L.C_R], body[sid, L.C_AM]
+        qsm_c = aero.qsm_coefficients(body, sid)
+        damp = aero.damping_coefficients(rich, c_pa, c_d0, qsm_c)
+        # the added-mass coefficients of the body's own acceleration, normal and tangential
+        am_normal = c_am
+        am_tangential = 0.0
+        if ti.static(rich):
+            am_normal = qsm_c[L.QSM_AM_ACC]
+            am_tangential = qsm_c[L.QSM_AM_TAN]
         pos = state_io.vec3(state, i, L.PX)
         vel = state_io.vec3(state, i, L.VX)
         q = state_io.quat(state, i)
@@ -230,19 +239,25 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                             p_inertial += wing_power
                         w_span = (w_w + w_s).dot(s_ax)
                         n_dot = (w_w + w_s).cross(n_ax)
+                        t_dot = (w_w + w_s).cross(t_ax)
+                        wd_span = wd_w.dot(s_ax)
                         elements = ti.cast(pair[sid, p, L.N_ELEMS], ti.i32)
                         for k in range(elements):
                             chord = elem[sid, p, k, L.ECHORD]
                             dr = elem[sid, p, k, L.EDR]
-                            lever = elem[sid, p, k, L.EXMID] * t_ax + elem[sid, p, k, L.ER] * s_ax
+                            x_mid = elem[sid, p, k, L.EXMID]
+                            lever = x_mid * t_ax + elem[sid, p, k, L.ER] * s_ax
                             pe = hinge + lever
                             w_lev = w_w.cross(lever)
                             v = -u_air_b + w_s.cross(pe) + w_lev
                             a_known = w_s.cross(w_s.cross(pe)) + 2.0 * w_s.cross(w_lev) \
                                 + wd_w.cross(lever) + w_w.cross(w_lev)
-                            a_n = a_known.dot(n_ax) + v.dot(n_dot)
-                            terms = aero.element_force_terms(v, a_n, w_span, t_ax, n_ax, chord, dr, rho)
-                            f = aero.combine_terms(terms, c_pa, c_d0, c_r, c_am, model)
+                            vn_dot = v.dot(n_dot)
+                            a_n = a_known.dot(n_ax) + vn_dot
+                            a_t = a_known.dot(t_ax) + v.dot(t_dot)
+                            f = aero.element_force(rich, model, v, a_n, vn_dot, wd_span, a_t, w_span,
+                                                   t_ax, n_ax, chord, x_mid, elem[sid, p, k, L.EXLE], dr,
+                                                   rho, c_pa, c_d0, c_r, c_am, qsm_c)
                             tq = pe.cross(f)
                             f_gen += f
                             t_gen += tq
@@ -251,7 +266,8 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                             wing_power -= f.dot(w_lev)
                             p_aero -= f.dot(w_lev)
                             if stage == 0:  # W is formed at the first stage only
-                                jv = aero.qs_velocity_jacobian(v, t_ax, n_ax, c_pa, c_d0, chord, dr, rho)
+                                jv = aero.qs_velocity_jacobian(v, t_ax, n_ax, damp[0], damp[1], chord, dr,
+                                                               rho)
                                 sk = frames.skew(pe)
                                 jv_sk = jv @ sk
                                 d11 += jv
@@ -261,7 +277,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                         if model >= aero.QS_AM:
                             # sum over the elements of k g g^T, g = (n, p x n), p = hinge + x t + r s,
                             # from the wing's added-mass moments (layout.AM0..)
-                            kc = c_am * 0.25 * PI * rho
+                            kc = am_normal * 0.25 * PI * rho
                             s0, sx, sr = pair[sid, p, L.AM0], pair[sid, p, L.AMX], pair[sid, p, L.AMR]
                             p1 = s0 * hinge + sx * t_ax + sr * s_ax
                             p2 = s0 * hinge.outer_product(hinge) \
@@ -276,6 +292,14 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                             m12 += m_nt
                             m21 += m_nt.transpose()
                             m22 += kc * (nx @ p2 @ nx.transpose())
+                            if ti.static(rich):  # qsm: the same with g = (t, p x t), C_am_tan
+                                kt = am_tangential * 0.25 * PI * rho
+                                tx = frames.skew(t_ax)
+                                m_tt = kt * t_ax.outer_product(p1.cross(t_ax))
+                                m11 += kt * s0 * t_ax.outer_product(t_ax)
+                                m12 += m_tt
+                                m21 += m_tt.transpose()
+                                m22 += kt * (tx @ p2 @ tx.transpose())
                         p_total += wing_power
                 if stage == 0:
                     rot1 = rot

@@ -8,7 +8,7 @@ Species table (float arrays, species index first):
   the centre of mass), stroke-plane angle eta0 (rad), number of blade elements, active.
 - coeff (S, 2, 3, 17): Fourier series [a0, a_1..a_8, b_1..b_8] (rad) of stroke,
   deviation and rotation per pair.
-- elem (S, 2, K, N_ELEM): per blade element r (m), dr (m), chord (m), x_mid (m);
+- elem (S, 2, K, N_ELEM): per blade element r (m), dr (m), chord (m), x_mid (m), x_le (m);
   padding elements have dr = 0.
 """
 
@@ -22,7 +22,10 @@ LATCHES = 19  # command latches per wingbeat (1: at each wingbeat start; 2: also
 # inertia tensor about its own centre of mass (body frame, kg m^2: xx, yy, zz, xy, xz, yz);
 # MASS / IXX.. above are the whole insect's, which the paper's rigid-body step uses
 MASS_BODY, IBXX, IBYY, IBZZ, IBXY, IBXZ, IBYZ = range(20, 27)
-N_BODY = 27
+# the qsm model's 13 coefficients (taichi_insect/qsm.py TERMS order), read when model = qsm
+QSM0, N_QSM = 27, 13
+QSM_AM_ACC, QSM_AM_TAN = 8, 12  # within those: the added mass of the element's own acceleration
+N_BODY = 40
 
 # pair columns; the coupled dynamics also read each wing's mass (kg), its centre of mass
 # (wing frame of the left wing, m from the hinge) and its inertia tensor about that centre
@@ -35,9 +38,9 @@ WMASS, WCX, WCY, WCZ, WJXX, WJYY, WJZZ, WJXY, WJXZ, WJYZ = range(6, 16)
 AM0, AMX, AMR, AMXX, AMRR, AMXR = range(16, 22)
 N_PAIR = 22
 
-# element columns
-ER, EDR, ECHORD, EXMID = range(4)
-N_ELEM = 4
+# element columns (the leading edge's x, m, is read by the qsm model's rotational drag)
+ER, EDR, ECHORD, EXMID, EXLE = range(5)
+N_ELEM = 5
 
 # rigid-body state columns, state (N, N_STATE)
 PX, PY, PZ, QW, QX, QY, QZ, VX, VY, VZ, WX, WY, WZ = range(13)

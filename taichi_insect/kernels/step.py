@@ -68,7 +68,7 @@ def implicit_damping_torque(x, torque, t_ext, jac, inertia, dt):
 @ti.func
 def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), elem: ti.template(),
                sid, p, side, prof, off, phase, omega_b, u_air_b,
-               variant, model, elements):
+               variant, model, elements, rich: ti.template()):
     """Loads of one wing (body frame, about the centre of mass): 5x3 matrix.
 
     Row 0: force (N); row 1: torque (N m); rows 2-4: d torque / d omega_body (N m s) of
@@ -90,23 +90,30 @@ def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), e
     w_span = (w_w + omega_b).dot(s_ax)
     n_dot = w_w.cross(n_ax)
     rho = body[sid, L.RHO]
+    t_dot = w_w.cross(t_ax)
+    wd_span = wd_w.dot(s_ax)
     c_pa, c_d0, c_r, c_am = body[sid, L.C_PA], body[sid, L.C_D0], body[sid, L.C_R], body[sid, L.C_AM]
+    q = aero.qsm_coefficients(body, sid)
+    damp = aero.damping_coefficients(rich, c_pa, c_d0, q)
     force = ti.Vector([0.0, 0.0, 0.0])
     torque = ti.Vector([0.0, 0.0, 0.0])
     jac = ti.Matrix.zero(float, 3, 3)
     for k in range(elements):
-        lever = elem[sid, p, k, L.EXMID] * t_ax + elem[sid, p, k, L.ER] * s_ax
+        x_mid = elem[sid, p, k, L.EXMID]
+        chord = elem[sid, p, k, L.ECHORD]
+        dr = elem[sid, p, k, L.EDR]
+        lever = x_mid * t_ax + elem[sid, p, k, L.ER] * s_ax
         pos = hinge + lever
         v = -u_air_b + omega_b.cross(pos) + w_w.cross(lever)
         acc_rel = wd_w.cross(lever) + w_w.cross(w_w.cross(lever))
-        a_n = acc_rel.dot(n_ax) + v.dot(n_dot)
-        terms = aero.element_force_terms(v, a_n, w_span, t_ax, n_ax, elem[sid, p, k, L.ECHORD],
-                                         elem[sid, p, k, L.EDR], rho)
-        f = aero.combine_terms(terms, c_pa, c_d0, c_r, c_am, model)
+        vn_dot = v.dot(n_dot)
+        a_n = acc_rel.dot(n_ax) + vn_dot
+        a_t = acc_rel.dot(t_ax) + v.dot(t_dot)
+        f = aero.element_force(rich, model, v, a_n, vn_dot, wd_span, a_t, w_span, t_ax, n_ax, chord, x_mid,
+                               elem[sid, p, k, L.EXLE], dr, rho, c_pa, c_d0, c_r, c_am, q)
         force += f
         torque += pos.cross(f)
-        jac += aero.qs_torque_jacobian(v, pos, t_ax, n_ax, c_pa, c_d0, elem[sid, p, k, L.ECHORD],
-                                       elem[sid, p, k, L.EDR], rho)
+        jac += aero.qs_torque_jacobian(v, pos, t_ax, n_ax, damp[0], damp[1], chord, dr, rho)
     out = ti.Matrix.zero(float, 5, 3)
     for j in ti.static(range(3)):
         out[0, j] = force[j]
@@ -121,7 +128,7 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
                  species_id: ti.types.ndarray(), free: ti.types.ndarray(),
                  body: ti.types.ndarray(), pair: ti.types.ndarray(), coeff: ti.types.ndarray(),
                  elem: ti.types.ndarray(), wind: ti.types.ndarray(), external: ti.types.ndarray(),
-                 variant: ti.i32, model: ti.i32, gravity: ti.f64):
+                 variant: ti.i32, model: ti.i32, gravity: ti.f64, rich: ti.template()):
     """Advance all insects by one control interval (species' STEPS substeps).
 
     state: (N, 13) position (world m), quaternion (w,x,y,z) body->world, velocity (world
@@ -130,7 +137,7 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
     the body tethered (forces still computed). wind: (3,) world m/s. Species table: see
     layout. external: (N, 6) extra force (world, N) and torque (body, N m) held constant
     (perturbations, tests). variant: 0 fourier, 1 cosine kinematics. model: 0 qs,
-    1 qs_am, 2 full.
+    1 qs_am, 2 full, 3 qsm; rich: model == 3, the compile-time flag of kernels/aero.py.
     """
     for i in range(state.shape[0]):
         sid = species_id[i]
@@ -172,7 +179,7 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
                     elements = ti.cast(pair[sid, p, L.N_ELEMS], ti.i32)
                     loads = wing_loads(body, pair, coeff, elem, sid, p, sd, prof, off,
                                        side_state[wingbeat.PHASE], w, u_air_b, variant, model,
-                                       elements)
+                                       elements, rich)
                     f_body += ti.Vector([loads[0, 0], loads[0, 1], loads[0, 2]])
                     torque += ti.Vector([loads[1, 0], loads[1, 1], loads[1, 2]])
                     for r in ti.static(range(3)):

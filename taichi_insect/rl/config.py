@@ -124,7 +124,7 @@ class EnvConfig:
     paper_state: bool = False
     """`state` holds exactly the paper's tuple (d, body angles, v, a) instead of the extended one."""
     model: str = "full"
-    """Aerodynamic model: full, qs, qs_am."""
+    """Aerodynamic model: full (the paper's), qs, qs_am (its ablations) or qsm (taichi_insect/qsm.py)."""
     kinematics: str = "fourier"
     """Wingbeat model: fourier (Eqs 1-2) or cosine (ablation)."""
     trajectory: str | None = None
