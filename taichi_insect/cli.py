@@ -106,7 +106,12 @@ def cmd_trim(args):
     from taichi_insect import backend, plausibility
 
     backend.ensure(precision="f64")
-    result = plausibility.run(args.species, model=args.model, kinematics=args.kinematics,
+    species, model = args.species, args.model
+    if args.qsm_from:
+        from taichi_insect.aero_fit.transfer import with_qsm_of
+
+        species, model = with_qsm_of(args.species, args.qsm_from), "qsm"
+    result = plausibility.run(species, model=model, kinematics=args.kinematics,
                               speed_m_s=args.speed, dynamics=args.dynamics)
     text = "\n".join(f"{k:44s} {v}" for k, v in result.items() if k != "trim")
     _emit(args, result, text)
@@ -191,6 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--speed", type=float, default=0.0, help="forward flight speed (m/s); 0 = hover")
     tr.add_argument("--model", choices=("full", "qs", "qs_am", "qsm"), default="full",
                     help="aerodynamic model: the paper's (full), its ablations, or qsm")
+    tr.add_argument("--qsm-from", default=None, metavar="SPECIES",
+                    help="fly qsm with the fitted [aerodynamics.qsm] coefficients of this species "
+                         "(for example bumblebee); implies --model qsm")
     tr.add_argument("--kinematics", choices=("fourier", "cosine"), default="fourier")
     tr.add_argument("--dynamics", choices=("coupled", "rigid"), default="coupled",
                     help="the free-flight checks' dynamics (the trim itself holds the body)")

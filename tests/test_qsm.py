@@ -226,3 +226,16 @@ def test_species_file_qsm_table_is_validated(tmp_path):
     with pytest.raises(DataFileError, match=r"aerodynamics\.qsm\.C_am_tan.*missing"):
         load_species(missing)
 
+
+def test_qsm_transfer_needs_a_fitted_source():
+    from taichi_insect.aero_fit.transfer import with_qsm_of
+
+    assert with_qsm_of("hoverfly", "bumblebee").qsm == load_bumblebee_qsm()
+    with pytest.raises(ValueError, match=r"morpho.*no fitted \[aerodynamics\.qsm\]"):
+        with_qsm_of("hoverfly", "morpho")
+
+
+def load_bumblebee_qsm():
+    from taichi_insect.species import load_species
+
+    return load_species("bumblebee").qsm
