@@ -61,7 +61,8 @@ def element_force(model, body, v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord
     rho = body[:, L.RHO, None, None]
     if model == qsm.MODEL_ID:
         q = body[:, L.QSM0:L.QSM0 + L.N_QSM]
-        terms = qsm.element_terms(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr, rho)
+        terms = qsm.element_terms(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr, rho,
+                                  body[:, L.QSM_V_SOFT, None, None])
         return np.einsum("nkjc,nj->nkc", terms, q)
     terms = element_force_terms(v, a_n, w_span, t, n, chord, dr, rho)
     cpa, cd0, cr, cam = (body[:, k, None, None] for k in (L.C_PA, L.C_D0, L.C_R, L.C_AM))

@@ -113,7 +113,7 @@ SCHEMA = {
         "C_am": Field("number", lo=0.0, hi=5.0, required=False, default=1.0),
         "air_density_kg_m3": Field("number", lo=0.01, hi=2000.0, unit="kg/m^3",
                                    required=False, default=1.225),
-        # [aerodynamics.qsm]: the qsm model's 13 coefficients (taichi_insect/qsm.py); absent,
+        # [aerodynamics.qsm]: the qsm model's 15 coefficients (taichi_insect/qsm.py); absent,
         # the species flies qsm with the coefficients equivalent to its paper set above
         "qsm": Field("table", required=False, default=None),
     },

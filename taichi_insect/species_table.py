@@ -34,7 +34,7 @@ class SpeciesTable:
 
         blade_elements / substeps_per_wingbeat override the species' settings (tests of
         convergence); aero overrides {"C_Pa", "C_D0", "C_r", "C_am"} and "qsm" (a {name: value}
-        mapping of all 13 qsm coefficients) for every species.
+        mapping of all 15 qsm coefficients) for every species.
         """
         s_count = len(species)
         k_max = blade_elements or max(len(p.elements.r) for sp in species for p in sp.wing_pairs)
@@ -59,6 +59,8 @@ class SpeciesTable:
             body[s, L.LATCHES] = latches[s]
             body[s, [L.C_PA, L.C_D0, L.C_R]] = [c["C_Pa"], c["C_D0"], c["C_r"]]
             body[s, L.QSM0:L.QSM0 + L.N_QSM] = qsm.vector((aero or {}).get("qsm", sp.qsm_coefficients))
+            tip_speed = 2.0 * sp.baseline_amplitude_rad * sp.baseline_frequency_hz * sp.wing_pairs[0].length_m
+            body[s, L.QSM_V_SOFT] = qsm.softening_speed(tip_speed)
             body[s, L.RHO] = sp.air_density
             body[s, L.DT] = 1.0 / (sp.baseline_frequency_hz * subs)
             body[s, L.STEPS] = max(1, int(round(beats[s] * subs)))

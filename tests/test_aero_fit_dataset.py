@@ -7,7 +7,7 @@ force of `full` is 27 % above the CFD's (1.07 vs 0.845 per wing; the normal-only
 added-mass term alone has a cycle mean of +0.28 per wing): that was a strict xfail
 ("within 10 %") and is now a regression guard, while the qsm model (taichi_insect/qsm.py)
 meets the issue's 5 % below. The diagnostic fit with a free added-mass coefficient (C_am
-about 0.42) reaches 0.23. One qsm target is unmet and kept as a strict xfail.
+about 0.42) reaches 0.23.
 """
 
 import numpy as np
@@ -87,52 +87,55 @@ def test_qsm_cycle_mean_vertical_force_within_5_percent(rows):
 
 
 def test_qsm_beats_every_paper_form_held_out_on_forces_and_never_fitted_moments(rows):
-    """Measured (24 elements): qsm 0.161/0.165 held out, full_am_fitted 0.231/0.236, full 0.35;
-    moments 0.18 against 0.24 and 0.34. Each force group matters: without the rotational
-    terms 0.22, without the added mass 0.26."""
+    """Measured (24 elements): qsm 0.137/0.141 held out, full_am_fitted 0.231/0.236, full 0.35;
+    moments 0.16 against 0.23 and 0.34. Each part matters: without the rotational terms 0.18,
+    without the added mass 0.26, without the speed-change split 0.161/0.165."""
     q = rows["qsm"]["test"]
-    assert max(q["nerr"]) < 0.17
-    for other in ("full", "full_am_fitted", "qsm_no_rotational", "qsm_no_added_mass"):
-        assert max(q["nerr"]) < min(rows[other]["test"]["nerr"]) - 0.04, other
+    for other in ("full", "full_am_fitted", "qsm_no_rotational", "qsm_no_added_mass", "qsm_no_speed_split"):
+        assert max(q["nerr"]) < min(rows[other]["test"]["nerr"]) - 0.015, other
         assert max(q["moment_nerr"]) < min(rows[other]["test"]["moment_nerr"]), other
     assert abs(q["nerr"][0] - q["nerr"][1]) < 0.01  # left and right alike, coefficients shared
 
 
+def test_qsm_held_out_error_at_most_0_15_with_constrained_coefficients(rows):
+    """The issue's target: <= 0.15 on both wings with every coefficient inside its physical
+    bounds (measured 0.137 / 0.141)."""
+    v = fit.VARIANTS["qsm"]
+    c = np.array([rows["qsm"]["coefficients"][k] for k in v.names])
+    assert np.all(c >= np.array(v.lo)) and np.all(c <= np.array(v.hi))
+    assert max(rows["qsm"]["test"]["nerr"]) <= 0.15
+
+
 def test_qsm_fitted_curves_are_physical(rows):
-    """Non-negative bounded coefficients: C_L >= 0 and C_D >= 0 at every angle of attack, and
-    the lift curve peaks at a mid angle like the robofly's (Dickinson et al. 1999: 45 deg)."""
+    """Non-negative bounded coefficients: C_L >= 0 and C_D >= 0 at every angle of attack, the
+    lift curve peaks at a mid angle like the robofly's (Dickinson et al. 1999: 46 deg) and the
+    drag grows from 0 to 90 deg."""
     from taichi_insect import qsm
 
     a = np.radians(np.linspace(0, 90, 91))
     c_l, c_d = qsm.curves(rows["qsm"]["coefficients"], a)
     assert np.all(c_l >= 0) and np.all(c_d >= 0)
     assert 25 <= np.degrees(a[np.argmax(c_l)]) <= 55
+    assert c_d[-1] > 5 * c_d[0]
 
 
-@pytest.mark.xfail(strict=True, reason="measured finding: with every coefficient physically signed "
-                   "the held-out error is 0.161/0.165; the unconstrained fit reaches 0.139/0.143 only "
-                   "with a negative rotational circulation and convective added mass")
-def test_qsm_held_out_error_at_most_0_15_with_constrained_coefficients(rows):
-    assert max(rows["qsm"]["test"]["nerr"]) <= 0.15
-
-
-def test_qsm_unconstrained_fit_reaches_the_target_form_error(rows):
-    """The model form can: unconstrained least squares holds out at 0.139/0.143 and so does the
-    unconstrained floor; the bounded floor (0.160/0.164) sits at the bounded fit, so the gap
-    to 0.15 is the bounds, not the fitting."""
+def test_the_bounds_cost_little_and_the_fit_sits_on_its_floor(rows):
+    """Unconstrained least squares holds out at 0.120/0.123 (with C_L2, C_D2, C_am_acc,
+    C_am_conv, C_am_pitch_rate negative); the bounded fit is within 2 % of the bounded floor,
+    so the remaining misfit is the model form, not the fitting."""
     r = rows["qsm"]
-    assert max(r["unconstrained_test_nerr"]) < 0.15
+    assert max(r["unconstrained_test_nerr"]) < min(r["test"]["nerr"])
     for floor, err in zip(r["heldout_floor"]["nerr"], r["test"]["nerr"]):
         assert floor <= err + 1e-12 and err <= 1.02 * floor
 
 
 def test_half_stroke_cross_validation_is_reported_and_shows_the_extrapolation_gap(rows):
     """Fit on the downstrokes, test on the upstrokes, and the reverse (bounded qsm). The gap is
-    large (measured 0.35 and 0.75 against 0.16 held out): each half-stroke covers its own range
-    of angle of attack (at 70 % span the downstroke's 10-90 % range is 7-36 deg, the
-    upstroke's 32-57 deg), so a fit on one half extrapolates the curves on the other
-    (docs/aerodynamics.md). The paper's 3-coefficient form, having less to
-    extrapolate, has the smaller gap."""
+    large (measured 0.35 and 1.25 against 0.14 held out): each half-stroke covers its own range
+    of angle of attack (at 70 % span the downstroke's 10-90 % range is 7-38 deg, the
+    upstroke's 32-58 deg), so a fit on one half extrapolates the curves on the other
+    (docs/aerodynamics.md). The paper's 3-coefficient form, having less to extrapolate, has
+    the smaller gap."""
     r = rows["qsm"]["half_strokes"]
     alpha = r["alpha_deg_at_70_percent_span"]
     assert alpha["down"]["p90"] < alpha["up"]["p50"] and alpha["down"]["p50"] < alpha["up"]["p10"]

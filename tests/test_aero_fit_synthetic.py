@@ -101,7 +101,7 @@ def test_heldout_floor_is_a_bound_on_the_held_out_window():
 
 QSM_TRUE = {"C_L0": 1.3, "C_L1": 1.6, "C_L2": 0.4, "C_D0": 0.12, "C_D1": 2.0, "C_D2": 1.5, "C_rot": 0.5,
             "C_rd": 3.0, "C_am_acc": 0.5, "C_am_conv": 0.3, "C_am_pitch_acc": 0.6, "C_am_pitch_rate": 0.9,
-            "C_am_tan": 0.1}
+            "C_am_tan": 0.1, "C_am_speed_drag": 0.7, "C_am_speed_lift": 0.5}
 
 
 def test_qsm_noise_free_recovery_bounded_ls_and_pso():
@@ -119,7 +119,7 @@ def test_qsm_noise_free_recovery_bounded_ls_and_pso():
     assert np.allclose(prob.least_squares(), truth, rtol=1e-6)
     assert np.allclose(prob.bounded_least_squares(), truth, rtol=1e-6)
     row = fit.fit_variant(case, bf, bf, v, particles=100, iterations=500, seed=0)
-    assert max(row["test"]["nerr"]) < 0.01  # PSO in 13 dimensions: close, not exact (measured 0.003)
+    assert max(row["test"]["nerr"]) < 0.01  # PSO in 15 dimensions: close, not exact (measured 0.003)
 
 
 def test_qsm_noisy_pso_within_half_percent_of_bounded_least_squares():

@@ -1,5 +1,5 @@
 """`taichi-insect fit-aero`: fit the paper's C_Pa, C_D0, C_r (seed paper Eq 9, Table II) and the qsm
-model's 13 bounded coefficients (taichi_insect/qsm.py) on recorded forces.
+model's 15 bounded coefficients (taichi_insect/qsm.py) on recorded forces.
 
 `add_commands(subparsers)` registers the command on the main parser. With `--json` it
 prints exactly one JSON object on stdout (progress goes to stderr).

@@ -10,10 +10,11 @@ Variants (the columns of the basis in `prescribed.TERMS` order):
 - qs:    C_Pa, C_D0 fitted; no added mass, no rotational term (like Chen et al. 2022).
 - qs_am: plus added mass (Sedov plate, coefficient 1; like Walker & Taylor 2021).
 - full:  plus rotational circulation C_r (the seed paper's model).
-- qsm:   the 13-coefficient model of taichi_insect/qsm.py (columns after the paper's),
+- qsm:   the 15-coefficient model of taichi_insect/qsm.py (columns after the paper's),
          every coefficient bounded to its physical sign; PSO and bounded least squares
          (`box_least_squares`) within the bounds, unconstrained least squares reported next
-         to them; its ablations qsm_no_rotational and qsm_no_added_mass drop a force group.
+         to them; its ablations qsm_no_rotational and qsm_no_added_mass drop a force group,
+         qsm_no_speed_split the two speed-change reactions.
 Also reported: full_am_fitted, the full model with the added-mass term's coefficient
 C_am fitted too (the simulator and species files carry C_am, default 1 = Sedov plate).
 Every fitted variant also gets the half-stroke cross-validation (`half_stroke_validation`).
@@ -34,7 +35,9 @@ from taichi_insect.aero_fit.pso import pso
 @dataclass(frozen=True)
 class Variant:
     """names: fitted coefficient names; fitted: basis columns with a coefficient;
-    fixed: basis columns added with coefficient 1; lo, hi: PSO bounds per coefficient."""
+    fixed: basis columns added with coefficient 1; lo, hi: PSO bounds per coefficient;
+    restarts: independent PSO swarms, the best kept (one swarm of 100 particles collapses
+    short of the optimum for a quarter of the seeds in qsm's 15 dimensions; 8 swarms)."""
 
     name: str
     names: tuple
@@ -42,6 +45,7 @@ class Variant:
     fixed: tuple
     lo: tuple
     hi: tuple
+    restarts: int = 1
 
 
 VARIANTS = {
@@ -51,11 +55,18 @@ VARIANTS = {
 }
 
 
-def qsm_variant(groups=qsm.GROUPS, name="qsm") -> Variant:
-    """The qsm model (taichi_insect/qsm.py) with the terms of `groups`, physically bounded."""
-    keep = np.flatnonzero(qsm.group_mask(groups))
+QSM_PSO_RESTARTS = 8
+
+
+def qsm_variant(groups=qsm.GROUPS, name="qsm", drop=()) -> Variant:
+    """The qsm model (taichi_insect/qsm.py) with the terms of `groups` less those named in
+    `drop` (ablations switch any term off), physically bounded."""
+    unknown = set(drop) - set(qsm.NAMES)
+    if unknown:
+        raise ValueError(f"qsm terms {sorted(unknown)} unknown; allowed: {', '.join(qsm.NAMES)}")
+    keep = np.flatnonzero(qsm.group_mask(groups) & ~np.isin(qsm.NAMES, list(drop)))
     return Variant(name, tuple(qsm.NAMES[k] for k in keep), tuple(int(QSM0 + k) for k in keep), (),
-                   tuple(qsm.LOWER[keep]), tuple(qsm.UPPER[keep]))
+                   tuple(qsm.LOWER[keep]), tuple(qsm.UPPER[keep]), restarts=QSM_PSO_RESTARTS)
 
 
 VARIANTS["qsm"] = qsm_variant()
@@ -65,6 +76,8 @@ DIAGNOSTIC_VARIANTS = {
     # ablations of qsm: one force group left out
     "qsm_no_rotational": qsm_variant(("translational", "added_mass"), "qsm_no_rotational"),
     "qsm_no_added_mass": qsm_variant(("translational", "rotational"), "qsm_no_added_mass"),
+    "qsm_no_speed_split": qsm_variant(name="qsm_no_speed_split",
+                                      drop=("C_am_speed_drag", "C_am_speed_lift")),
 }
 
 
@@ -233,14 +246,16 @@ def fit_variant(case: ForceCase, basis_f, basis_m, variant: Variant, particles=1
     train = LinearProblem(basis_f, case, variant, "train")
     c_ls = train.least_squares()
     c_bls = train.bounded_least_squares()
-    res = pso(train.mse, variant.lo, variant.hi, particles=particles, iterations=iterations, seed=seed)
+    swarms = [pso(train.mse, variant.lo, variant.hi, particles=particles, iterations=iterations,
+                  seed=seed * 1000 + k) for k in range(variant.restarts)]
+    res = min(swarms, key=lambda r: r.best_loss)
     ls_mse, bls_mse, pso_mse = train.mse_direct(c_ls), train.mse_direct(c_bls), train.mse_direct(res.best)
     free = metrics(case, predict(basis_f, variant, c_ls), predict(basis_m, variant, c_ls), "test")
     return _row(case, basis_f, basis_m, variant, res.best, {
         "ls": dict(zip(variant.names, map(float, c_ls))),
         "bls": dict(zip(variant.names, map(float, c_bls))),
         "train_mse_ls": ls_mse, "train_mse_bls": bls_mse, "train_mse_pso": pso_mse,
-        "pso_over_ls": pso_mse / bls_mse - 1.0,
+        "pso_over_ls": pso_mse / bls_mse - 1.0, "pso_restarts": variant.restarts,
         "ls_inside_bounds": bool(np.all((c_ls >= variant.lo) & (c_ls <= variant.hi))),
         "unconstrained_test_nerr": free["nerr"],
         "pso_history": res.history,

@@ -6,7 +6,7 @@ element's relative velocity v, signed normal acceleration a_n and span angular v
 from `reference.element_motion` (shared with the simulator's reference); the force terms per
 unit coefficient come from `reference.element_force_terms` (Eqs 3-7). Because the total force is linear
 in (C_Pa, C_D0, C_r) with the added-mass term fixed, and the qsm model's force linear in
-its 13 coefficients, the per-unit-coefficient element terms, summed over the span, form a
+its 15 coefficients, the per-unit-coefficient element terms, summed over the span, form a
 basis that fitting computes once.
 """
 
@@ -21,18 +21,19 @@ from taichi_insect.reference import element_force_terms, element_motion
 PAPER_TERMS = ("C_Pa", "C_D0", "added_mass", "C_r")
 TERMS = PAPER_TERMS + tuple(f"qsm.{name}" for name in qsm.NAMES)
 """Basis order: the paper's terms (coefficient of C_Pa, of C_D0, added mass (coefficient 1),
-coefficient of C_r), then the 13 qsm terms (taichi_insect/qsm.py) per unit coefficient."""
+coefficient of C_r), then the 15 qsm terms (taichi_insect/qsm.py) per unit coefficient."""
 QSM0 = len(PAPER_TERMS)
 
 
-def wing_basis(wing_matrix, omega, omega_dot, hinge, u_air_b, elements: BladeElements, rho, omega_body=None):
+def wing_basis(wing_matrix, omega, omega_dot, hinge, u_air_b, elements: BladeElements, rho, omega_body=None,
+               v_soft=0.0):
     """Force and moment basis of one wing for prescribed poses, body frame.
 
     wing_matrix: (n, 3, 3) body->wing (rows = wing axes t, s, n in body coordinates).
     omega, omega_dot: (n, 3) wing angular velocity / acceleration relative to the body,
         body coordinates. hinge: (3,) body frame. u_air_b: (n, 3) air velocity relative to
         the body centre, body coordinates. omega_body: (n, 3) body angular velocity (None:
-        tethered, zero).
+        tethered, zero). v_soft: qsm's softening speed (`qsm.softening_speed`).
     Returns (force, moment), each (n, len(TERMS), 3) in body coordinates, moment about the
     body origin, in the order of `TERMS`.
     """
@@ -47,7 +48,7 @@ def wing_basis(wing_matrix, omega, omega_dot, hinge, u_air_b, elements: BladeEle
                                 rho)
     rich = qsm.element_terms(v, a_n, vn_dot, wd_span, a_t, w_span[:, None, None], t_ax[:, None],
                              n_ax[:, None], chord, elements.x_mid[None, :, None],
-                             elements.x_le[None, :, None], dr, rho)
+                             elements.x_le[None, :, None], dr, rho, v_soft)
     terms = np.concatenate([paper, rich], -2)
     force = terms.sum(1)
     moment = np.cross(pos[:, :, None], terms).sum(1)
@@ -70,10 +71,11 @@ def case_basis(case):
     Returns (force, moment), each (n_wings, n, len(TERMS), 3); moments about the body centre.
     """
     u_air_b = np.einsum("nij,j->ni", case.body_matrix, case.wind)
+    v_soft = qsm.softening_speed(mean_tip_speed(case))
     fs, ms = [], []
     for w in case.wings:
         m, om, omd = wing_pose(w.angles, w.rates, w.accs, case.eta, w.side)
-        f, mo = wing_basis(m, om, omd, w.hinge, u_air_b, case.elements, case.rho)
+        f, mo = wing_basis(m, om, omd, w.hinge, u_air_b, case.elements, case.rho, v_soft=v_soft)
         fs.append(np.einsum("nji,nkj->nki", case.body_matrix, f))
         ms.append(np.einsum("nji,nkj->nki", case.body_matrix, mo))
     return np.stack(fs), np.stack(ms)
@@ -100,3 +102,10 @@ def angle_of_attack(case, side_index: int = 0, span_fraction: float = 0.7):
     v_n = (v[:, 0] * m[:, 2]).sum(-1)
     v_t = (v[:, 0] * m[:, 0]).sum(-1)
     return np.arctan2(np.abs(v_n), np.abs(v_t))
+
+
+def mean_tip_speed(case) -> float:
+    """The wing tip's mean flapping speed over the fit window, mean |d stroke / dt| times the
+    tip's span (the 2 A f R of a stroke of peak-to-peak amplitude A at frequency f)."""
+    mask = case.window("train")
+    return float(np.abs(case.wings[0].rates[mask, 0]).mean() * case.elements.r[-1])

@@ -11,8 +11,8 @@ from taichi_insect.aero_fit.dataset import ForceCase
 
 MODEL_ROWS = ("qs", "qs_am", "full", "qsm")
 FIXED_ROWS = ("seed_paper", "dickinson_1999")
-DIAG_ROWS = ("full_am_fitted", "qsm_no_rotational", "qsm_no_added_mass")
-QSM_ROWS = ("qsm", "qsm_no_rotational", "qsm_no_added_mass")
+DIAG_ROWS = ("full_am_fitted", "qsm_no_rotational", "qsm_no_added_mass", "qsm_no_speed_split")
+QSM_ROWS = ("qsm", "qsm_no_rotational", "qsm_no_added_mass", "qsm_no_speed_split")
 
 
 def _fmt(x, p=3):
@@ -58,7 +58,7 @@ def table_markdown(case: ForceCase, rows: dict) -> str:
             if name == "full_am_fitted":
                 label += " [full model, C_am fitted too]"
             if name in QSM_ROWS:
-                label += " [13-term model, coefficients below]" if name == "qsm" else " [qsm ablation]"
+                label += " [15-term model, coefficients below]" if name == "qsm" else " [qsm ablation]"
             cells = [label, _fmt(c.get("C_Pa")), _fmt(c.get("C_D0")) if "C_Pa" in c else "-",
                      "-" if cr is None else _fmt(cr),
                      _fmt(r["train_mse"], 4), _fmt(r["test_mse"], 4), _fmt(r["test_mse_mN2"], 4)]

@@ -29,7 +29,7 @@ Each term is returned per unit coefficient so that fitting (force linear in C_Pa
 C_r) and simulation share one function.
 
 Model `qsm` (model id 3, taichi_insect/qsm.py: the terms, their sources and bounds) is a
-richer force linear in 13 coefficients; `element_force` evaluates either model for one
+richer force linear in 15 coefficients; `element_force` evaluates either model for one
 element. Fitting uses the float64 NumPy twin `qsm.element_terms`.
 """
 
@@ -109,33 +109,39 @@ def qs_torque_jacobian(v, pos, t, n, c_pa, c_d0, chord, dr, rho):
 
 @ti.func
 def qsm_coefficients(body: ti.template(), sid):
-    """The species' 13 qsm coefficients (layout.QSM0..) as a vector."""
+    """The species' 15 qsm coefficients (layout.QSM0..) as a vector."""
     return ti.Vector([body[sid, L.QSM0 + j] for j in ti.static(range(L.N_QSM))])
 
 
 @ti.func
-def qsm_force(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr, rho, q):
+def qsm_force(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr, rho, q, v_soft):
     """Element force (vec3, N) of the qsm model (taichi_insect/qsm.py) with coefficients q.
 
     a_n: rate of change of v.n (a.n + v.dn/dt); vn_dot: its part v.dn/dt; wd_span: the wing's
     angular acceleration about its span axis relative to the body; a_t: rate of change of
     v.t; w_span: angular velocity about the span axis; x_mid, x_le: half chord and leading
-    edge from the span axis (m).
+    edge from the span axis (m); v_soft: the softening speed of the speed-change terms (m/s).
     """
     v_n = v.dot(n)
     v_t = v.dot(t)
     speed = ti.sqrt(v_n * v_n + v_t * v_t)
     f = ti.Vector([0.0, 0.0, 0.0])
+    m_a = -0.25 * PI * rho * chord * chord * dr
     if speed > 0.0:
         u = v_n * v_n / (speed * speed)
         b0, b1, b2 = (1.0 - u) * (1.0 - u), 2.0 * u * (1.0 - u), u * u
         k = -0.5 * rho * chord * dr
-        lift = (k * 2.0 * v_n * v_t / speed) * (v_t * n - v_n * t)
-        drag = (k * speed) * (v_n * n + v_t * t)
+        along = v_n * n + v_t * t
+        across = v_t * n - v_n * t
+        lift = (k * 2.0 * v_n * v_t / speed) * across
+        drag = (k * speed) * along
         f = (q[0] * b0 + q[1] * b1 + q[2] * b2) * lift + (q[3] * b0 + q[4] * b1 + q[5] * b2) * drag
+        # the change of speed's acceleration reaction along and across the flow
+        soft = speed * speed + v_soft * v_soft
+        rate = m_a * (v_n * a_n + v_t * a_t) / (soft * soft)
+        f += (q[13] * rate * v_n * v_n) * along + (q[14] * rate * v_n * v_t) * across
     x_te = x_le - chord
     drag_moment = (x_le * x_le * ti.abs(x_le) - x_te * x_te * ti.abs(x_te)) / 3.0
-    m_a = -0.25 * PI * rho * chord * chord * dr
     a_pacc = -x_mid * wd_span
     a_prate = w_span * v_t
     a_normal = q[8] * (a_n - vn_dot - a_pacc) + q[9] * (vn_dot - a_prate) + q[10] * a_pacc + q[11] * a_prate
@@ -147,13 +153,13 @@ def qsm_force(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr
 
 @ti.func
 def element_force(rich: ti.template(), model, v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord,
-                  x_mid, x_le, dr, rho, c_pa, c_d0, c_r, c_am, q):
+                  x_mid, x_le, dr, rho, c_pa, c_d0, c_r, c_am, q, v_soft):
     """Element force (vec3, N): qsm when `rich` (a compile-time flag: the kernels are built
     once for the paper's variants, selected at run time by `model`, and once for qsm, so the
     paper's step pays nothing for qsm), else the paper's variant `model`."""
     f = ti.Vector([0.0, 0.0, 0.0])
     if ti.static(rich):
-        f = qsm_force(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr, rho, q)
+        f = qsm_force(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr, rho, q, v_soft)
     else:
         f = combine_terms(element_force_terms(v, a_n, w_span, t, n, chord, dr, rho), c_pa, c_d0, c_r, c_am,
                           model)

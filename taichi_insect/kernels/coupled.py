@@ -121,6 +121,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
         rho = body[sid, L.RHO]
         c_pa, c_d0, c_r, c_am = body[sid, L.C_PA], body[sid, L.C_D0], body[sid, L.C_R], body[sid, L.C_AM]
         qsm_c = aero.qsm_coefficients(body, sid)
+        v_soft = body[sid, L.QSM_V_SOFT]
         damp = aero.damping_coefficients(rich, c_pa, c_d0, qsm_c)
         # the added-mass coefficients of the body's own acceleration, normal and tangential
         am_normal = c_am
@@ -257,7 +258,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                             a_t = a_known.dot(t_ax) + v.dot(t_dot)
                             f = aero.element_force(rich, model, v, a_n, vn_dot, wd_span, a_t, w_span,
                                                    t_ax, n_ax, chord, x_mid, elem[sid, p, k, L.EXLE], dr,
-                                                   rho, c_pa, c_d0, c_r, c_am, qsm_c)
+                                                   rho, c_pa, c_d0, c_r, c_am, qsm_c, v_soft)
                             tq = pe.cross(f)
                             f_gen += f
                             t_gen += tq

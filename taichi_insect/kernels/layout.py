@@ -22,10 +22,11 @@ LATCHES = 19  # command latches per wingbeat (1: at each wingbeat start; 2: also
 # inertia tensor about its own centre of mass (body frame, kg m^2: xx, yy, zz, xy, xz, yz);
 # MASS / IXX.. above are the whole insect's, which the paper's rigid-body step uses
 MASS_BODY, IBXX, IBYY, IBZZ, IBXY, IBXZ, IBYZ = range(20, 27)
-# the qsm model's 13 coefficients (taichi_insect/qsm.py TERMS order), read when model = qsm
-QSM0, N_QSM = 27, 13
+# the qsm model's 15 coefficients (taichi_insect/qsm.py TERMS order), read when model = qsm
+QSM0, N_QSM = 27, 15
 QSM_AM_ACC, QSM_AM_TAN = 8, 12  # within those: the added mass of the element's own acceleration
-N_BODY = 40
+QSM_V_SOFT = 42  # the softening speed of qsm's speed-change terms (m/s, qsm.softening_speed)
+N_BODY = 43
 
 # pair columns; the coupled dynamics also read each wing's mass (kg), its centre of mass
 # (wing frame of the left wing, m from the hinge) and its inertia tensor about that centre

@@ -110,7 +110,8 @@ def wing_loads(body: ti.template(), pair: ti.template(), coeff: ti.template(), e
         a_n = acc_rel.dot(n_ax) + vn_dot
         a_t = acc_rel.dot(t_ax) + v.dot(t_dot)
         f = aero.element_force(rich, model, v, a_n, vn_dot, wd_span, a_t, w_span, t_ax, n_ax, chord, x_mid,
-                               elem[sid, p, k, L.EXLE], dr, rho, c_pa, c_d0, c_r, c_am, q)
+                               elem[sid, p, k, L.EXLE], dr, rho, c_pa, c_d0, c_r, c_am, q,
+                               body[sid, L.QSM_V_SOFT])
         force += f
         torque += pos.cross(f)
         jac += aero.qs_torque_jacobian(v, pos, t_ax, n_ax, damp[0], damp[1], chord, dr, rho)
