@@ -9,7 +9,7 @@ export TI_SKIP_VERSION_CHECK := ON
 export TI_OFFLINE_CACHE_FILE_PATH := $(CURDIR)/.cache/taichi
 export MPLBACKEND := Agg
 
-.PHONY: demo test bench lint clean setup
+.PHONY: demo test bench lint fuzz clean setup
 
 setup: $(STAMP)
 
@@ -24,6 +24,10 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q -ra
+
+fuzz: $(STAMP)
+	TAICHI_INSECT_FUZZ=long $(PY) -m pytest -q -p no:cacheprovider tests/test_fuzz.py
+	cat out/fuzz/fuzz_report.md
 
 bench: $(STAMP)
 	$(PY) -m taichi_insect bench physics --json

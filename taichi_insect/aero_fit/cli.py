@@ -7,7 +7,6 @@ prints exactly one JSON object on stdout (progress goes to stderr).
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -23,23 +22,49 @@ def load_case(dataset: str, n_elements: int | None = None):
         path = BUILTIN[dataset]
         if not (path / "kinematics.t").exists():
             raise DataFileError(str(path), None, "dataset absent: it lives in ../shared beside the checkout")
-        return ds.load_wabbit_case(path, n_elements or 40)
+        return ds.load_wabbit_case(path, 40 if n_elements is None else n_elements)
     p = Path(dataset)
     if p.is_dir():
-        return ds.load_wabbit_case(p, n_elements or 40)
+        return ds.load_wabbit_case(p, 40 if n_elements is None else n_elements)
     return ds.load_csv_case(p, n_elements)
+
+
+def check_settings(out, particles, iterations, seed, elements):
+    """Refuse fit-aero settings outside their range with a one-line ValueError naming the option:
+    --particles and --iterations whole numbers >= 1, --seed >= 0, --elements (None: the
+    dataset's) in [1, dataset.MAX_ELEMENTS], --out a folder (or absent)."""
+    from taichi_insect.aero_fit import dataset as ds
+
+    for option, value, least in (("--particles", particles, 1), ("--iterations", iterations, 1),
+                                 ("--seed", seed, 0)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
+            raise ValueError(f"fit-aero: {option} must be a whole number >= {least}, got {value!r}")
+    problem = None if elements is None else ds.element_count_problem(elements)
+    if problem:
+        raise ValueError(f"fit-aero: --elements {problem}")
+    if Path(out).exists() and not Path(out).is_dir():
+        raise ValueError(f"fit-aero: --out {out} exists and is not a folder")
 
 
 def fit_aero(dataset: str, out, particles=100, iterations=500, seed=0, elements=None):
     """Fit every variant to a dataset and write the report files under `out`.
 
+    The settings (`check_settings`) and the dataset are validated before anything is written.
     Returns (summary dict with its "files", case, rows)."""
-    from taichi_insect.aero_fit import fit, prescribed, report
+    import numpy as np
 
+    from taichi_insect.aero_fit import fit, prescribed, report
+    from taichi_insect.errors import DataFileError
+
+    check_settings(out, particles, iterations, seed, elements)
     case = load_case(dataset, elements)
     print(f"fit-aero: {case.name}, {len(case.t)} samples, {len(case.wings)} wing(s)", file=sys.stderr)
     basis_f, basis_m = prescribed.case_basis(case)
-    rows = fit.fit_all(case, basis_f, basis_m, particles, iterations, seed)
+    try:
+        rows = fit.fit_all(case, basis_f, basis_m, particles, iterations, seed)
+    except np.linalg.LinAlgError as exc:
+        raise DataFileError(case.meta.get("source", dataset), "train/test", f"the fit is singular ({exc}): "
+                            "the windows are too short or the kinematics leave a term unexcited") from None
     settings = {"particles": particles, "iterations": iterations, "seed": seed}
     paths = report.write_all(out, case, rows, settings)
     result = report.summary(case, rows, settings)
@@ -53,7 +78,7 @@ def run_fit_aero(args) -> int:
     result, case, rows = fit_aero(args.dataset, args.out, args.particles, args.iterations, args.seed,
                                   args.elements)
     if args.json:
-        print(json.dumps(result, default=float))
+        print(report.dumps_strict(result))
     else:
         print(report.table_markdown(case, rows))
         print("\n".join(f"wrote {p}" for p in result["files"].values()))

@@ -124,6 +124,12 @@ class LinearProblem:
         self.gram = (self.a * self.w[:, None]).T @ self.a
         self.h = (self.a * self.w[:, None]).T @ self.y
         self.y0 = float((self.w * self.y * self.y).sum())
+        if not (self.norm > 0 and np.isfinite(self.gram).all() and np.isfinite(self.h).all()
+                and np.isfinite(self.y0)):
+            label = window if isinstance(window, str) else "masked"
+            raise ValueError(f"{variant.name}: Eq 9 on the {label} window of {case.name} is not a finite "
+                             f"sum over a non-empty time span (time weight {self.norm:g}); give finite "
+                             "loads and a window of at least two neighbouring samples")
 
     def mse(self, coeffs):
         """Eq 9 for one (k,) or a batch (P, k) of coefficient vectors, from the Gram matrix
@@ -206,17 +212,20 @@ def metrics(case: ForceCase, pred_f, pred_m, window: str) -> dict:
         ref, p = w.force[mask], pred_f[i][mask]
         err2 = ((p - ref) ** 2).sum(1)
         out["mse"].append(float((wt * err2).sum() / wt.sum()))
-        out["nerr"].append(float(np.sqrt((wt * err2).sum() / (wt * (ref**2).sum(1)).sum())))
+        ref_norm2 = (wt * (ref**2).sum(1)).sum()  # zero reference: no normalised error, NaN
+        out["nerr"].append(float(np.sqrt((wt * err2).sum() / ref_norm2)) if ref_norm2 > 0 else float("nan"))
         mean = (wt[:, None] * ref).sum(0) / wt.sum()
         ss_res = (wt[:, None] * (p - ref) ** 2).sum(0)
         ss_tot = (wt[:, None] * (ref - mean) ** 2).sum(0)
-        out["r2"].append((1.0 - ss_res / ss_tot).tolist())
+        with np.errstate(divide="ignore", invalid="ignore"):  # a constant component has no R^2: NaN
+            out["r2"].append(np.where(ss_tot > 0, 1.0 - ss_res / ss_tot, np.nan).tolist())
         out["mean_fz_model"].append(float((wt * p[:, 2]).sum() / wt.sum()))
         out["mean_fz_ref"].append(float(mean[2]))
         if w.moment is not None:
             mref, mp = w.moment[mask], pred_m[i][mask]
-            out["moment_nerr"].append(float(np.sqrt((wt * ((mp - mref) ** 2).sum(1)).sum()
-                                                    / (wt * (mref**2).sum(1)).sum())))
+            mref_norm2 = (wt * (mref**2).sum(1)).sum()
+            out["moment_nerr"].append(float(np.sqrt((wt * ((mp - mref) ** 2).sum(1)).sum() / mref_norm2))
+                                      if mref_norm2 > 0 else float("nan"))
     out["mse_mean"] = float(np.mean(out["mse"]))
     return out
 
@@ -281,6 +290,11 @@ def half_stroke_validation(case: ForceCase, basis_f, variant: Variant) -> dict:
     from taichi_insect.aero_fit.prescribed import angle_of_attack
 
     down, up = half_stroke_masks(case)
+    for half, mask in (("downstroke", down), ("upstroke", up)):
+        if window_weights(case.t, mask).sum() <= 0:
+            raise ValueError(f"half-stroke validation of {case.name}: the fit and held-out windows "
+                             f"{case.train} and {case.test} hold no {half} span (two neighbouring "
+                             "samples); give windows that cover at least one whole wingbeat")
     alpha = np.degrees(angle_of_attack(case))
     out = {"alpha_deg_at_70_percent_span": {
         half: dict(zip(("p10", "p50", "p90"), map(float, np.percentile(alpha[mask], [10, 50, 90]))))

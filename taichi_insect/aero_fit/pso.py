@@ -30,8 +30,12 @@ def pso(loss, lo, hi, particles=100, iterations=500, seed=0, inertia=0.7298, c1=
     on its face with that velocity component zeroed.
     """
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    if np.any(hi <= lo):
-        raise ValueError("pso: every upper bound must exceed its lower bound")
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()) or np.any(hi <= lo):
+        raise ValueError("pso: every bound must be finite and every upper bound must exceed its lower bound")
+    if int(particles) != particles or particles < 1 or int(iterations) != iterations or iterations < 0:
+        raise ValueError(f"pso: particles must be a whole number >= 1 and iterations >= 0, got {particles} "
+                         f"and {iterations}")
+    particles, iterations = int(particles), int(iterations)
     rng = np.random.default_rng(seed)
     k = len(lo)
     x = lo + rng.random((particles, k)) * (hi - lo)
@@ -39,7 +43,7 @@ def pso(loss, lo, hi, particles=100, iterations=500, seed=0, inertia=0.7298, c1=
         x[0] = np.clip(init, lo, hi)
     vmax = 0.5 * (hi - lo)
     v = (rng.random((particles, k)) * 2 - 1) * vmax * 0.2
-    f = np.asarray(loss(x), float)
+    f = _finite_loss(loss, x, 0)
     pbest, pbest_f = x.copy(), f.copy()
     g = int(np.argmin(f))
     gbest, gbest_f = x[g].copy(), float(f[g])
@@ -52,7 +56,7 @@ def pso(loss, lo, hi, particles=100, iterations=500, seed=0, inertia=0.7298, c1=
         out = (x < lo) | (x > hi)
         x = np.clip(x, lo, hi)
         v[out] = 0.0
-        f = np.asarray(loss(x), float)
+        f = _finite_loss(loss, x, it + 1)
         better = f < pbest_f
         pbest[better], pbest_f[better] = x[better], f[better]
         g = int(np.argmin(pbest_f))
@@ -60,3 +64,13 @@ def pso(loss, lo, hi, particles=100, iterations=500, seed=0, inertia=0.7298, c1=
             gbest, gbest_f = pbest[g].copy(), float(pbest_f[g])
         history[it] = gbest_f
     return PSOResult(gbest, gbest_f, history, particles * (iterations + 1))
+
+
+def _finite_loss(loss, x, iteration) -> np.ndarray:
+    """loss(x) as a (P,) float array; ValueError when a value is NaN or inf (a swarm cannot rank
+    those, so the starting point would come back as the "best" position)."""
+    f = np.asarray(loss(x), float)
+    if not np.isfinite(f).all():
+        raise ValueError(f"pso: the loss is not finite at {int((~np.isfinite(f)).sum())} of {len(f)} "
+                         f"particles (iteration {iteration})")
+    return f

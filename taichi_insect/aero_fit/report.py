@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +18,40 @@ QSM_ROWS = ("qsm", "qsm_no_rotational", "qsm_no_added_mass", "qsm_no_speed_split
 
 
 def _fmt(x, p=3):
-    return "-" if x is None else f"{x:.{p}g}" if abs(x) < 1e-3 or abs(x) >= 1e4 else f"{x:.{p}f}"
+    if x is None or not math.isfinite(x):  # not given, or undefined (NaN: no reference to compare)
+        return "-"
+    return f"{x:.{p}g}" if abs(x) < 1e-3 or abs(x) >= 1e4 else f"{x:.{p}f}"
+
+
+def json_ready(value):
+    """A copy of `value` that strict JSON can hold: NaN and inf (undefined metrics, such as the R^2
+    of a constant component) become None (null), NumPy scalars and arrays plain numbers and lists,
+    tuples lists; anything else is converted with float()."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist())
+    if isinstance(value, np.generic):
+        return json_ready(value.item())
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    f = float(value)
+    return f if math.isfinite(f) else None
+
+
+def dumps_strict(value, **kwargs) -> str:
+    """json.dumps of `json_ready(value)` that refuses NaN and inf (always valid JSON)."""
+    return json.dumps(json_ready(value), allow_nan=False, **kwargs)
+
+
+def safe_file_stem(name, fallback="case", max_chars=100) -> str:
+    """`name` (a case or species name) as a file stem that stays inside its output folder: every
+    character but letters, digits, '-', '_' and '.' becomes '_' (no path separators), leading
+    dots are dropped (no '..', no hidden file), at most `max_chars` long, `fallback` if empty."""
+    stem = re.sub(r"[^A-Za-z0-9._-]", "_", str(name)).lstrip(".")[:max_chars]
+    return stem or fallback
 
 
 def summary(case: ForceCase, rows: dict, settings: dict) -> dict:
@@ -63,7 +98,7 @@ def table_markdown(case: ForceCase, rows: dict) -> str:
                      "-" if cr is None else _fmt(cr),
                      _fmt(r["train_mse"], 4), _fmt(r["test_mse"], 4), _fmt(r["test_mse_mN2"], 4)]
             cells += [_fmt(x) for x in te["nerr"]]
-            cells += ["/".join(f"{v:.2f}" for v in r2) for r2 in te["r2"]]
+            cells += ["/".join(f"{v:.2f}" if math.isfinite(v) else "-" for v in r2) for r2 in te["r2"]]
             cells.append(f"{np.mean(te['mean_fz_model']):.3f} / {np.mean(te['mean_fz_ref']):.3f}")
             cells.append(f"{r['pso_over_ls']:.1e}" if "pso_over_ls" in r else "-")
             floor = r.get("heldout_floor")
@@ -206,14 +241,15 @@ def write_curves_png(path, rows: dict):
 
 
 def write_all(out_dir, case: ForceCase, rows: dict, settings: dict) -> dict:
-    """Write table.md, fit.json, heldout.csv, heldout.png under out_dir; return the paths."""
+    """Write table.md, fit.json (strict JSON: undefined values are null), heldout.csv, heldout.png
+    under out_dir, named after `safe_file_stem(case.name)`; return the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    stem = case.name
+    stem = safe_file_stem(case.name)
     paths = {"markdown": out / f"{stem}_table2.md", "json": out / f"{stem}_fit.json",
              "csv": out / f"{stem}_heldout.csv", "png": out / f"{stem}_heldout.png"}
     paths["markdown"].write_text(table_markdown(case, rows))
-    paths["json"].write_text(json.dumps(summary(case, rows, settings), indent=1, default=float))
+    paths["json"].write_text(dumps_strict(summary(case, rows, settings), indent=1))
     write_csv(paths["csv"], case, rows)
     write_png(paths["png"], case, rows)
     if "qsm" in rows:
