@@ -16,9 +16,25 @@ from pathlib import Path
 from taichi_insect.errors import DataFileError
 
 
+def strict_json(value):
+    """A copy of `value` that json.dumps can write as strict JSON: non-finite floats (NaN,
+    inf: "not measured", like a time to goal with no success) become null, numpy and torch
+    scalars and arrays plain numbers and lists."""
+    if isinstance(value, dict):
+        return {str(k): strict_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [strict_json(v) for v in value]
+    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
+        return strict_json(value.tolist())
+    if isinstance(value, float) or (hasattr(value, "__float__") and not isinstance(value, (int, bool, str))):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    return value
+
+
 def _emit(args, result: dict, text: str):
     if getattr(args, "json", False):
-        print(json.dumps(result, indent=None, default=float))
+        print(json.dumps(strict_json(result), indent=None, allow_nan=False))
     else:
         print(text)
 
@@ -65,11 +81,14 @@ def cmd_fit_wingbeat(args):
         raise DataFileError(args.path, "time", f"only {int(keep.sum())} samples in the requested window")
     scale = 180.0 / math.pi if args.units == "rad" else 1.0
     angles = {name: data[keep, i + 1] * scale for i, name in enumerate(("stroke", "deviation", "rotation"))}
+    if args.period is not None and not (math.isfinite(args.period) and args.period > 0):
+        raise ValueError("fit-wingbeat: --period must be a finite number of seconds > 0, got "
+                         f"{args.period!r}")
     period = args.period if args.segment == "period" else None
     if args.segment == "period" and period is None:
         raise SystemExit("fit-wingbeat: --segment period needs --period SECONDS")
     fits = fourier_fit.fit_wingbeat(t[keep], angles, harmonics=args.harmonics, period=period,
-                                    t0=args.t_min if args.t_min is not None else None)
+                                    t0=args.t_min if args.t_min is not None else None, source=args.path)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     snippet = fourier_fit.species_snippet(fits)
@@ -145,7 +164,8 @@ def cmd_bench_physics(args):
     result = bench_physics.run(args.species, sizes=sizes,
                                reference_max=1024 if args.quick else bench_physics.REFERENCE_MAX,
                                version_n=256 if args.quick else 4096)
-    print(json.dumps(result, default=float) if args.json else json.dumps(result, indent=2, default=float))
+    clean = strict_json(result)
+    print(json.dumps(clean, allow_nan=False) if args.json else json.dumps(clean, indent=2))
     return 0
 
 
@@ -154,7 +174,8 @@ def cmd_bench_env(args):
 
     result = bench_env.run(sizes=(1, 64) if args.quick else bench_env.SIZES,
                            sync_envs=8 if args.quick else 64, min_seconds=0.3 if args.quick else 1.0)
-    print(json.dumps(result, default=float) if args.json else json.dumps(result, indent=2, default=float))
+    clean = strict_json(result)
+    print(json.dumps(clean, allow_nan=False) if args.json else json.dumps(clean, indent=2))
     return 0
 
 

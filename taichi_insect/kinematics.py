@@ -36,6 +36,7 @@ LATCHES_PER_WINGBEAT = (1, 2)  # allowed command latches per wingbeat (the paper
 # Per-side wingbeat state columns (array shape (..., 2 sides, N_WB_STATE)). OFF_* is the
 # stroke-mean offset (rad) of the extended action space, blended like the amplitude.
 PHASE, AMP_FROM, AMP_TO, FREQ_FROM, FREQ_TO, AMP_CMD, FREQ_CMD, OFF_FROM, OFF_TO, OFF_CMD = range(10)
+PHASE_WRAP = 1024.0  # the phase drops by exactly this much past it (kernels/wingbeat.py)
 N_WB_STATE = 10
 
 
@@ -138,7 +139,7 @@ def advance(wb, dt, tau, gamma, variant=0, latches=1):
     wb[..., FREQ_TO] = np.where(crossed, wb[..., FREQ_CMD], wb[..., FREQ_TO])
     wb[..., OFF_FROM] = np.where(crossed, wb[..., OFF_TO], wb[..., OFF_FROM])
     wb[..., OFF_TO] = np.where(crossed, wb[..., OFF_CMD], wb[..., OFF_TO])
-    wb[..., PHASE] = new_phase
+    wb[..., PHASE] = np.where(new_phase >= PHASE_WRAP, new_phase - PHASE_WRAP, new_phase)
     return wb
 
 

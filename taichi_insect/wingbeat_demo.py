@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_insect import kinematics, plotting
+from taichi_insect.aero_fit.report import safe_file_stem
 from taichi_insect.species import load_species
 
 
@@ -41,7 +42,7 @@ def plot_species_wingbeats(names, out: Path) -> dict:
     for name in names:
         sp = load_species(name)
         traces = modulated_traces(sp)
-        png = out / f"{sp.name}_wingbeats.png"
+        png = out / f"{safe_file_stem(sp.name)}_wingbeats.png"  # a name is data, never a path
         title = (f"{sp.latin_name}: baseline {sp.baseline_frequency_hz:g} Hz, "
                  f"A_b {math.degrees(sp.baseline_amplitude_rad):.0f} deg")
         plotting.plot_kinematics(traces, png, title=title)

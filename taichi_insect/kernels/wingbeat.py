@@ -14,6 +14,11 @@ import taichi as ti
 MAX_HARMONICS = 8
 N_COEFF = 2 * MAX_HARMONICS + 1
 PHASE, AMP_FROM, AMP_TO, FREQ_FROM, FREQ_TO, AMP_CMD, FREQ_CMD, OFF_FROM, OFF_TO, OFF_CMD = range(10)
+PHASE_WRAP = 1024.0
+"""The phase (wingbeats) is kept below this many wingbeats: past it, it drops by exactly that
+much, so float32 keeps 1e-4 of a wingbeat in flights of any length (unwrapped, the phase of a
+94-minute hoverfly flight, 2^20 wingbeats, stopped advancing). No episode reaches it (a
+hoverfly's 2 s are 372 wingbeats); kinematics.PHASE_WRAP is the same number."""
 N_WB_STATE = 10
 FOURIER, COSINE = 0, 1
 TWO_PI = 6.283185307179586
@@ -112,6 +117,8 @@ def advance_side(wb, dt, tau, gamma, latches, variant):
         out[FREQ_TO] = wb[FREQ_CMD]
         out[OFF_FROM] = wb[OFF_TO]
         out[OFF_TO] = wb[OFF_CMD]
+    if new_phase >= PHASE_WRAP:  # exact (Sterbenz): the fraction and latch positions are kept
+        new_phase -= PHASE_WRAP
     out[PHASE] = new_phase
     return out
 

@@ -39,15 +39,39 @@ def set_rng_state(state: dict):
 
 
 def save(path, payload: dict):
-    """Write atomically: a temporary file beside `path`, fsync, then os.replace."""
+    """Write atomically: a temporary file beside `path`, fsync, then os.replace. A failed
+    write (disk full, no permission) removes the temporary file, leaves any previous
+    checkpoint at `path` as it was, and raises DataFileError."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        torch.save({"format": FORMAT, "version": VERSION, **payload}, fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            torch.save({"format": FORMAT, "version": VERSION, **payload}, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise DataFileError(path, None, f"cannot write the checkpoint: {exc.strerror or exc}") from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def check_finite(data: dict, path) -> None:
+    """Refuse a checkpoint whose policy (model or normaliser) holds NaN or infinite values."""
+    for part in ("model", "normalizer"):
+        if not isinstance(data.get(part), dict):
+            raise DataFileError(resolve(path), part,
+                                f"expected a table of tensors, got {type(data.get(part)).__name__}")
+        for name, value in data[part].items():
+            if not (isinstance(value, torch.Tensor) and value.is_floating_point()):
+                continue
+            if not torch.isfinite(value).all():
+                bad = int((~torch.isfinite(value)).sum())
+                raise DataFileError(resolve(path), f"{part}.{name}", f"{bad} of {value.numel()} values are "
+                                    "NaN or infinite; allowed: finite numbers (a diverged or corrupt run)")
 
 
 def resolve(path) -> Path:
@@ -76,6 +100,10 @@ def load(path) -> dict:
     for key in ("model", "ppo_config", "env", "iteration", "global_step"):
         if key not in data:
             raise DataFileError(p, key, "missing from the checkpoint")
+    for key, kind in (("model", dict), ("ppo_config", dict), ("env", dict), ("iteration", int),
+                      ("global_step", int)):
+        if not isinstance(data[key], kind) or isinstance(data[key], bool):
+            raise DataFileError(p, key, f"expected {kind.__name__}, got {type(data[key]).__name__}")
     # runs record their physics version; those written before versions existed were trained
     # on v1 (the rigid-body step and the species files of data/species/legacy/v1)
     data["env"].setdefault("physics", LEGACY_PHYSICS)

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from taichi_insect.kinematics import LATCHES_PER_WINGBEAT
 
@@ -28,6 +31,54 @@ DEFAULT_EPISODE_S = {"hoverfly": 2.0, "morpho": 6.0, "bumblebee": 2.0}
 # kept so that every policy flies on the physics it was trained on; v2 is flight dynamics v2
 # (taichi_insect/kernels/coupled.py) with the current species files.
 PHYSICS_DYNAMICS = {"v1": "rigid", "v2": "coupled"}
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _is_real(x) -> bool:
+    return (isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+            and math.isfinite(float(x)))
+
+
+def check_field_types(config, what: str, ranges: dict | None = None):
+    """Every field of a config dataclass has its default's type (bool, int, finite real number,
+    str; the numbers inside tuples and dicts finite), and lies in `ranges` {name: (lo, hi)}
+    (closed; None = open): else a ValueError naming the `what` setting and what is allowed."""
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if value is None and (default is None or "None" in str(f.type)):
+            continue
+        if isinstance(default, bool) or (default is None and "bool" in str(f.type)):
+            ok, kind = isinstance(value, (bool, np.bool_)), "true or false"
+        elif isinstance(default, int) or (default is None and "int" in str(f.type)):
+            ok, kind = _is_int(value), "an integer"
+        elif isinstance(default, float) or (default is None and "float" in str(f.type)):
+            ok, kind = _is_real(value), "a finite number"
+        elif isinstance(default, str) or (default is None and "str" in str(f.type)):
+            ok, kind = isinstance(value, str), "a string"
+        elif isinstance(default, (tuple, list)):
+            items = list(value) if isinstance(value, (tuple, list)) else None
+            numeric = all(isinstance(x, (int, float)) for x in default)
+            ok = items is not None and (not numeric or all(_is_real(x) for x in items))
+            kind = "a list of finite numbers" if numeric else "a list"
+        elif isinstance(default, dict):
+            ok = isinstance(value, dict) and all(_is_real(v) for v in value.values())
+            kind = "a table of finite numbers"
+        else:
+            continue
+        if not ok:
+            raise ValueError(f"{what} {f.name} must be {kind}; got {value!r}")
+        lo, hi = (ranges or {}).get(f.name, (None, None))
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise ValueError(f"{what} {f.name} must lie in [{'-inf' if lo is None else lo}, "
+                             f"{'inf' if hi is None else hi}]; got {value!r}")
+
+
+MAX_NUM_ENVS = 2**18
+"""The largest batch the env builds (about 2.3 GB of state and observation buffers)."""
 
 
 def checked_replace(config, what: str, overrides: dict):
@@ -137,10 +188,25 @@ class EnvConfig:
     trained on it; checkpoints without a version are v1)."""
 
     def __post_init__(self):
+        if isinstance(self.species, str):
+            object.__setattr__(self, "species", (self.species,))
+        check_field_types(self, "env setting", {
+            "num_envs": (1, MAX_NUM_ENVS), "image_size": (4, 1024), "fov_deg": (1.0, 179.0),
+            "depth_range_m": (1e-3, None), "sensing_range_m": (0.0, None), "nearest_obstacles": (0, 64),
+            "goal_radius_m": (0.0, None), "max_speed_m_s": (1e-6, None), "max_rate_rad_s": (1e-6, None),
+            "stroke_offset_range_deg": (0.0, 90.0), "seed": (0, 2**62)})
+        for key in ("control_wingbeats", "episode_seconds"):
+            for name, value in getattr(self, key).items():
+                if not value > 0:
+                    raise ValueError(f"env setting {key}[{name!r}] must be > 0; got {value!r}")
+        known = set(self.species) | set(DEFAULT_EPISODE_S)
+        for key in ("control_wingbeats", "episode_seconds", "latches_per_wingbeat"):
+            unknown = sorted(set(getattr(self, key)) - known)
+            if unknown:
+                raise ValueError(f"env setting {key} names species {unknown[0]!r}, which is neither "
+                                 f"built in nor flown; allowed: {', '.join(sorted(known))}")
         if self.task not in TASKS:
             raise ValueError(f"task {self.task!r} unknown; allowed: {', '.join(TASKS)}")
-        if self.num_envs < 1:
-            raise ValueError("num_envs must be >= 1")
         if len(self.reward_weights) != 5 or any(w < 0 for w in self.reward_weights):
             raise ValueError("reward_weights must be 5 non-negative numbers (w_g, w_k, w_d, w_b, w_c)")
         if self.action_set not in ("paper", "extended", "symmetric"):

@@ -76,4 +76,5 @@ def set_state(env, state: dict):
     for k in _ENV_TENSORS:
         setattr(env, k, state[f"env.{k}"].clone().to(env.device))
     env.counts = dict(state["counts"])
+    env.has_reset = True  # a restored env continues where the saved one was
     env._observe()

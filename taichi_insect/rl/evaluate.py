@@ -17,6 +17,7 @@ import time
 
 import torch
 
+from taichi_insect.errors import DataFileError
 from taichi_insect.rl import checkpoint as ckpt
 from taichi_insect.rl import envs
 from taichi_insect.rl.body_motion import BodyMotion
@@ -31,25 +32,42 @@ def load_policy(path, env, data=None):
     from taichi_insect.rl.trainer import build_policy
 
     data = ckpt.load(path) if data is None else data
-    ppo = PPOConfig.from_dict(data["ppo_config"])
+    ckpt.check_finite(data, path)
+    try:
+        ppo = PPOConfig.from_dict(data["ppo_config"])
+    except (ValueError, TypeError) as exc:
+        raise DataFileError(ckpt.resolve(path), "ppo_config", str(exc)) from None
     model, norm = build_policy(env, ppo)
+    part = "model"
     try:
         model.load_state_dict(data["model"])
-    except RuntimeError as exc:
-        raise ValueError(f"{ckpt.resolve(path)}: the policy does not fit this environment's spaces "
-                         f"({str(exc).splitlines()[0]})") from None
-    norm.load_state_dict(data["normalizer"])
-    rw = RewardWeights(data["reward_weights"]["w0"])
-    rw.load_state_dict(data["reward_weights"])
+        part = "normalizer"
+        norm.load_state_dict(data["normalizer"])
+        part = "reward_weights"
+        rw = RewardWeights(data["reward_weights"]["w0"])
+        rw.load_state_dict(data["reward_weights"])
+    except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as exc:
+        first = (str(exc).splitlines() or [""])[0][:200]
+        raise DataFileError(ckpt.resolve(path), part, "does not fit this environment's spaces or is "
+                            f"incomplete: {type(exc).__name__}: {first}") from None
     model.eval()
     return data, model, norm, rw
 
 
 def checkpoint_env(path, task=None, **overrides):
+    """(env, checkpoint) of a checkpoint's recorded env settings; settings the env refuses raise
+    DataFileError naming the checkpoint's env section."""
     data = ckpt.load(path)
     env_kw = {k: tuple(v) if isinstance(v, list) else v for k, v in data["env"].items()}
     env_kw.update(overrides)
-    return envs.make_env(task or data["task"], **env_kw), data
+    task = task or data.get("task")
+    if not isinstance(task, str):
+        raise DataFileError(ckpt.resolve(path), "task", f"expected a task name, got {task!r}")
+    try:
+        return envs.make_env(task, **env_kw), data
+    except (TypeError, ValueError, KeyError) as exc:
+        first = (str(exc).splitlines() or [""])[0][:200]
+        raise DataFileError(ckpt.resolve(path), "env", f"settings the env refuses: {first}") from None
 
 
 def _mean_sd(x: torch.Tensor) -> tuple[float, float]:
@@ -85,6 +103,7 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
     period_s = period.cpu()
     motion = BodyMotion(n)
     w0 = rw.w0
+    actions_seen = actions_nonfinite = actions_clipped = 0
     with torch.no_grad():
         for _ in range(int(env.max_steps.max()) + 2):
             o = {"state": norm(obs["state"].float())}
@@ -94,6 +113,9 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
             if stochastic:
                 std = model.actor_logstd.exp().expand_as(action)
                 action = action + std * torch.randn(action.shape, generator=gen, dtype=action.dtype)
+            actions_seen += int(active.sum())
+            actions_nonfinite += int((~torch.isfinite(action).all(-1) & active).sum())
+            actions_clipped += int(((action.abs() > 1.0).any(-1) & active).sum())
             action = action.clamp(-1.0, 1.0)
             if not envs.is_toy(env):
                 amp, freq, _ = env.commands(action.double())
@@ -132,7 +154,9 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
            "closest_approach_m": _quantiles(cat["closest_m"]),
            "mean_return": float(cat["return"].mean()), "mean_return_initial_weights": float(ret0.mean()),
            "mean_length_steps": float(cat["length"].double().mean()),
-           "reward_weights": rw.as_dict(), "kinematics": {}}
+           "reward_weights": rw.as_dict(), "kinematics": {},
+           "policy_actions": {"count": actions_seen, "nonfinite": actions_nonfinite,
+                              "clipped": actions_clipped}}
     if not envs.is_toy(env):
         for sp in env.sim.species:
             if not cmd_amp.get(sp.name):

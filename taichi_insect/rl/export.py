@@ -47,9 +47,9 @@ class VisionPolicy(StatePolicy):
 
 def export(path, out_dir) -> dict:
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     env, data = checkpoint_env(path, num_envs=2)
-    data, model, norm, _ = load_policy(path, env, data)
+    data, model, norm, _ = load_policy(path, env, data)  # refuses non-finite parameters
+    out.mkdir(parents=True, exist_ok=True)
     space = env.single_observation_space
     vision = "depth" in space.spaces
     policy = (VisionPolicy if vision else StatePolicy)(model, norm).eval()

@@ -18,8 +18,7 @@ class ScalarLogger:
         self.path = Path(run_dir) / "scalars.csv"
         self.fields = None
         if resume_iteration is not None and self.path.exists():
-            with open(self.path, newline="") as fh:
-                rows = list(csv.DictReader(fh))
+            rows = _readable_rows(self.path)
             keep = [r for r in rows if int(float(r["iteration"])) <= resume_iteration]
             if rows:
                 self.fields = list(rows[0].keys())
@@ -58,3 +57,24 @@ class ScalarLogger:
 def read_csv(run_dir) -> list[dict]:
     with open(Path(run_dir) / "scalars.csv", newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+def _readable_rows(path) -> list[dict]:
+    """The rows of a scalars.csv whose iteration parses, in order up to the first that does
+    not (a row cut by a crash, or a corrupt file: the log restarts there, with a warning)."""
+    import sys
+
+    rows = []
+    try:
+        with open(path, newline="", errors="replace") as fh:
+            for r in csv.DictReader(fh):
+                try:
+                    float(r["iteration"])
+                except (KeyError, TypeError, ValueError):
+                    print(f"resume: {path} has an unreadable row after iteration "
+                          f"{rows[-1]['iteration'] if rows else 'none'}; later rows dropped", file=sys.stderr)
+                    break
+                rows.append(r)
+    except (OSError, csv.Error) as exc:
+        print(f"resume: {path} unreadable ({exc}); the log restarts", file=sys.stderr)
+    return rows

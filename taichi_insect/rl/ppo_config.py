@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from taichi_insect.rl.config import checked_replace
+from taichi_insect.rl.config import check_field_types, checked_replace
 
 LR_SCHEDULES = ("anneal", "constant", "adaptive_kl")
 
@@ -136,6 +136,17 @@ class PPOConfig:
     on 1, rollout 2.6-2.9 s on either; 700 training SPS against 520)."""
 
     def __post_init__(self):
+        check_field_types(self, "PPO setting", {
+            "seed": (0, 2**62), "total_timesteps": (1, None), "num_steps": (1, None), "gamma": (0.0, 1.0),
+            "gae_lambda": (0.0, 1.0), "num_minibatches": (1, None), "update_epochs": (1, None),
+            "learning_rate": (1e-12, 1.0), "desired_kl": (0.0, None), "target_kl": (0.0, None),
+            "clip_coef": (1e-9, 10.0), "ent_coef": (0.0, None), "vf_coef": (0.0, None),
+            "max_grad_norm": (1e-9, None), "encoder_dim": (1, 4096), "init_log_std": (-20.0, 5.0),
+            "warm_start_log_std": (-20.0, 5.0), "reward_clip": (1e-9, None), "obs_clip": (1e-6, None),
+            "weights_lr": (0.0, None), "weights_reg": (0.0, None), "save_every": (1, None)})
+        if any(h < 1 for h in self.hidden) or any(c < 1 for c in self.conv_channels):
+            raise ValueError(f"PPO setting hidden and conv_channels must be positive integers; got "
+                             f"{self.hidden}, {self.conv_channels}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule {self.lr_schedule!r} unknown; allowed: {', '.join(LR_SCHEDULES)}")
         if self.threads is not None and self.threads < 0:

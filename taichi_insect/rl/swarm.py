@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from taichi_insect.kinematics import PHASE
+from taichi_insect.kinematics import PHASE, PHASE_WRAP
 from taichi_insect.progress import progress_bar
 from taichi_insect.rl import envs
 from taichi_insect.rl.body_motion import BodyMotion
@@ -181,6 +181,7 @@ def display_poses(f: SpeciesFlight, frame_times_s):
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
     w = wb[ka, cols].copy()
     dphase = wb[kb, cols][..., PHASE] - wb[ka, cols][..., PHASE]
+    dphase = np.where(dphase < -0.5 * PHASE_WRAP, dphase + PHASE_WRAP, dphase)  # a wrap between frames
     w[..., PHASE] += fr[..., None] * dphase
     return p, q, w
 

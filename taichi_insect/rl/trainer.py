@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from taichi_insect.errors import DataFileError
 from taichi_insect.progress import progress_bar
 from taichi_insect.rl import checkpoint as ckpt
 from taichi_insect.rl import envs
@@ -117,6 +118,7 @@ class Trainer:
         self.warm_started_from = None
         if _resume_data is not None:
             self._load_state(_resume_data)
+            self._repair_config_json()
             self.logger = ScalarLogger(self.run_dir, self.iteration, self.global_step + 1)
         else:
             trim = getattr(env, "trim_action", None)
@@ -142,6 +144,19 @@ class Trainer:
                 "warm_started_from": self.warm_started_from,
                 "command": " ".join(sys.argv)}
 
+    def _repair_config_json(self):
+        """On resume, a missing or unreadable config.json is rewritten from the checkpoint."""
+        path = self.run_dir / "config.json"
+        try:
+            json.loads(path.read_text())
+            return
+        except (OSError, ValueError, UnicodeDecodeError):
+            pass
+        tmp = path.with_name(".config.json.tmp")
+        tmp.write_text(json.dumps(self.config_dict(), indent=2))
+        os.replace(tmp, path)
+        print(f"resume: {path} was missing or corrupt; rewritten from the checkpoint", file=sys.stderr)
+
     def _warm_start(self, path):
         data = ckpt.load(path)
         old_dim, dim = int(data["normalizer"]["mean"].shape[0]), int(self.norm.mean.shape[0])
@@ -165,6 +180,21 @@ class Trainer:
                 "warm_started_from": self.warm_started_from}
 
     def _load_state(self, data: dict):
+        """Restore everything from a checkpoint; content that does not fit this run (missing
+        keys, wrong shapes, a bad RNG state) raises DataFileError naming the part."""
+        part = "model"
+        try:
+            for part in ("model", "normalizer", "optimizer", "reward_weights", "weights_optimizer",
+                         "env_state", "tracker", "rng"):
+                if part not in data:
+                    raise KeyError(part)
+            self._restore(data)
+        except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as exc:
+            first = (str(exc).splitlines() or [""])[0][:200]
+            raise DataFileError(ckpt.resolve(self.run_dir), part, "does not fit this run: "
+                                f"{type(exc).__name__}: {first}") from None
+
+    def _restore(self, data: dict):
         self.model.load_state_dict(data["model"])
         self.norm.load_state_dict(data["normalizer"])
         self.optimizer.load_state_dict(data["optimizer"])

@@ -87,6 +87,16 @@ def rotate_into_body(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     return torch.einsum("nji,nj->ni", r, v)
 
 
+def check_seed(seed, num_envs: int = 1) -> int:
+    """A seed as an int in [0, 2^63 - num_envs) (sub-environment i gets seed + i), else a
+    ValueError naming what is allowed (bools, floats, strings and NaN are refused)."""
+    ok = isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_))
+    if not ok or not 0 <= int(seed) < 2**63 - num_envs:
+        raise ValueError(f"seed must be an integer in [0, 2^63 - num_envs) = [0, {2**63 - num_envs}); "
+                         f"got {seed!r}")
+    return int(seed)
+
+
 class InsectVectorEnv(VectorEnv):
     """See the module docstring. `config`: EnvConfig; overrides: its fields."""
 
@@ -212,6 +222,7 @@ class InsectVectorEnv(VectorEnv):
         self.prev_omega = torch.zeros(n, 3, **kw)
         self.accel = torch.zeros(n, 3, **kw)
         self.omega_dot = torch.zeros(n, 3, **kw)
+        self.has_reset = False
         self.counts = {"clipped_actions": 0, "nonfinite_actions": 0, "diverged": 0, "collisions": 0,
                        "out_of_bounds": 0, "episodes": 0}
         self.final_obs = {k: torch.zeros_like(v) for k, v in self.obs.items()}
@@ -258,11 +269,16 @@ class InsectVectorEnv(VectorEnv):
     def reset(self, *, seed=None, options=None):
         """Reset all sub-environments (or options["reset_mask"]); seed i = seed + i."""
         if seed is not None:
-            self.seeds = torch.arange(self.num_envs, dtype=torch.int64, device=self.device) + int(seed)
+            seed = check_seed(seed, self.num_envs)
+            self.seeds = torch.arange(self.num_envs, dtype=torch.int64, device=self.device) + seed
             self.episode.zero_()
+        self.has_reset = True
         mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         if options and "reset_mask" in options:
-            mask = torch.as_tensor(options["reset_mask"], dtype=torch.bool, device=self.device)
+            mask = torch.as_tensor(options["reset_mask"], device=self.device)
+            if mask.dtype != torch.bool or tuple(mask.shape) != (self.num_envs,):
+                raise ValueError(f"options['reset_mask'] must be a bool tensor of shape ({self.num_envs},); "
+                                 f"got {mask.dtype} {tuple(mask.shape)}")
         self._reset_envs(mask, clock_offset=bool(options and options.get("randomize_clocks", True))
                          if options else True)
         self._observe()
@@ -285,9 +301,33 @@ class InsectVectorEnv(VectorEnv):
         mean, half = a[:, 0::2], a[:, 1::2] * self.config.asymmetry_range
         return torch.stack([mean + half, mean - half], -1).reshape(a.shape).clamp(-1.0, 1.0)
 
+    def check_actions(self, actions) -> torch.Tensor:
+        """The env's action contract (like gymnasium's checks for single envs): a real floating
+        tensor or array of shape (num_envs, n_actions) on the env's device; anything else
+        raises a ValueError or TypeError naming what is allowed. A tensor that requires grad
+        is detached (the env never joins an autograd graph). Returns the actions, float64."""
+        want = (self.num_envs, self.n_actions)
+        if isinstance(actions, np.ndarray):
+            if not np.issubdtype(actions.dtype, np.floating):
+                raise TypeError(f"actions must be real floating point (float16/32/64); got numpy "
+                                f"{actions.dtype}")
+            actions = torch.from_numpy(np.ascontiguousarray(actions))
+        if not isinstance(actions, torch.Tensor):
+            raise TypeError(f"actions must be a torch tensor or numpy array of shape {want}; got "
+                            f"{type(actions).__name__}")
+        if not actions.dtype.is_floating_point:
+            raise TypeError(f"actions must be real floating point (float16/32/64); got {actions.dtype}")
+        if tuple(actions.shape) != want:
+            raise ValueError(f"actions must have shape {want} (num_envs, n_actions: "
+                             f"{', '.join(self.action_names)}); got {tuple(actions.shape)}")
+        if actions.device.type != self.device.type:
+            raise ValueError(f"actions are on device {actions.device}; this env runs on {self.device}")
+        return actions.detach().to(torch.float64)
+
     def _apply_actions(self, actions) -> torch.Tensor:
-        a = torch.as_tensor(actions, device=self.device).to(torch.float64).reshape(self.num_envs,
-                                                                                  self.n_actions)
+        if not self.has_reset:
+            raise RuntimeError("step() before reset(): call env.reset(seed=...) first")
+        a = self.check_actions(actions)
         bad = ~torch.isfinite(a).all(-1)
         self.counts["nonfinite_actions"] += int(bad.sum())
         a = torch.where(bad[:, None], self.trim_action, a)

@@ -1,0 +1,236 @@
+"""Hardening (issue: strict env contract, no silent wrong results, clean errors): the vector env's
+action and seed contract, checkpoints that are corrupt, non-finite or do not fit, config
+values out of range, strict JSON, and long flights' phase precision."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from taichi_insect.errors import DataFileError
+
+
+def make(**kw):
+    from taichi_insect.rl import make as make_env
+
+    return make_env(kw.pop("task", "goal"), **kw)
+
+
+# ---------------------------------------------------------------- the env's contract
+def test_actions_must_have_the_env_shape_dtype_and_device(f32):
+    env = make(num_envs=3)
+    env.reset(seed=0)
+    n, k = 3, env.n_actions
+    good = torch.zeros(n, k)
+    env.step(good)
+    for bad in (torch.zeros(k, n), torch.zeros(n * k), torch.zeros(2 * n, k // 2), torch.zeros(n, k, 1)):
+        with pytest.raises(ValueError, match=r"shape \(3, 4\)"):
+            env.step(bad)
+    for bad in (torch.zeros(n, k, dtype=torch.bool), torch.zeros(n, k, dtype=torch.uint8),
+                torch.zeros(n, k, dtype=torch.complex64), np.zeros((n, k), dtype=np.int64)):
+        with pytest.raises(TypeError, match="real floating point"):
+            env.step(bad)
+    with pytest.raises(TypeError, match="torch tensor or numpy array"):
+        env.step([[0.0] * k] * n)
+    with pytest.raises(ValueError, match="device meta"):
+        env.step(torch.zeros(n, k, device="meta"))
+    env.step(np.zeros((n, k), dtype=np.float32))  # a numpy float array is fine
+
+
+def test_step_before_reset_raises(f32):
+    env = make(num_envs=2)
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.step(torch.zeros(2, env.n_actions))
+
+
+def test_actions_that_require_grad_never_tie_the_env_to_autograd(f32):
+    env = make(num_envs=2)
+    env.reset(seed=0)
+    a = torch.zeros(2, env.n_actions, requires_grad=True)
+    obs, rew, *_ = env.step(a * 1.0)
+    assert not env.sim.wingbeat.requires_grad and not rew.requires_grad and not obs["state"].requires_grad
+    env.reset(seed=1)
+    assert not env.sim.wingbeat.requires_grad
+
+
+@pytest.mark.parametrize("seed", [True, 1.5, float("nan"), "abc", -1, 2**64 + 5])
+def test_bad_seeds_are_refused(f32, seed):
+    env = make(num_envs=2)
+    with pytest.raises(ValueError, match="seed must be an integer"):
+        env.reset(seed=seed)
+
+
+@pytest.mark.parametrize("overrides, match", [
+    ({"num_envs": 2.5}, "num_envs must be an integer"), ({"num_envs": True}, "num_envs must be an integer"),
+    ({"num_envs": "4"}, "num_envs must be an integer"), ({"num_envs": 10**6}, r"num_envs must lie in \[1, "),
+    ({"episode_seconds": {"hoverfly": float("nan")}}, "episode_seconds"),
+    ({"episode_seconds": {"wasp": 2.0}}, "names species 'wasp'"),
+    ({"reward_weights": (1.0, 0.0, 0.0, 0.0, float("nan"))}, "reward_weights"),
+    ({"max_speed_m_s": float("nan")}, "max_speed_m_s must be a finite number"),
+    ({"image_size": 0}, "image_size must lie in"),
+])
+def test_env_settings_out_of_range_are_refused(overrides, match):
+    from taichi_insect.rl.config import EnvConfig
+
+    with pytest.raises(ValueError, match=match):
+        EnvConfig(**overrides)
+
+
+@pytest.mark.parametrize("overrides, match", [
+    ({"gamma": 2.0}, r"gamma must lie in \[0.0, 1.0\]"), ({"clip_coef": -1.0}, "clip_coef must lie in"),
+    ({"save_every": 0}, "save_every must lie in"), ({"learning_rate": float("nan")}, "learning_rate"),
+    ({"num_steps": 1.5}, "num_steps must be an integer"), ({"hidden": (0, 64)}, "positive integers"),
+])
+def test_ppo_settings_out_of_range_are_refused(overrides, match):
+    from taichi_insect.rl.ppo_config import PPOConfig
+
+    with pytest.raises(ValueError, match=match):
+        PPOConfig(**overrides)
+
+
+# ---------------------------------------------------------------- checkpoints
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """A tiny real checkpoint (point-mass stand-in: no physics compile)."""
+    from taichi_insect.rl.ppo_config import PPOConfig
+    from taichi_insect.rl.trainer import Trainer
+
+    run = tmp_path_factory.mktemp("run")
+    ppo = PPOConfig(total_timesteps=256, num_steps=16, save_every=1, threads=1)
+    tr = Trainer(run, ppo, "altitude", {"num_envs": 8, "seed": 0}, progress=False)
+    tr.train()
+    return run
+
+
+def _payload(run):
+    return torch.load(run / "checkpoints" / "latest.pt", weights_only=True)
+
+
+def test_non_finite_parameters_are_refused_by_eval_and_export(trained, tmp_path):
+    from taichi_insect.rl import checkpoint as ckpt
+    from taichi_insect.rl.export import export
+
+    data = _payload(trained)
+    name = next(k for k, v in data["model"].items() if v.is_floating_point())
+    data["model"][name] = torch.full_like(data["model"][name], float("nan"))
+    bad = tmp_path / "nan.pt"
+    torch.save(data, bad)
+    with pytest.raises(DataFileError, match=rf"nan\.pt.*model\.{name}.*NaN or infinite"):
+        ckpt.check_finite(ckpt.load(bad), bad)
+    out = tmp_path / "export"
+    with pytest.raises(DataFileError, match="NaN or infinite"):
+        export(bad, out)
+    assert not out.exists()  # nothing written
+
+
+@pytest.mark.parametrize("damage", ["drop_rng", "bad_rng", "wrong_shape", "drop_normalizer", "iteration_str"])
+def test_checkpoints_that_do_not_fit_give_clean_errors_on_resume(trained, tmp_path, damage):
+    import shutil
+
+    from taichi_insect.rl.trainer import Trainer
+
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    data = _payload(run)
+    if damage == "drop_rng":
+        del data["rng"]
+    elif damage == "bad_rng":
+        data["rng"]["torch"] = torch.zeros(3, dtype=torch.uint8)
+    elif damage == "wrong_shape":
+        name = next(k for k, v in data["model"].items() if v.ndim == 2)
+        data["model"][name] = torch.zeros(3, 3)
+    elif damage == "drop_normalizer":
+        del data["normalizer"]
+    elif damage == "iteration_str":
+        data["iteration"] = "7"
+    torch.save(data, run / "checkpoints" / "latest.pt")
+    with pytest.raises(DataFileError, match="latest.pt"):
+        Trainer.resume(run, progress=False)
+
+
+def test_resume_repairs_a_corrupt_config_json_and_a_cut_scalars_csv(trained, tmp_path):
+    import shutil
+
+    from taichi_insect.rl.trainer import Trainer
+
+    run = tmp_path / "run"
+    shutil.copytree(trained, run)
+    (run / "config.json").write_text("{not json")
+    with open(run / "scalars.csv", "a") as fh:
+        fh.write("garbage,\x00,row\n")
+    Trainer.resume(run, progress=False)
+    assert json.loads((run / "config.json").read_text())["task"] == "altitude"
+    rows = (run / "scalars.csv").read_text().splitlines()
+    assert not any("garbage" in r for r in rows)
+
+
+def test_a_failed_checkpoint_write_leaves_no_temporary_file_and_the_old_checkpoint(tmp_path, monkeypatch):
+    from taichi_insect.rl import checkpoint as ckpt
+
+    path = tmp_path / "c.pt"
+    ckpt.save(path, {"model": {}, "x": 1})
+    before = path.read_bytes()
+
+    def full(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(torch, "save", full)
+    with pytest.raises(DataFileError, match="No space left on device"):
+        ckpt.save(path, {"model": {}, "x": 2})
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]
+
+
+def test_strict_json_turns_non_finite_numbers_into_null():
+    from taichi_insect.cli import strict_json
+
+    out = json.dumps(strict_json({"a": float("nan"), "b": [1.0, float("inf")], "c": np.float32(2.5),
+                                  "d": torch.tensor([1.0, float("nan")]), "e": 3, "f": True}),
+                     allow_nan=False)
+    assert json.loads(out) == {"a": None, "b": [1.0, None], "c": 2.5, "d": [1.0, None], "e": 3, "f": True}
+
+
+# ---------------------------------------------------------------- long flights
+def test_phase_keeps_full_precision_over_ten_million_wingbeats(ti64):
+    """A bare hoverfly body (no wing loads: fast) flies 10^7 wingbeats in one launch at 4
+    substeps per wingbeat in float32: the phase wraps below kinematics.PHASE_WRAP and its
+    fraction is exact (dt f = 1/4 is exact in binary); unwrapped it froze at 2^22 / 4."""
+    from taichi_insect import backend
+    from taichi_insect.kinematics import PHASE, PHASE_WRAP
+    from taichi_insect.simulator import Simulator
+
+    backend.ensure(precision="f32", arch="cpu")
+    try:
+        sim = Simulator(["hoverfly"], [0], wings=False, control_wingbeats=1e7, substeps_per_wingbeat=4)
+        sim.reset(phase=[0.25], tethered=[True])
+        sim.advance()
+        phase = float(sim.wingbeat[0, 0, PHASE])
+        assert 0.0 <= phase < PHASE_WRAP + 1.0
+        assert math.isclose(phase % 1.0, 0.25, abs_tol=1e-6)
+    finally:
+        backend.ensure(precision="f64", arch="cpu")
+
+
+def test_eval_reports_non_finite_and_clipped_policy_actions(trained):
+    from taichi_insect.rl.evaluate import evaluate
+
+    out = evaluate(trained, episodes=4, seed=999)
+    acts = out["policy_actions"]
+    assert acts["count"] > 0 and acts["nonfinite"] == 0 and 0 <= acts["clipped"] <= acts["count"]
+
+
+def test_trim_of_a_one_kilogram_species_reports_instead_of_crashing(ti64, tmp_path):
+    """A species that validates but cannot fly at its wingbeat (1 kg on hoverfly wings): the
+    trim runs to its end and says the frequency is out of range."""
+    from taichi_insect import plausibility
+    from taichi_insect.species import load_species
+
+    text = open(load_species("hoverfly").path).read().splitlines()
+    first_mass = next(i for i, line in enumerate(text) if line.startswith("mass_kg"))
+    text[first_mass] = "mass_kg = 1.0"
+    path = tmp_path / "heavy.toml"
+    path.write_text("\n".join(text) + "\n")
+    result = plausibility.run(str(path))
+    assert result["trim_in_range"] is False
