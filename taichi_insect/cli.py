@@ -121,6 +121,23 @@ def cmd_demo(args):
     return 0
 
 
+def cmd_fidelity(args):
+    from taichi_insect import fidelity
+
+    result, real, sim = fidelity.compare(args.real, args.sim, halves=args.halves,
+                                         bootstrap_samples=args.bootstrap, seed=args.seed)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    fidelity.write_figure(out / "fidelity.png", real, sim, result)
+    (out / "fidelity.json").write_text(json.dumps(strict_json(result), indent=1, allow_nan=False))
+    result["files"] = [str(out / "fidelity.png"), str(out / "fidelity.json")]
+    rows = "\n".join(f"  E_{m:20s} {v:.3f}" for m, v in result["E_kappa"].items())
+    b = result["bootstrap"]
+    _emit(args, result, f"{result['comparison']}: E = {result['E']:.3f} (bootstrap 95 %: "
+          f"{b['E_2.5']:.3f}-{b['E_97.5']:.3f}); flight samples {result['flight_samples']}\n{rows}")
+    return 0
+
+
 def cmd_trim(args):
     from taichi_insect import backend, plausibility
 
@@ -210,6 +227,18 @@ def build_parser() -> argparse.ArgumentParser:
     wb.add_argument("--out", default="out/wingbeats")
     wb.add_argument("--json", action="store_true")
     wb.set_defaults(func=cmd_wingbeat)
+
+    fd = sub.add_parser("fidelity", help="flight fidelity (seed paper Eqs 18-20) of tracks against real "
+                        "tracks")
+    fd.add_argument("--real", default="flydra", help="flydra, mosquito (../shared/data) or a track CSV")
+    fd.add_argument("--sim", default=None, help="tracks to score: a dataset name or a track CSV "
+                    "(obj_id/track_id, time_s or frame, x_m, y_m, z_m)")
+    fd.add_argument("--halves", action="store_true", help="score two disjoint halves of the real tracks")
+    fd.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples of whole tracks")
+    fd.add_argument("--seed", type=int, default=0)
+    fd.add_argument("--out", default="out/fidelity")
+    fd.add_argument("--json", action="store_true")
+    fd.set_defaults(func=cmd_fidelity)
 
     tr = sub.add_parser("trim", help="full trim (frequency, stroke offset, body pitch), power, free flight, "
                         "climb and glide checks of a species")

@@ -1,0 +1,95 @@
+"""The flight-fidelity metric (seed paper Eqs 18-20) and the track pipeline it reads."""
+
+import numpy as np
+import pytest
+
+from taichi_insect import fidelity as F
+
+
+def test_identical_samples_score_zero_and_disjoint_supports_one():
+    x = np.random.default_rng(0).normal(size=500)
+    assert F.metric_error(x, x) == 0.0
+    assert F.metric_error(x, x + 100.0) == pytest.approx(1.0)
+    r = F.fidelity({"a": x, "b": x}, {"a": x, "b": x + 100.0})
+    assert r["E_kappa"] == pytest.approx({"a": 0.0, "b": 1.0}) and r["E"] == pytest.approx(0.5)
+
+
+def test_the_error_does_not_depend_on_sample_order_and_is_symmetric():
+    g = np.random.default_rng(1)
+    a, b = g.normal(size=400), g.normal(0.5, 1.2, size=300)
+    e = F.metric_error(a, b)
+    assert F.metric_error(g.permutation(a), g.permutation(b)) == e
+    assert F.metric_error(b, a) == pytest.approx(e)
+    assert 0.0 < e < 1.0
+
+
+def test_freedman_diaconis_bin_count_on_known_data():
+    """1,000 evenly spread values on [0, 1]: IQR 0.5, width 2 x 0.5 x 1000^(-1/3) = 0.1: 10 bins."""
+    x = np.linspace(0.0, 1.0, 1000)
+    assert F.freedman_diaconis_bins(x) == 10
+    assert F.freedman_diaconis_bins(np.ones(10)) == 1
+
+
+def test_only_shared_metrics_are_compared():
+    x = np.arange(10.0)
+    r = F.fidelity({"speed": x, "rate": x}, {"speed": x})
+    assert list(r["E_kappa"]) == ["speed"]
+    with pytest.raises(ValueError, match="share no metric"):
+        F.fidelity({"a": x}, {"b": x})
+
+
+@pytest.mark.parametrize("step_s, smooth_s, tol", [(0.01, 0.0, 1e-3), (0.02, F.SMOOTH_S, 3e-2)])
+def test_derivative_pipeline_on_a_helix(step_s, smooth_s, tol):
+    """x = R cos(w t), y = R sin(w t), z = c t sampled at 100 Hz (or at 50 Hz, resampled and
+    smoothed like the mosquito tracks): speed sqrt(R^2 w^2 + c^2), acceleration R w^2,
+    turning rate R w^2 / speed (the velocity direction turns at |v x a| / |v|^2), away from
+    the ends."""
+    R, w, c = 0.1, 2 * np.pi, 0.05
+    t = np.arange(0.0, 3.0, step_s)
+    pos = np.stack([R * np.cos(w * t), R * np.sin(w * t), c * t], 1)
+    m, _ = F.track_metrics(t, pos, smooth_s=smooth_s)
+    mid = slice(30, -30)
+    speed = np.sqrt((R * w) ** 2 + c**2)
+    # resampling 50 Hz linearly shortens the chord a little, and smoothing damps the curve
+    assert np.allclose(m["speed_m_s"][mid], speed, rtol=tol)
+    assert np.allclose(m["acceleration_m_s2"][mid], R * w**2, rtol=5 * tol)
+    assert np.allclose(m["turn_rate_rad_s"][mid], R * w**2 / speed, rtol=5 * tol)
+
+
+def test_flight_mask_keeps_fast_runs_away_from_the_walls():
+    n = 100
+    speed = np.full(n, 0.5)
+    speed[40:45] = 0.01  # a pause splits the run
+    pos = np.zeros((n, 3))
+    pos[:, 0] = np.linspace(0.0, 1.0, n)
+    keep = F.flight_mask(speed, pos, np.array([-0.0, -1.0, -1.0]), np.array([1.0, 1.0, 1.0]))
+    assert not keep[40:45].any()
+    assert not keep[:2].any() and not keep[-2:].any()  # within EDGE_M of x = 0 and x = 1
+    assert keep[10:35].all() and keep[50:90].all()
+
+
+def test_track_csv_errors_name_the_file(tmp_path):
+    from taichi_insect.errors import DataFileError
+
+    p = tmp_path / "t.csv"
+    p.write_text("id,t\n1,2\n")
+    with pytest.raises(DataFileError, match=r"t\.csv.*obj_id or track_id"):
+        F.load_tracks(p)
+
+
+@pytest.fixture(scope="module")
+def tracks():
+    if not F.DATASETS["flydra"].exists() or not F.DATASETS["mosquito"].exists():
+        pytest.skip("the shared track datasets are absent (../shared/data); they live beside the checkout")
+    return F.load_tracks("flydra"), F.load_tracks("mosquito")
+
+
+def test_the_scale_of_E_on_real_tracks(tracks):
+    """Two halves of the fly tracks score about 0.89 (the ceiling a perfect fly model can reach
+    on this data); the mosquito against the fly about 0.60 (what a different species scores)."""
+    halves, _, _ = F.compare("flydra", halves=True, bootstrap_samples=20)
+    other, _, _ = F.compare("flydra", "mosquito", bootstrap_samples=20)
+    assert halves["E"] > other["E"] + 0.2
+    assert 0.8 < halves["E"] < 0.95 and 0.5 < other["E"] < 0.7
+    assert halves["flight_samples"]["real"] > 3000 and other["flight_samples"]["sim"] > 10000
+    assert set(halves["E_kappa"]) == set(F.METRICS)
