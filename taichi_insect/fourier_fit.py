@@ -55,14 +55,11 @@ def load_columns(path, columns, comment="%"):
     array. A first line that is not numeric counts as a header. Raises DataFileError naming the
     file (and the line or column) for an unreadable file, a non-numeric line, a missing column,
     a NaN or inf in a selected column, or fewer rows than a 1-harmonic fit needs."""
-    try:
-        with open(path) as fh:
-            lines = [(k + 1, ln) for k, ln in enumerate(fh)
-                     if ln.strip() and not ln.lstrip().startswith((comment, "#"))]
-    except OSError as exc:
-        raise DataFileError(path, None, f"cannot read file: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise DataFileError(path, None, "not a text file") from None
+    from taichi_insect.validation import read_text_file
+
+    text = read_text_file(path, 256 * 2**20, "wingbeat table")
+    lines = [(k + 1, ln) for k, ln in enumerate(text.splitlines(keepends=True))
+             if ln.strip() and not ln.lstrip().startswith((comment, "#"))]
     rows, line_numbers = [], []
     for k, (number, ln) in enumerate(lines):
         parts = ln.replace(",", " ").split()

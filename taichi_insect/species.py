@@ -34,6 +34,12 @@ GRAVITY_M_S2 = 9.80665
 MAX_HARMONICS = 8
 MAX_WING_PAIRS = 2
 ANGLES = ("stroke", "deviation", "rotation")
+# Largest peak-to-peak excursion (deg) of each wing angle's baseline cycle: a stroke beyond
+# 200 deg would sweep the wing through the body, a deviation or a rotation (feathering)
+# beyond 180 deg turns the wing over. The shipped species reach 130, 17 and 115 deg.
+MAX_PEAK_TO_PEAK_DEG = {"stroke": 200.0, "deviation": 180.0, "rotation": 180.0}
+CYCLE_SAMPLES = 4097          # points of one wingbeat on which a baseline cycle is evaluated
+MAX_ASPECT_RATIO = 100.0      # R^2 / S of one wing; insects lie between about 2 and 15
 
 _FOURIER = {
     "a0": Field("number", lo=-180.0, hi=180.0, unit="deg"),
@@ -98,7 +104,9 @@ SCHEMA = {
     },
     "wingbeat": {
         "baseline_frequency_hz": Field("number", lo=0.1, hi=2000.0, unit="Hz"),
-        "amplitude_range_deg": Field("numbers", lo=0.0, hi=360.0, length=2, unit="deg"),
+        # the commanded stroke amplitude is the stroke's peak-to-peak: same limit as the baseline's
+        "amplitude_range_deg": Field("numbers", lo=0.0, hi=MAX_PEAK_TO_PEAK_DEG["stroke"], length=2,
+                                     unit="deg"),
         "frequency_range_hz": Field("numbers", lo=0.0, hi=4000.0, length=2, unit="Hz"),
         "transition_fraction": Field("number", lo=0.01, hi=1.0, required=False, default=0.5),
         "transition_gamma": Field("number", lo=0.1, hi=100.0, required=False, default=10.0),
@@ -312,8 +320,7 @@ class Species:
     @property
     def baseline_amplitude_rad(self) -> float:
         """A_b of Eq 1: peak-to-peak stroke angle of the first pair's baseline cycle."""
-        s = self.wing_pairs[0].stroke(np.linspace(0.0, 1.0, 4097))
-        return float(s.max() - s.min())
+        return _peak_to_peak(self.wing_pairs[0].stroke)
 
     def summary(self) -> dict:
         fore = self.wing_pairs[0]
@@ -361,7 +368,7 @@ def species_for_physics(name_or_path, physics: str):
         return name_or_path
     legacy = Path(str(importlib.resources.files("taichi_insect") / "data" / "species" / "legacy" / "v1"))
     path = legacy / f"{text}.toml"
-    return str(path) if path.exists() else name_or_path
+    return str(path) if text in builtin_species_names() and path.exists() else name_or_path
 
 
 def _species_path(name_or_path) -> Path:
@@ -370,10 +377,16 @@ def _species_path(name_or_path) -> Path:
         return Path(text)
     root = importlib.resources.files("taichi_insect") / "data" / "species"
     path = Path(str(root / f"{text}.toml"))
-    if not path.exists():
+    if text not in builtin_species_names():  # no file-system look-up of an odd name
         raise DataFileError(path, None, f"no built-in species named {text!r}; "
                             f"built-in species: {', '.join(builtin_species_names())}")
     return path
+
+
+def _peak_to_peak(series: FourierSeries) -> float:
+    """Peak-to-peak (max - min) of a series over one wingbeat, on CYCLE_SAMPLES points (radians)."""
+    w = series(np.linspace(0.0, 1.0, CYCLE_SAMPLES))
+    return float(w.max() - w.min())
 
 
 def _series(spec: dict, path, field: str) -> FourierSeries:
@@ -385,6 +398,29 @@ def _series(spec: dict, path, field: str) -> FourierSeries:
                             f"got {len(spec['a'])}")
     deg = math.pi / 180.0
     return FourierSeries(spec["a0"] * deg, np.asarray(spec["a"]) * deg, np.asarray(spec["b"]) * deg)
+
+
+def _check_angle_excursion(series: FourierSeries, angle: str, path, field: str):
+    """Refuse a baseline cycle whose peak-to-peak exceeds MAX_PEAK_TO_PEAK_DEG[angle]."""
+    span_deg = math.degrees(_peak_to_peak(series))
+    limit = MAX_PEAK_TO_PEAK_DEG[angle]
+    if span_deg > limit:
+        raise DataFileError(path, field, f"the baseline {angle} angle sweeps {span_deg:.1f} deg peak to "
+                            f"peak over a wingbeat; allowed: at most {limit:g} deg (stroke "
+                            f"{MAX_PEAK_TO_PEAK_DEG['stroke']:g}, deviation "
+                            f"{MAX_PEAK_TO_PEAK_DEG['deviation']:g}, rotation "
+                            f"{MAX_PEAK_TO_PEAK_DEG['rotation']:g} deg)")
+
+
+def _outline_min_radius(spec: dict) -> float:
+    """Smallest radius of a Fourier outline around its centre (units of the wing length),
+    with Planform.from_fourier_outline's series argument n (t + pi)."""
+    t = np.linspace(0.0, 2.0 * np.pi, 4096, endpoint=False)
+    n = np.arange(1, len(spec["a"]) + 1)[:, None]
+    phase = n * (t + np.pi)
+    radius = spec["a0"] / 2.0 + (np.asarray(spec["a"])[:, None] * np.cos(phase)
+                                 + np.asarray(spec["b"])[:, None] * np.sin(phase)).sum(0)
+    return float(radius.min())
 
 
 def _planform(spec: dict, length: float, path, field: str) -> Planform:
@@ -402,6 +438,10 @@ def _planform(spec: dict, length: float, path, field: str) -> Planform:
         spec = validate(spec, _OUTLINE_PLANFORM, path, field + ".")
         if len(spec["a"]) != len(spec["b"]):
             raise DataFileError(path, field + ".b", "'a' and 'b' must have the same length")
+        r_min = _outline_min_radius(spec)
+        if not r_min > 0.0:
+            raise DataFileError(path, field + ".a0", f"the outline's radius a0/2 + sum(a_n cos + b_n sin) "
+                                f"must be positive at every angle; its smallest is {r_min:.4g}")
         planform = Planform.from_fourier_outline(length, spec["a0"], spec["a"], spec["b"],
                                                  spec["center"])
     else:
@@ -409,6 +449,13 @@ def _planform(spec: dict, length: float, path, field: str) -> Planform:
                             f"unknown planform kind {kind!r}; allowed: table, fourier_outline")
     if planform.area() <= 0.0:
         raise DataFileError(path, field, "planform has zero area")
+    aspect_ratio = length**2 / planform.area()
+    if aspect_ratio > MAX_ASPECT_RATIO:
+        raise DataFileError(path, field, f"aspect ratio R^2/S = {aspect_ratio:.4g} is not plausible "
+                            f"(area {planform.area():.4g} m^2); allowed: at most {MAX_ASPECT_RATIO:g}")
+    if planform.root < -0.05 * length:
+        raise DataFileError(path, field, f"outline starts at {planform.root:.4g} m, inboard of the "
+                            f"hinge; allowed: from -5 % of the wing length ({-0.05 * length:.4g} m) out")
     if planform.max_chord() > 2.0 * length:
         raise DataFileError(path, field + ".chord_m",
                             f"maximum chord {planform.max_chord():.4g} m is not plausible: "
@@ -428,6 +475,8 @@ def _wing_pair(spec, com, path, index) -> WingPair:
         raise DataFileError(path, prefix + ".hinge_left_m",
                             "the left hinge must have y >= 0 (body y axis points left)")
     series = {a: _series(spec[f"{a}_deg"], path, f"{prefix}.{a}_deg") for a in ANGLES}
+    for angle, w in series.items():
+        _check_angle_excursion(w, angle, path, f"{prefix}.{angle}_deg")
     return WingPair(
         name=spec["name"],
         hinge_left_m=np.asarray(spec["hinge_left_m"]) - np.asarray(com),
@@ -509,4 +558,22 @@ def load_species(name_or_path) -> Species:
                             f"than half of body.mass_kg ({species.mass_kg:.4g} kg, the whole insect)")
     if species.baseline_amplitude_rad <= 0.0:
         raise DataFileError(path, "wing_pair[0].stroke_deg", "baseline stroke has zero amplitude")
+    _check_baseline_in_ranges(species, path)
     return species
+
+
+def _check_baseline_in_ranges(species: Species, path):
+    """The baseline wingbeat (frequency, first pair's stroke amplitude) must lie within the
+    commanded ranges of the file's [wingbeat] table, or a trimmed insect could not fly it."""
+    f_b, (f_lo, f_hi) = species.baseline_frequency_hz, species.frequency_range_hz
+    if not f_lo <= f_b <= f_hi:
+        raise DataFileError(path, "wingbeat.baseline_frequency_hz",
+                            f"{f_b:g} Hz is outside wingbeat.frequency_range_hz; allowed: "
+                            f"{f_lo:g} to {f_hi:g} Hz")
+    a_b = math.degrees(species.baseline_amplitude_rad)
+    a_lo, a_hi = (math.degrees(a) for a in species.amplitude_range_rad)
+    # the range is typed in degrees and the amplitude sampled: a part in a million of slack
+    if not a_lo * (1.0 - 1e-6) <= a_b <= a_hi * (1.0 + 1e-6):
+        raise DataFileError(path, "wing_pair[0].stroke_deg",
+                            f"the baseline stroke amplitude (peak to peak) is {a_b:.2f} deg, outside "
+                            f"wingbeat.amplitude_range_deg; allowed: {a_lo:g} to {a_hi:g} deg")

@@ -234,3 +234,35 @@ def test_trim_of_a_one_kilogram_species_reports_instead_of_crashing(ti64, tmp_pa
     path.write_text("\n".join(text) + "\n")
     result = plausibility.run(str(path))
     assert result["trim_in_range"] is False
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--width", "0"], "--width must lie in"), (["--height", "99999"], "--height"),
+    (["--fps", "0"], "--fps"), (["--seconds", "nan"], "--seconds"),
+    (["--insect-scale", "-1"], "--insect-scale"),
+])
+def test_render_refuses_bad_sizes_and_writes_nothing(tmp_path, capsys, extra, match):
+    from taichi_insect.cli import main
+
+    out = tmp_path / "render"
+    assert main(["render", "--out", str(out), *extra]) != 0
+    assert match in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_read_text_file_refuses_pipes_and_non_utf8_for_csv_and_tables(tmp_path):
+    import os
+
+    from taichi_insect.aero_fit.dataset import load_csv_case
+    from taichi_insect.fourier_fit import load_columns
+
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    with pytest.raises(DataFileError, match="pipe"):
+        load_csv_case(fifo)
+    bad = tmp_path / "latin1.csv"
+    bad.write_bytes(b"time,eta\n\xff\xfe\n")
+    with pytest.raises(DataFileError, match="not UTF-8"):
+        load_csv_case(bad)
+    with pytest.raises(DataFileError, match="not UTF-8"):
+        load_columns(bad, [0, 1])

@@ -25,6 +25,7 @@ not used. The moment about the body centre is built as M_hinge + x_hinge x F.
 
 from __future__ import annotations
 
+import io
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,11 +35,14 @@ import numpy as np
 from taichi_insect import frames
 from taichi_insect.errors import DataFileError
 from taichi_insect.planform import BladeElements, Planform
+from taichi_insect.validation import read_text_file
 
 BOMBUS_SCALE = {"length_m": 0.0132, "frequency_hz": 152.0, "rho_kg_m3": 1.225}
 """Bombus terrestris dimensions used to express non-dimensional loads in SI."""
 
 SIDES = {"left": 0, "right": 1}
+MAX_CSV_BYTES = 256 * 2**20
+"""The largest force CSV read (a CSV of 10^6 samples of two wings is about 200 MB)."""
 
 MAX_ELEMENTS = 1000
 """Most blade elements per wing a case may use (the basis holds samples x elements x terms x 3 floats)."""
@@ -157,15 +161,30 @@ def check_window(t: np.ndarray, window, path, field: str):
                             f"{MIN_WINDOW_SAMPLES} of the data's time range [{t[0]:g}, {t[-1]:g}]")
 
 
+MAX_ABS_VALUE = 1e12
+"""No time, angle, force or moment of a data file may exceed this magnitude (in the file's
+units): beyond it squares overflow or the values are corrupt."""
+ANGLE_COLUMNS = ("eta", "alpha_l", "phi_l", "theta_l", "alpha_r", "phi_r", "theta_r")
+MAX_ANGLE_RAD = 4.0 * np.pi
+
+
 def _check_finite(data: np.ndarray, path, names, rows=None):
-    """Refuse any NaN or inf in the (n, k) table `data`; the error names the column (names[k])
-    and the line (rows[i], 1-based line numbers of the file, or the data row when None)."""
+    """Refuse any NaN or inf, or magnitude above MAX_ABS_VALUE, in the (n, k) table `data`, and
+    angles (named columns in ANGLE_COLUMNS) beyond MAX_ANGLE_RAD; the error names the column
+    (names[k]) and the line (rows[i], 1-based line numbers of the file, or the data row)."""
     bad = ~np.isfinite(data)
     if bad.any():
         i, k = np.argwhere(bad)[0]
         where = f"line {rows[i]}" if rows is not None else f"data row {i + 1}"
         raise DataFileError(str(path), names[k], f"{data[i, k]} on {where} ({int(bad.sum())} non-finite "
                             "value(s) in all); every value must be a finite number")
+    limit = np.array([MAX_ANGLE_RAD if n in ANGLE_COLUMNS else MAX_ABS_VALUE for n in names])
+    big = np.abs(data) > limit
+    if big.any():
+        i, k = np.argwhere(big)[0]
+        where = f"line {rows[i]}" if rows is not None else f"data row {i + 1}"
+        raise DataFileError(str(path), names[k], f"{data[i, k]:g} on {where}; allowed: magnitudes up to "
+                            f"{limit[k]:g}" + (" rad" if names[k] in ANGLE_COLUMNS else ""))
 
 
 def differentiate(t: np.ndarray, angles: np.ndarray):
@@ -177,10 +196,7 @@ def differentiate(t: np.ndarray, angles: np.ndarray):
 # --------------------------------------------------------------------------- WABBIT case
 def _ini_values(path: Path) -> dict:
     """key -> raw string of a WABBIT ini file (`key=value;`, comments after ';')."""
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise DataFileError(str(path), None, f"cannot read file: {exc.strerror}") from None
+    text = read_text_file(path, kind="WABBIT ini file")
     out = {}
     for line in text.splitlines():
         m = re.match(r"\s*([A-Za-z0-9_]+)\s*=\s*([^;]*)", line)
@@ -264,10 +280,9 @@ def load_wabbit_case(directory, n_elements: int = 40, train=(1.0, 2.0), test=(2.
 
 def _load_table(path: Path, width: int) -> np.ndarray:
     """A WABBIT *.t table ('%' comments) of at least `width` columns, every value finite."""
+    text = read_text_file(path, MAX_CSV_BYTES, "WABBIT table")
     try:
-        data = np.loadtxt(path, comments="%", ndmin=2)
-    except OSError as exc:
-        raise DataFileError(str(path), None, f"cannot read file: {exc}") from None
+        data = np.loadtxt(io.StringIO(text), comments="%", ndmin=2)
     except ValueError as exc:
         raise DataFileError(str(path), None, f"not a numeric table: {str(exc).splitlines()[0]}") from None
     if data.ndim != 2 or data.shape[1] < width:
@@ -326,10 +341,7 @@ def load_csv_case(path, n_elements: int | None = None) -> ForceCase:
     from taichi_insect.species import load_species
 
     p = Path(path)
-    try:
-        lines = p.read_text().splitlines()
-    except OSError as exc:
-        raise DataFileError(str(p), None, f"cannot read file: {exc.strerror}") from None
+    lines = read_text_file(p, MAX_CSV_BYTES, "force CSV").splitlines()
     meta, rows, line_numbers, header = {}, [], [], None
     for k, line in enumerate(lines):
         s = line.strip()

@@ -50,6 +50,7 @@ def run_scene(args) -> int:
 
 
 def run_render(args) -> int:
+    import math
     from pathlib import Path
 
     from taichi_insect.scenes.poses import straight_flight
@@ -57,8 +58,18 @@ def run_render(args) -> int:
     from taichi_insect.scenes.scene import load_scene
     from taichi_insect.species import load_species
 
-    if args.n < 1 or args.seconds <= 0 or args.fps <= 0:
-        raise ValueError("render: need -n >= 1, --seconds > 0 and --fps > 0")
+    if args.n < 1 or not (math.isfinite(args.seconds) and args.seconds > 0) \
+            or not (math.isfinite(args.fps) and 0 < args.fps <= 1000):
+        raise ValueError("render: need -n >= 1, --seconds finite > 0 and --fps in (0, 1000]")
+    if not (16 <= args.width <= 7680 and 16 <= args.height <= 4320):
+        raise ValueError(f"render: --width must lie in [16, 7680] and --height in [16, 4320] pixels; got "
+                         f"{args.width} x {args.height}")
+    if not (math.isfinite(args.insect_scale) and 0 < args.insect_scale <= 1000):
+        raise ValueError(f"render: --insect-scale must lie in (0, 1000]; got {args.insect_scale}")
+    insect_frames = args.n * args.seconds * args.fps
+    if insect_frames > 10**6:
+        raise ValueError(f"render: -n x --seconds x --fps = {insect_frames:.3g} insect-frames; allowed: "
+                         "at most 10^6")
     scene = load_scene(args.scene)
     species = load_species(args.species)
     _init()

@@ -126,3 +126,106 @@ def bounding_boxes(kinds: np.ndarray, params: np.ndarray) -> np.ndarray:
     if len(kinds) == 0:
         return np.zeros((0, 2, 3))
     return np.stack([bounding_box(int(k), p) for k, p in zip(kinds, params)])
+
+
+def _point_box_distance(p, lo, hi) -> float:
+    """Distance (m) from point p to the axis-aligned box [lo, hi] (0 inside); any dimension."""
+    return float(np.linalg.norm(np.maximum(np.maximum(lo - p, p - hi), 0.0)))
+
+
+def _segment_box_distance(a, b, lo, hi) -> float:
+    """Distance (m) from the segment a-b to the axis-aligned box [lo, hi]. The distance to a
+    convex set is convex along the segment, so a golden-section search finds its minimum."""
+    def dist(t):
+        return _point_box_distance(a + t * (b - a), lo, hi)
+
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    t0, t1 = 0.0, 1.0
+    u, v = t1 - ratio * (t1 - t0), t0 + ratio * (t1 - t0)
+    du, dv = dist(u), dist(v)
+    for _ in range(60):  # shrinks the bracket by 0.618^60, about 3e-13 of the segment
+        if du == 0.0:
+            return 0.0
+        if du <= dv:
+            t1, v, dv = v, u, du
+            u = t1 - ratio * (t1 - t0)
+            du = dist(u)
+        else:
+            t0, u, du = u, v, dv
+            v = t0 + ratio * (t1 - t0)
+            dv = dist(v)
+    return min(du, dv, dist(0.0), dist(1.0))
+
+
+def _yawed_rect_overlaps(c, h, yaw, lo, hi) -> bool:
+    """Whether the rectangle centred at c (2,) with half sizes h (2,) turned by yaw (rad) and
+    the axis-aligned rectangle [lo, hi] (2,) share area (separating-axis test)."""
+    m, e = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    d = m - c
+    world = np.array([abs(cy) * h[0] + abs(sy) * h[1], abs(sy) * h[0] + abs(cy) * h[1]])
+    if np.any(np.abs(d) >= world + e):
+        return False
+    for axis, half in ((np.array([cy, sy]), h[0]), (np.array([-sy, cy]), h[1])):
+        if abs(d @ axis) >= half + abs(axis[0]) * e[0] + abs(axis[1]) * e[1]:
+            return False
+    return True
+
+
+def _spoke_tips(root, count, length, yaw, elevation):
+    """Tips (3,) of `count` spokes of `length` leaving `root` evenly in azimuth from yaw."""
+    count = int(count)
+    return [root + length * np.array([math.cos(yaw + 2.0 * math.pi * k / count) * math.cos(elevation),
+                                      math.sin(yaw + 2.0 * math.pi * k / count) * math.cos(elevation),
+                                      math.sin(elevation)]) for k in range(count)]
+
+
+def _primitives(kind: int, p: np.ndarray) -> list[tuple]:
+    """The convex parts of obstacle (kind, params row p): ("sphere", c, r), ("box", c, h, yaw),
+    ("vcylinder", base, r, height), ("capsule", a, b, r). An oriented cylinder is given as its
+    capsule, which holds it (larger by up to its radius past the flat ends)."""
+    c = p[:3]
+    if kind == L.SPHERE:
+        return [("sphere", c, p[3])]
+    if kind == L.BOX:
+        return [("box", c, p[3:6], p[6])]
+    if kind == L.CYLINDER:
+        return [("vcylinder", c, p[3], p[4])]
+    if kind in (L.OCYLINDER, L.CAPSULE):
+        return [("capsule", p[:3], p[3:6], p[6])]
+    height, stem_r, top_r, count, length, radius, yaw = p[3:10]
+    top = c + np.array([0.0, 0.0, height])
+    parts = [("vcylinder", c, stem_r, height), ("sphere", top, top_r)]
+    if kind == L.TREE:
+        root = c + np.array([0.0, 0.0, L.BRANCH_HEIGHT * height])
+        tips = _spoke_tips(root, min(count, L.MAX_BRANCHES), length, yaw, L.BRANCH_ELEVATION)
+    else:
+        root = top
+        tips = _spoke_tips(root, min(count, L.MAX_PETALS), length, yaw, L.PETAL_ELEVATION)
+    return parts + [("capsule", root, tip, radius) for tip in tips]
+
+
+def overlaps_box(kind: int, p: np.ndarray, lo, hi) -> bool:
+    """Whether obstacle (kind, params row p) and the axis-aligned box [lo, hi] (3,) (world m)
+    share volume: exact for every part but an oriented cylinder's flat ends (tested as its
+    capsule). Used to keep the spawn boxes clear of obstacles."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    for part, *args in _primitives(int(kind), np.asarray(p, float)):
+        if part == "sphere":
+            c, r = args
+            hit = _point_box_distance(c, lo, hi) < r
+        elif part == "capsule":
+            a, b, r = args
+            near = np.all(np.minimum(a, b) - r < hi) and np.all(np.maximum(a, b) + r > lo)
+            hit = bool(near) and _segment_box_distance(a, b, lo, hi) < r
+        elif part == "vcylinder":
+            base, r, height = args
+            hit = base[2] < hi[2] and base[2] + height > lo[2] \
+                and _point_box_distance(base[:2], lo[:2], hi[:2]) < r
+        else:
+            c, h, yaw = args
+            hit = c[2] - h[2] < hi[2] and c[2] + h[2] > lo[2] and _yawed_rect_overlaps(c[:2], h[:2], yaw,
+                                                                                        lo[:2], hi[:2])
+        if hit:
+            return True
+    return False

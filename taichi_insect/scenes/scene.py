@@ -13,7 +13,10 @@ A scene file (TOML, SI units, world frame x, y horizontal, z up) has:
 
 Every obstacle's instance id is its index: hand-written obstacles first in file order,
 then the generated ones. A bad file raises `DataFileError` naming the file, the
-obstacle (`obstacle[3]`) and the field.
+obstacle (`obstacle[3]`) and the field. Beyond each field's own range, the loader
+refuses a ground at or above the top of the bounds, spawn boxes that leave the bounds,
+reach down to the ground or overlap an obstacle (every start there would be a
+collision), and goal centres outside the bounds or not above the ground.
 """
 
 from __future__ import annotations
@@ -100,7 +103,7 @@ def _scene_path(name_or_path) -> Path:
     if text.endswith(".toml") or "/" in text or "\\" in text:
         return Path(text)
     path = Path(str(importlib.resources.files("taichi_insect") / "data" / "scenes" / f"{text}.toml"))
-    if not path.exists():
+    if text not in builtin_scene_names():  # no file-system look-up of an odd name
         raise DataFileError(path, None, f"no built-in scene named {text!r}; "
                             f"built-in scenes: {', '.join(builtin_scene_names())}")
     return path
@@ -111,13 +114,49 @@ def _obstacle(raw, path, index) -> dict:
     if not isinstance(raw, dict):
         raise DataFileError(path, prefix, f"expected a table, got {raw!r}")
     kind = raw.get("kind")
-    if kind not in obstacles.SCHEMAS:
+    if not isinstance(kind, str) or kind not in obstacles.SCHEMAS:
         raise DataFileError(path, prefix + ".kind", f"unknown obstacle kind {kind!r}; "
                             f"allowed: {', '.join(L.KIND_NAMES)}")
     ob = validate(raw, obstacles.SCHEMAS[kind], path, prefix + ".")
     if kind in ("oriented_cylinder", "capsule") and np.allclose(ob["start_m"], ob["end_m"]):
         raise DataFileError(path, prefix + ".end_m", "must differ from start_m (zero-length axis)")
     return ob
+
+
+def _check_spawn_in_scene(spawn: dict, lo, hi, ground: float, path, field: str):
+    """A spawn box (validated, min_m <= max_m) must lie within the bounds and above the ground."""
+    s_lo, s_hi = np.asarray(spawn["min_m"], float), np.asarray(spawn["max_m"], float)
+    inside = f"allowed: within the scene bounds {lo.tolist()} to {hi.tolist()} m"
+    if np.any(s_lo < lo):
+        raise DataFileError(path, f"{field}.min_m", f"{s_lo.tolist()} m reaches outside the bounds; {inside}")
+    if np.any(s_hi > hi):
+        raise DataFileError(path, f"{field}.max_m", f"{s_hi.tolist()} m reaches outside the bounds; {inside}")
+    if not s_lo[2] > ground:
+        raise DataFileError(path, f"{field}.min_m", f"the spawn box reaches down to z = {s_lo[2]:g} m, at or "
+                            f"below the ground (ground.height_m = {ground:g} m); allowed: z above the ground")
+
+
+def _check_goal_in_scene(goal: dict, lo, hi, ground: float, path, field: str):
+    """A goal sphere's centre must lie within the bounds and above the ground."""
+    c = np.asarray(goal["center_m"], float)
+    if np.any(c < lo) or np.any(c > hi):
+        raise DataFileError(path, f"{field}.center_m", f"{c.tolist()} m is outside the bounds; allowed: "
+                            f"within the scene bounds {lo.tolist()} to {hi.tolist()} m")
+    if not c[2] > ground:
+        raise DataFileError(path, f"{field}.center_m", f"z = {c[2]:g} m is at or below the ground "
+                            f"(ground.height_m = {ground:g} m); allowed: z above the ground")
+
+
+def _check_spawns_clear(spawns, kinds, params, boxes, items, origin, path):
+    """No spawn box (S, 2, 3) may share volume with an obstacle: a start inside one would be a
+    collision at the first step. Obstacles whose bounding box misses the spawn box are skipped."""
+    for i, (s_lo, s_hi) in enumerate(spawns):
+        near = np.nonzero(np.all(boxes[:, 0] < s_hi, axis=1) & np.all(boxes[:, 1] > s_lo, axis=1))[0]
+        for m in near:
+            if obstacles.overlaps_box(kinds[m], params[m], s_lo, s_hi):
+                raise DataFileError(path, f"spawn[{i}]", f"the spawn box {s_lo.tolist()} to "
+                                    f"{s_hi.tolist()} m overlaps obstacle {m} ({items[m]['kind']}, from "
+                                    f"{origin[m]}); allowed: spawn boxes clear of every obstacle")
 
 
 def scene_from_dict(raw: dict, path="<scene>") -> Scene:
@@ -129,14 +168,21 @@ def scene_from_dict(raw: dict, path="<scene>") -> Scene:
         raise DataFileError(path, "bounds.max_m", f"must exceed bounds.min_m on every axis, got "
                             f"{lo.tolist()} and {hi.tolist()}")
     ground = data["ground"]["height_m"]
+    if not ground < hi[2]:
+        raise DataFileError(path, "ground.height_m", f"the ground ({ground:g} m) must lie below the top of "
+                            f"the bounds (bounds.max_m z = {hi[2]:g} m), or nothing is above it")
     spawns = []
     for i, s in enumerate(data["spawn"]):
         s = validate(s, _SPAWN, path, f"spawn[{i}].")
         if np.any(np.asarray(s["max_m"]) < np.asarray(s["min_m"])):
             raise DataFileError(path, f"spawn[{i}].max_m", "must not be below min_m")
+        _check_spawn_in_scene(s, lo, hi, ground, path, f"spawn[{i}]")
         spawns.append([s["min_m"], s["max_m"]])
-    goals = [list(g["center_m"]) + [g["radius_m"]] for g in
-             (validate(g, _GOAL, path, f"goal[{i}].") for i, g in enumerate(data["goal"]))]
+    goals = []
+    for i, g in enumerate(data["goal"]):
+        g = validate(g, _GOAL, path, f"goal[{i}].")
+        _check_goal_in_scene(g, lo, hi, ground, path, f"goal[{i}]")
+        goals.append(list(g["center_m"]) + [g["radius_m"]])
     spawns = np.asarray(spawns, float).reshape(-1, 2, 3)
     goals = np.asarray(goals, float).reshape(-1, 4)
     clear = [(0.5 * (b[0, :2] + b[1, :2]), 0.5 * np.linalg.norm(b[1, :2] - b[0, :2]) + 0.5) for b in spawns]
@@ -148,7 +194,7 @@ def scene_from_dict(raw: dict, path="<scene>") -> Scene:
         origin.append(f"obstacle[{i}]")
     for j, spec in enumerate(data["generate"]):
         kind = spec.get("kind") if isinstance(spec, dict) else None
-        if kind not in generators.SCHEMAS:
+        if not isinstance(kind, str) or kind not in generators.SCHEMAS:
             raise DataFileError(path, f"generate[{j}].kind", f"unknown generator {kind!r}; "
                                 f"allowed: {', '.join(generators.SCHEMAS)}")
         spec = validate(spec, generators.SCHEMAS[kind], path, f"generate[{j}].")
@@ -166,6 +212,7 @@ def scene_from_dict(raw: dict, path="<scene>") -> Scene:
                                 f"obstacle ({items[i]['kind']}, from {origin[i]}) spans "
                                 f"{np.round(box[0], 4).tolist()} to {np.round(box[1], 4).tolist()} m, "
                                 f"outside the scene bounds {lo.tolist()} to {hi.tolist()} m")
+    _check_spawns_clear(spawns, kinds, params, boxes, items, origin, path)
     return Scene(name=data["scene"]["name"], path=str(path), description=data["scene"]["description"],
                  bounds_min=lo, bounds_max=hi, ground_height=float(ground), kinds=kinds, params=params,
                  boxes=boxes, origin=tuple(origin), spawns=spawns, goals=goals)
