@@ -4,6 +4,7 @@ values out of range, strict JSON, and long flights' phase precision."""
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -266,3 +267,19 @@ def test_read_text_file_refuses_pipes_and_non_utf8_for_csv_and_tables(tmp_path):
         load_csv_case(bad)
     with pytest.raises(DataFileError, match="not UTF-8"):
         load_columns(bad, [0, 1])
+
+
+def test_a_species_name_never_becomes_a_path(tmp_path):
+    """A species file named "../../x" makes the wingbeat plots land inside --out."""
+    from taichi_insect.species import load_species
+    from taichi_insect.wingbeat_demo import plot_species_wingbeats
+
+    text = open(load_species("hoverfly").path).read()
+    src = tmp_path / "evil.toml"
+    first = next(line for line in text.splitlines() if line.startswith("name ="))
+    src.write_text(text.replace(first, 'name = "../../x"', 1))
+    out = tmp_path / "a" / "b" / "out"
+    result = plot_species_wingbeats([str(src)], out)
+    written = [Path(p).resolve() for p in result["png"]]
+    assert written and all(out.resolve() in p.parents for p in written) and all(p.exists() for p in written)
+    assert not list(tmp_path.glob("*.png")) and not (tmp_path / "a" / "x_wingbeats.png").exists()

@@ -25,6 +25,16 @@ def reference_scale(want):
     return scale
 
 
+def assert_step_matches_reference(sim, rtol=1e-9):
+    """One control interval of `sim` against its float64 NumPy reference, every column within
+    rtol of its scale (`reference_scale`)."""
+    ref = sim.reference_step()
+    sim.advance()
+    for got, want in zip(sim.numpy_state(), ref):
+        scale = reference_scale(want)
+        assert np.all(np.abs(got - want) <= rtol * scale + 1e-300), np.abs(got - want).max()
+
+
 def stir(sim, seed=0):
     """Random but reproducible initial motion and commands."""
     g = np.random.default_rng(seed)
@@ -51,11 +61,7 @@ def test_taichi_f64_matches_numpy_reference(ti64, model, kinematics, dynamics):
                kinematics=kinematics, wind=(0.3, -0.1, 0.05), dynamics=dynamics)
     stir(sim)
     sim.free[3] = 0
-    ref = sim.reference_step()
-    sim.advance()
-    for got, want in zip(sim.numpy_state(), ref):
-        scale = reference_scale(want)
-        assert np.all(np.abs(got - want) <= 1e-9 * scale + 1e-300), np.abs(got - want).max()
+    assert_step_matches_reference(sim)
 
 
 @pytest.mark.parametrize("dynamics", DYNAMICS)

@@ -128,17 +128,13 @@ def _sim(ti64, dynamics, names, ids, coeffs, **kw):
 
 @pytest.mark.parametrize("dynamics", ["coupled", "rigid"])
 def test_taichi_qsm_matches_numpy_reference(ti64, dynamics):
-    from test_physics import reference_scale, stir
+    from test_physics import assert_step_matches_reference, stir
 
     sim = _sim(ti64, dynamics, ["hoverfly", "morpho", "bumblebee"], [0, 1, 2, 0, 2], RICH,
                wind=(0.3, -0.1, 0.05))
     stir(sim)
     sim.free[3] = 0
-    ref = sim.reference_step()
-    sim.advance()
-    for got, want in zip(sim.numpy_state(), ref):
-        scale = reference_scale(want)
-        assert np.all(np.abs(got - want) <= 1e-9 * scale + 1e-300), np.abs(got - want).max()
+    assert_step_matches_reference(sim)
 
 
 @pytest.mark.parametrize("dynamics", ["coupled", "rigid"])
