@@ -23,7 +23,7 @@ def test_train_eval_export_point_mass(tmp_path, capsys):
     assert ev["episodes"] == 5 and 0 <= ev["success_rate"] <= 1 and "mean_return" in ev
     ex = run_json(capsys, ["export", run, "--out", str(tmp_path / "ex")])
     assert "not installed" in ex["onnx"] or ex["onnx"].endswith(".onnx")
-    policy = torch.jit.load(ex["torchscript"])
+    policy = torch.export.load(ex["torch_export"]).module()
     from taichi_insect.rl.evaluate import checkpoint_env, load_policy
 
     env, _ = checkpoint_env(run, num_envs=3)
@@ -54,7 +54,7 @@ def test_insect_goal_train_resume_eval_export(tmp_path, capsys, f32):
     assert motion["angular_speed_mean_rad_s"] > 0 and motion["roll_sd_deg"] >= 0
     assert 0 <= motion["heading_turn_rate_mean_deg_s"] < 1e5
     ex = run_json(capsys, ["export", str(tmp_path / "part"), "--out", str(tmp_path / "ex")])
-    assert torch.jit.load(ex["torchscript"])(torch.zeros(1, 19)).shape == (1, 4)
+    assert torch.export.load(ex["torch_export"]).module()(torch.zeros(1, 19)).shape == (1, 4)
     assert ex["action_mapping"].startswith("A_l, A_r, f_l, f_r in [-1, 1]")
 
 
@@ -69,11 +69,12 @@ def test_curriculum_warm_starts_a_vision_level(tmp_path, capsys, f32):
     ex = run_json(capsys, ["export", str(root / "2_expert_avoid"), "--out", str(tmp_path / "ex")])
     assert ex["inputs"]["depth"] == [1, 16, 16]
     state, depth = torch.randn(3, 19), torch.rand(3, 1, 16, 16)
-    out = torch.jit.load(ex["torchscript"])(state, depth).detach()
+    out = torch.export.load(ex["torch_export"]).module()(state, depth).detach()
     assert out.shape == (3, 4) and out.abs().max() <= 1
     ort = pytest.importorskip("onnxruntime", reason="onnxruntime not installed (pip install -e '.[dev]')")
     got = ort.InferenceSession(ex["onnx"]).run(None, {"state": state.numpy(), "depth": depth.numpy()})[0]
     torch.testing.assert_close(torch.from_numpy(got), out, atol=1e-5, rtol=1e-5)
+    assert ex["onnx_max_abs_difference"] < 1e-5  # export's own check against the torch policy
     again = run_json(capsys, ["train", "--curriculum", "--levels", "goal,avoid", "--run-dir", str(root),
                               "--no-progress"])
     assert all(x.get("skipped") == "finished" for x in again["ladder"])

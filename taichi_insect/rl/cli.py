@@ -154,7 +154,8 @@ def add_commands(subparsers):
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=cmd_eval)
 
-    ex = subparsers.add_parser("export", help="TorchScript (and ONNX if installed), normalisation folded in")
+    ex = subparsers.add_parser("export", help="torch.export program (and ONNX if onnx and onnxscript are "
+                                   "installed), normalisation folded in")
     ex.add_argument("checkpoint", help="checkpoint file or run directory")
     ex.add_argument("--out", default="out/export")
     ex.add_argument("--json", action="store_true")
