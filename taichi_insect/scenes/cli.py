@@ -121,6 +121,42 @@ def run_camera_bench(args) -> int:
     return 0
 
 
+def run_export_flight(args) -> int:
+    """Fly insects in a scene (open-loop at trim, or kinematic straight lines) at a frame rate
+    that resolves the wingbeat, and write the flight as an animated glTF 2.0 .glb."""
+    import math
+    from pathlib import Path
+
+    from taichi_insect.scenes.gltf import write_glb
+    from taichi_insect.scenes.poses import straight_flight
+    from taichi_insect.scenes.scene import load_scene
+    from taichi_insect.species import load_species
+
+    if args.n < 1 or not (math.isfinite(args.seconds) and args.seconds > 0) \
+            or not (math.isfinite(args.fps) and 0 < args.fps <= 20000):
+        raise ValueError("export-flight: need -n >= 1, --seconds finite > 0 and --fps in (0, 20000]")
+    if args.n * args.seconds * args.fps > 2 * 10**6:
+        raise ValueError("export-flight: -n x --seconds x --fps must be at most 2 x 10^6 keyframes")
+    scene = load_scene(args.scene)
+    species = load_species(args.species)
+    _init()
+    if args.motion == "physics":
+        from taichi_insect.scenes.flight import simulated_flight
+
+        shapes, traj, _ = simulated_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
+    else:
+        shapes, traj = straight_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
+    out = Path(args.out)
+    if out.suffix != ".glb":
+        raise ValueError(f"export-flight: --out must name a .glb file; got {out}")
+    result = write_glb(out, shapes, traj, scene, name=f"{species.name} in {scene.name}")
+    result["frames_per_wingbeat"] = args.fps / species.baseline_frequency_hz
+    _emit(args, result, f"wrote {result['glb']}: {result['insects']} insects, {result['wings']} wings, "
+          f"{result['frames']} keyframes ({result['frames_per_wingbeat']:.3g} per wingbeat), "
+          f"{result['obstacles']} obstacles, {result['bytes']} bytes")
+    return 0
+
+
 def add_commands(subparsers) -> None:
     """Register `render` and `scene` on the main parser's subparsers (`bench camera` is
     registered by taichi_insect.cli with `add_bench_arguments` and `run_camera_bench`)."""
@@ -141,6 +177,20 @@ def add_commands(subparsers) -> None:
     rp.add_argument("--out", default="out/render")
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=run_render)
+
+    ep = subparsers.add_parser("export-flight", help="fly insects in a scene and write an animated glTF 2.0 "
+                               ".glb (Blender, Unity)")
+    ep.add_argument("--scene", default="pillars", help="built-in scene name or path to a TOML file")
+    ep.add_argument("--species", default="hoverfly", help="built-in species name or path")
+    ep.add_argument("-n", type=int, default=4, help="number of insects")
+    ep.add_argument("--seconds", type=float, default=0.1)
+    ep.add_argument("--fps", type=float, default=4000.0,
+                    help="keyframes per second (resolve the wingbeat: about 20 per wingbeat at the default)")
+    ep.add_argument("--seed", type=int, default=0)
+    ep.add_argument("--motion", choices=("physics", "kinematic"), default="physics")
+    ep.add_argument("--out", default="out/flight.glb")
+    ep.add_argument("--json", action="store_true")
+    ep.set_defaults(func=run_export_flight)
 
     sp = subparsers.add_parser("scene", help="list built-in scenes or show one")
     sp.add_argument("action", choices=("list", "show"))
