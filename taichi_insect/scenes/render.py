@@ -209,11 +209,13 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
                       fps: float | None = None, view: str = "follow", trails: bool = True,
                       insect_scale: float = 1.0, write_frames: bool = True, camera_resolution: int = 64,
                       camera_range_m: float = 5.0, progress: bool = False) -> dict:
-    """Render every frame of a trajectory: frames/frame_00000.png..., video.mp4 (mp4v),
+    """Render every frame of a trajectory: frames/frame_00000.png..., video.mp4 (H.264; see
+    scenes/video.py),
     depth_mosaic.png (the insects' eyes at the last frame). Returns the written paths."""
     import cv2
 
     from taichi_insect.scenes.camera import DepthCamera
+    from taichi_insect.scenes.video import VideoWriter
 
     out = Path(out_dir)
     (out / "frames").mkdir(parents=True, exist_ok=True)
@@ -222,7 +224,7 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     if fps is None:
         fps = 1.0 / float(np.median(np.diff(trajectory.time_s))) if trajectory.n_frames > 1 else 30.0
     video_path = out / "video.mp4"
-    writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height))
+    writer = VideoWriter(video_path, fps, width, height)
     frames = []
     fixed = overview_view(scene, width, height) if view == "overview" else \
         swarm_view(trajectory, width, height) if view == "swarm" else None
@@ -239,14 +241,15 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
             path = out / "frames" / f"frame_{k:05d}.png"
             cv2.imwrite(str(path), frame.image)
             frames.append(str(path))
-    writer.release()
+    writer.close()
     if bar is not None:
         bar.close()
     eye = DepthCamera(scene, shapes.n, resolution=camera_resolution, range_m=camera_range_m,
                       mount_m=shapes.camera_mount_m, scene_arrays=arrays)
     depth = eye.render(trajectory.position_m[-1], trajectory.quaternion[-1])
     mosaic = depth_mosaic(depth, out / "depth_mosaic.png")
-    return {"frames": frames, "n_frames": trajectory.n_frames, "video": str(video_path), "fps": fps,
+    return {"frames": frames, "n_frames": trajectory.n_frames, "video": str(video_path),
+            "video_codec": writer.codec, "fps": fps,
             "size": [width, height], "depth_mosaic": mosaic["png"], "view": view,
             "contacts": int(trajectory.contact[-1].sum()), "pix_classes": {
                 name: int(np.sum(frame.pix_class == code)) for name, code in
