@@ -186,6 +186,19 @@ def cmd_bench_physics(args):
     return 0
 
 
+def cmd_bench_render(args):
+    from taichi_insect import backend
+    from taichi_insect.scenes.bench import render_bench
+
+    backend.ensure(precision="f32")
+    result = render_bench(sizes=((160, 90),) if args.quick else ((640, 360), (1280, 720)),
+                          insects=(16,) if args.quick else (256, 4096), frames=1 if args.quick else 3,
+                          log=_log)
+    clean = strict_json(result)
+    print(json.dumps(clean, allow_nan=False) if args.json else json.dumps(clean, indent=2))
+    return 0
+
+
 def cmd_bench_env(args):
     from taichi_insect.rl import bench_env
 
@@ -274,6 +287,11 @@ def build_parser() -> argparse.ArgumentParser:
     bc = bsub.add_parser("camera", help="depth-camera rays/s vs obstacle count, grid vs brute force")
     scene_cli.add_bench_arguments(bc)
     bc.set_defaults(func=scene_cli.run_camera_bench)
+    br = bsub.add_parser("render", help="third-person renderer frames/s, insects tiled vs tested at every "
+                         "pixel")
+    br.add_argument("--quick", action="store_true", help="one small size (smoke test)")
+    br.add_argument("--json", action="store_true")
+    br.set_defaults(func=cmd_bench_render)
     be = bsub.add_parser("env", help="environment steps/s: native vector env vs SyncVectorEnv")
     be.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     be.add_argument("--json", action="store_true")

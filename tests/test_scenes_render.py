@@ -105,3 +105,29 @@ def test_camera_bench_tiny(ti64):
     text = json.dumps(result)
     assert "brute_force_rays_per_s" in text
     assert all(r["accelerated_rays_per_s"]["2"] > 0 for r in result["rows"])
+
+
+def test_insect_tiles_give_the_same_picture_as_testing_every_insect(ti64):
+    """A swarm in front of, beside, behind and around the camera: binning the insects over
+    16-pixel tiles changes no pixel, depth, class or index against testing all of them."""
+    from taichi_insect.scenes.poses import InsectShapes, straight_flight
+    from taichi_insect.scenes.render import Renderer, ViewCamera
+    from taichi_insect.scenes.scene import load_scene
+    from taichi_insect.species import load_species
+
+    scene = load_scene("pillars")
+    shapes, traj = straight_flight(scene, load_species("morpho"), 60, 0.05, 40.0, seed=4)
+    g = np.random.default_rng(2)
+    view = ViewCamera.look_at([0.0, -3.0, 1.2], [0.0, 0.0, 1.0], 160, 96)
+    pose = traj.pose(0).copy()
+    pose[:, :3] = view.eye + g.normal(0, 1.0, (60, 3)) + 2.0 * view.forward  # many in view
+    pose[:5, :3] = view.eye + g.normal(0, 0.03, (5, 3))  # around the eye
+    pose[5:10, :3] = view.eye - 2.0 * view.forward + g.normal(0, 0.3, (5, 3))  # behind
+    frames = []
+    for binned in (True, False):
+        r = Renderer(scene, shapes, 160, 96, insect_scale=4.0, insect_tiles=binned)
+        frames.append(r.render(view, pose, traj.wing_rotation[0]))
+    a, b = frames
+    assert (a.pix_class >= 3).sum() > 200  # insects are drawn
+    assert np.array_equal(a.image, b.image) and np.array_equal(a.zbuf, b.zbuf)
+    assert np.array_equal(a.pix_class, b.pix_class) and np.array_equal(a.pix_index, b.pix_index)

@@ -74,7 +74,8 @@ def render_view(cam: ti.types.ndarray(), tan_half: float, kinds: ti.types.ndarra
                 use_grid: ti.i32, ground_z: float, pose: ti.types.ndarray(), semi_axes: ti.types.ndarray(),
                 hinge: ti.types.ndarray(), wing_rot: ti.types.ndarray(), wing_span: ti.types.ndarray(),
                 wing_edges: ti.types.ndarray(), scale: float, light: ti.types.ndarray(), t_max: float,
-                tol: float, max_steps: ti.i32, image: ti.types.ndarray(), zbuf: ti.types.ndarray(),
+                tol: float, max_steps: ti.i32, tile_start: ti.types.ndarray(), tile_items: ti.types.ndarray(),
+                tile: ti.i32, image: ti.types.ndarray(), zbuf: ti.types.ndarray(),
                 pix_class: ti.types.ndarray(), pix_index: ti.types.ndarray()):
     """Shaded image of the scene and N insects.
 
@@ -84,7 +85,9 @@ def render_view(cam: ti.types.ndarray(), tan_half: float, kinds: ti.types.ndarra
     wing; wing_edges: (N, W, K, 2) x_le, x_te (m); light: (3,) unit vector toward the
     light. Writes image (H, W, 3) uint8 BGR, zbuf (H, W) float32 distance along the
     ray (m, BIG for sky), pix_class (H, W) int32 (PIX_* codes), pix_index (H, W) int32
-    (obstacle index or insect index, -1 otherwise).
+    (obstacle index or insect index, -1 otherwise). tile_start (T + 1,), tile_items (K,): per
+    screen tile of `tile` x `tile` pixels (row-major), the insects that may cover it
+    (scenes/render.py insect_tile_lists); each pixel tests only its tile's insects.
     """
     eye = ti.Vector([cam[0], cam[1], cam[2]])
     right = ti.Vector([cam[3], cam[4], cam[5]])
@@ -112,7 +115,10 @@ def render_view(cam: ti.types.ndarray(), tan_half: float, kinds: ti.types.ndarra
         body_n = -1
         t_wing = BIG
         wing_n = -1
-        for n in range(pose.shape[0]):
+        n_tx = (image.shape[1] + tile - 1) // tile
+        tile_id = (i // tile) * n_tx + j // tile
+        for item in range(tile_start[tile_id], tile_start[tile_id + 1]):
+            n = tile_items[item]
             pos, rot = pose_of(pose, n)
             axes = scale * ti.Vector([semi_axes[n, 0], semi_axes[n, 1], semi_axes[n, 2]])
             ob = rot.transpose() @ (eye - pos)

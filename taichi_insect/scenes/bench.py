@@ -120,3 +120,45 @@ def camera_bench(counts=(10, 100, 1000, 10000), insects=(64, 1024), resolution: 
                 targets[n].update({"speedup_vs_brute_at_1000": speed, "speedup_target_met": speed >= 20.0})
         out["targets"] = targets
     return out
+
+
+def render_bench(sizes=((640, 360), (1280, 720)), insects=(256, 4096), brute_max: int = 256,
+                 frames: int = 3, scene_name: str = "pillars", log=None) -> dict:
+    """Third-person renderer frames/s (the demo's overview view, Morpho and hoverfly shapes 6x
+    enlarged, a straight-flight swarm), with the insects binned over screen tiles and, up to
+    `brute_max` insects, testing every insect at every pixel, in the same run."""
+    from taichi_insect.scenes.poses import InsectShapes, Trajectory, straight_flight
+    from taichi_insect.scenes.render import Renderer, overview_view
+    from taichi_insect.scenes.scene import load_scene
+    from taichi_insect.species import load_species
+
+    cfg = backend.ensure()
+    scene = load_scene(scene_name)
+    rows = []
+    for n in insects:
+        parts = [straight_flight(scene, load_species(s), n // 2, 0.2, 25.0, seed=k)
+                 for k, s in enumerate(("hoverfly", "morpho"))]
+        shapes = InsectShapes.concat([p[0] for p in parts])
+        traj = Trajectory(parts[0][1].time_s, np.concatenate([p[1].position_m for p in parts], 1),
+                          np.concatenate([p[1].quaternion for p in parts], 1),
+                          np.concatenate([p[1].wing_rotation for p in parts], 1))
+        for w, h in sizes:
+            view = overview_view(scene, w, h)
+            row = {"insects": n, "size": [w, h]}
+            for label, binned in (("tiled", True), ("every_insect", False)):
+                if not binned and n > brute_max:
+                    continue
+                r = Renderer(scene, shapes, w, h, insect_scale=6.0, insect_tiles=binned)
+                r.render(view, traj.pose(0), traj.wing_rotation[0])  # compile, warm caches
+                t0 = time.perf_counter()
+                for k in range(frames):
+                    r.render(view, traj.pose(k), traj.wing_rotation[k])
+                row[f"{label}_frames_per_s"] = frames / (time.perf_counter() - t0)
+            if "every_insect_frames_per_s" in row:
+                row["tiled_over_every_insect"] = (row["tiled_frames_per_s"]
+                                                  / row["every_insect_frames_per_s"])
+            rows.append(row)
+            if log:
+                log(f"render bench: {n} insects at {w}x{h}: {row['tiled_frames_per_s']:.3g} frames/s")
+    return {"benchmark": "render", "arch": cfg.arch, "threads": cfg.threads, "cpu_count": os.cpu_count(),
+            "scene": scene_name, "view": "overview", "rows": rows}

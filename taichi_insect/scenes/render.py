@@ -91,7 +91,7 @@ class Renderer:
     def __init__(self, scene, shapes, width: int = 640, height: int = 360, insect_scale: float = 1.0,
                  range_m: float = 40.0, light=(0.4, -0.3, 0.85), accelerated: bool = True,
                  hit_tolerance_m: float = 1e-4, max_steps: int = 256,
-                 scene_arrays: SceneArrays | None = None):
+                 scene_arrays: SceneArrays | None = None, insect_tiles: bool = True):
         self.arrays = scene_arrays or SceneArrays(scene)
         self.width, self.height = int(width), int(height)
         self.scale, self.range_m = float(insect_scale), float(range_m)
@@ -102,6 +102,10 @@ class Renderer:
         self.semi_axes, self.hinge = as_t(shapes.semi_axes_m), as_t(shapes.hinge_m)
         self.span, self.edges = as_t(shapes.wing_span_m), as_t(shapes.wing_edges_m)
         self.light = as_t(np.asarray(light, float) / np.linalg.norm(light))
+        # each insect's bounding sphere about its centre of mass, as the kernel bounds it (m)
+        wing_reach = np.linalg.norm(shapes.hinge_m, axis=-1) + shapes.wing_span_m[..., 1]
+        self.reach_m = self.scale * np.maximum(shapes.semi_axes_m.max(1), wing_reach.max(1))
+        self.insect_tiles = bool(insect_tiles)
         self.image = torch.zeros((self.height, self.width, 3), dtype=torch.uint8, device=dev)
         self.zbuf = torch.zeros((self.height, self.width), dtype=torch.float32, device=dev)
         self.pix_class = torch.zeros((self.height, self.width), dtype=torch.int32, device=dev)
@@ -117,11 +121,66 @@ class Renderer:
         pose = torch.as_tensor(np.asarray(pose, float), dtype=dt, device=dev).contiguous()
         wings = torch.as_tensor(np.asarray(wing_rotation, float), dtype=dt, device=dev).contiguous()
         cam = torch.as_tensor(view.vector(), dtype=dt, device=dev)
+        start, items = insect_tile_lists(view, np.asarray(pose, float)[:, :3], self.reach_m, TILE_PX,
+                                         binned=self.insect_tiles)
+        start = torch.as_tensor(start, dtype=torch.int32, device=dev)
+        items = torch.as_tensor(items, dtype=torch.int32, device=dev)
         render_view(cam, view.tan_half, *self.arrays.args(self.accelerated), pose, self.semi_axes, self.hinge,
                     wings, self.span, self.edges, self.scale, self.light, self.range_m, self.tol,
-                    self.max_steps, self.image, self.zbuf, self.pix_class, self.pix_index)
+                    self.max_steps, start, items, TILE_PX, self.image, self.zbuf, self.pix_class,
+                    self.pix_index)
         return Frame(self.image.cpu().numpy().copy(), self.zbuf.cpu().numpy().copy(),
                      self.pix_class.cpu().numpy().copy(), self.pix_index.cpu().numpy().copy())
+
+
+TILE_PX = 16
+"""Side of the square screen tiles over which the renderer bins the insects (pixels)."""
+
+
+def insect_tile_lists(view: ViewCamera, centres: np.ndarray, reach: np.ndarray, tile: int = TILE_PX,
+                      binned: bool = True):
+    """Per screen tile, the insects whose bounding sphere (centre (N, 3) m, radius `reach` (N,)
+    m) may cover one of its pixels: CSR arrays (start (T + 1,), items (K,)) over the tiles in
+    row-major order. Conservative: the sphere's bounding cube in camera coordinates is
+    projected (it contains the sphere's image when all its corners are ahead of the eye), and
+    a sphere reaching behind the eye goes into every tile. binned=False lists every insect in
+    every tile (the brute-force reference)."""
+    w, h = view.width, view.height
+    n_tx, n_ty = -(-w // tile), -(-h // tile)
+    n = len(centres)
+    if not binned or n == 0:
+        start = np.arange(n_tx * n_ty + 1, dtype=np.int64) * n
+        return start, np.tile(np.arange(n), n_tx * n_ty)
+    rel = centres - view.eye
+    cam = np.stack([rel @ view.right, rel @ view.up, rel @ view.forward], 1)  # (N, 3) right, up, depth
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+    corners = cam[:, None, :] + reach[:, None, None] * signs[None]  # (N, 8, 3)
+    ahead = corners[..., 2] > 1e-6
+    depth = np.where(ahead, corners[..., 2], 1.0)
+    th, aspect = view.tan_half, w / h
+    col = ((corners[..., 0] / depth / (th * aspect)) + 1.0) * 0.5 * w - 0.5
+    row = (1.0 - corners[..., 1] / depth / th) * 0.5 * h - 0.5
+    everywhere = ~ahead.all(1)
+    tx0 = np.clip(np.floor(col.min(1) - 1) // tile, 0, n_tx - 1).astype(int)
+    tx1 = np.clip(np.ceil(col.max(1) + 1) // tile, -1, n_tx - 1).astype(int)
+    ty0 = np.clip(np.floor(row.min(1) - 1) // tile, 0, n_ty - 1).astype(int)
+    ty1 = np.clip(np.ceil(row.max(1) + 1) // tile, -1, n_ty - 1).astype(int)
+    off = (col.max(1) < -1) | (col.min(1) > w) | (row.max(1) < -1) | (row.min(1) > h)
+    tx0, tx1 = np.where(everywhere, 0, tx0), np.where(everywhere, n_tx - 1, tx1)
+    ty0, ty1 = np.where(everywhere, 0, ty0), np.where(everywhere, n_ty - 1, ty1)
+    keep = everywhere | (~off & (tx1 >= tx0) & (ty1 >= ty0))
+    tiles, insects = [], []
+    for k in np.flatnonzero(keep):
+        ty, tx = np.mgrid[ty0[k]:ty1[k] + 1, tx0[k]:tx1[k] + 1]
+        tiles.append((ty * n_tx + tx).ravel())
+        insects.append(np.full(tiles[-1].size, k))
+    if not tiles:
+        return np.zeros(n_tx * n_ty + 1, np.int64), np.zeros(0, np.int64)
+    tiles, insects = np.concatenate(tiles), np.concatenate(insects)
+    order = np.lexsort((insects, tiles))
+    start = np.zeros(n_tx * n_ty + 1, np.int64)
+    np.add.at(start, tiles + 1, 1)
+    return np.cumsum(start), insects[order]
 
 
 def draw_trails(frame: Frame, view: ViewCamera, history: np.ndarray, colour=(40, 40, 230)) -> None:
