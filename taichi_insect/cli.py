@@ -307,7 +307,7 @@ def build_parser() -> argparse.ArgumentParser:
     dm = sub.add_parser("demo", help="the main job on built-in defaults (what `make demo` runs)")
     dm.add_argument("--out", default="out/demo")
     dm.add_argument("--insects", type=int, default=256, help="insects in the swarm, split over the species")
-    dm.add_argument("--seconds", type=float, default=3.0, help="seconds of flight")
+    dm.add_argument("--seconds", type=float, default=10.0, help="seconds of flight")
     dm.add_argument("--extras", action="store_true", help="also wingbeat plots, trim checks and fit-aero")
     dm.add_argument("--no-progress", action="store_true")
     dm.add_argument("--json", action="store_true")

@@ -3,11 +3,14 @@
 A swarm of both species (256 insects by default, half hoverflies, half Morphos) in the
 `pillars` obstacle scene, each species flown by its shipped policy (`avoid` when shipped,
 else `goal`; see taichi_insect/data/policies/README.md). Writes under OUT (default out/demo):
-- video.mp4 and frames/frame_*.png (25 frames/s, real time): a fixed view framing the
-  swarm, insects drawn 6x enlarged;
+- video.mp4 (H.264) and frames/frame_*.png (25 frames/s, real time, 10 s): a camera that
+  follows the swarm, insects drawn 6x enlarged with their last 1.5 s of trail, the goal
+  sphere outlined;
+- flight.npz and flight.glb: the flight as data and as an animated glTF 2.0 file;
 - depth_mosaic.png: the insects' own depth images at the last frame;
-- metrics.json: per species the policy, success, collisions, time to goal, and the commanded
-  amplitude and frequency against the species' measured ones; wall times.
+- metrics.json: per species the policy, how many reached the goal, collided or are still
+  flying, time to goal, and the commanded amplitude and frequency against the species'
+  measured ones; wall times.
 With `extras`: also wingbeats/ (Eqs 1-2 plots), trim/ (trim checks) and aero_fit/ (Table II
 analog on the bumblebee CFD data, when ../shared is present).
 """
@@ -20,8 +23,13 @@ import sys
 import time
 from pathlib import Path
 
+DEMO_SECONDS = 10.0
+"""Long enough for most insects to reach the goal: a hoverfly's crossing of `pillars` takes
+about 8 s, a Morpho's about 5.2 s (the shipped policies' evals)."""
 
-def run_swarm(out="out/demo", insects=256, seconds=3.0, scene="pillars", seed=0, width=640, height=360,
+
+def run_swarm(out="out/demo", insects=256, seconds=DEMO_SECONDS, scene="pillars", seed=0, width=640,
+              height=360,
               insect_scale=6.0, fps=25.0, progress=True) -> dict:
     from taichi_insect.rl.policies import demo_policy
     from taichi_insect.rl.swarm import fly_swarm, swarm_trajectory
@@ -38,10 +46,16 @@ def run_swarm(out="out/demo", insects=256, seconds=3.0, scene="pillars", seed=0,
     shapes, traj = swarm_trajectory(res)
     t1 = time.perf_counter()
     rendered = render_trajectory(load_scene(scene), shapes, traj, out, width=width, height=height,
-                                 view="swarm", trails=False, insect_scale=insect_scale,
-                                 camera_resolution=64, progress=progress)
+                                 view="swarm_follow", trails=True, trail_s=1.5, goals=True,
+                                 insect_scale=insect_scale, camera_resolution=64, progress=progress)
+    from taichi_insect.scenes.gltf import write_glb
+    from taichi_insect.scenes.poses import save_flight
+
+    flight = save_flight(Path(out) / "flight.npz", shapes, traj, scene)
+    glb = write_glb(Path(out) / "flight.glb", shapes, traj, load_scene(scene), name=f"swarm in {scene}")
     metrics = dict(res["metrics"])
-    metrics.update({"video": rendered["video"], "frames": rendered["n_frames"], "fps": rendered["fps"],
+    metrics.update({"flight": flight, "glb": glb["glb"],
+                    "video": rendered["video"], "frames": rendered["n_frames"], "fps": rendered["fps"],
                     "depth_mosaic": rendered["depth_mosaic"], "render_wall_s": time.perf_counter() - t1,
                     "total_wall_s": time.perf_counter() - t0,
                     "display_note": "poses between a species' control steps are interpolated for display"})
@@ -56,7 +70,7 @@ def _atomic_json(path: Path, obj):
     os.replace(tmp, path)
 
 
-def run(out="out/demo", insects=256, seconds=3.0, extras=False, progress=True) -> dict:
+def run(out="out/demo", insects=256, seconds=DEMO_SECONDS, extras=False, progress=True) -> dict:
     out = Path(out)
     log = lambda msg: print(f"demo: {msg}", file=sys.stderr, flush=True)  # noqa: E731
     log(f"swarm: {insects} insects (hoverfly + morpho) in the pillars scene for {seconds} s")

@@ -104,3 +104,24 @@ def test_every_obstacle_kind_makes_a_closed_mesh_inside_its_box():
             assert np.all(v >= box[0] - 1e-6) and np.all(v <= box[1] + 1e-6), S.KIND_NAMES[kind]
             seen.add(int(kind))
     assert len(seen) >= 4
+
+
+def test_a_saved_flight_round_trips_and_converts_from_the_command_line(flight, tmp_path, capsys):
+    from taichi_insect.cli import main
+    from taichi_insect.errors import DataFileError
+    from taichi_insect.scenes.poses import load_flight, save_flight
+
+    _, _, shapes, traj, scene = flight
+    npz = save_flight(tmp_path / "f.npz", shapes, traj, "garden")
+    s2, t2, name = load_flight(npz)
+    assert name == "garden" and np.array_equal(t2.position_m, traj.position_m)
+    assert np.array_equal(s2.wing_edges_m, shapes.wing_edges_m)
+    out = tmp_path / "f.glb"
+    assert main(["export-flight", "--trajectory", str(npz), "--out", str(out)]) == 0
+    doc = pygltflib.GLTF2().load(str(out))
+    assert sum(n.name.startswith("insect_") for n in doc.nodes) == 2 + 8 and "obstacles" in [n.name for n in
+                                                                                               doc.nodes]
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a flight")
+    with pytest.raises(DataFileError, match="not a readable flight file"):
+        load_flight(bad)

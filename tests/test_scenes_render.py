@@ -110,7 +110,7 @@ def test_camera_bench_tiny(ti64):
 def test_insect_tiles_give_the_same_picture_as_testing_every_insect(ti64):
     """A swarm in front of, beside, behind and around the camera: binning the insects over
     16-pixel tiles changes no pixel, depth, class or index against testing all of them."""
-    from taichi_insect.scenes.poses import InsectShapes, straight_flight
+    from taichi_insect.scenes.poses import straight_flight
     from taichi_insect.scenes.render import Renderer, ViewCamera
     from taichi_insect.scenes.scene import load_scene
     from taichi_insect.species import load_species

@@ -65,3 +65,12 @@ def test_demo_end_to_end_at_a_tiny_size(tmp_path, capsys):
         assert 0 <= sp["body_motion"]["heading_turn_rate_mean_deg_s"] < 1e5
     assert (out / "video.mp4").stat().st_size > 0 and (out / "depth_mosaic.png").exists()
     assert len(list((out / "frames").glob("frame_*.png"))) == metrics["frames"] == res["swarm"]["frames"]
+    # the flight leaves the project as data and as an animated glTF whose keys are its poses
+    import pygltflib
+
+    from taichi_insect.scenes.poses import load_flight
+
+    shapes, traj, scene = load_flight(out / "flight.npz")
+    assert scene == "pillars" and traj.n_frames == metrics["frames"] and shapes.n == 4
+    doc = pygltflib.GLTF2().load(str(out / "flight.glb"))
+    assert sum(n.name.startswith("insect_") and "wing" not in n.name for n in doc.nodes) == 4

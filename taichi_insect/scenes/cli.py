@@ -132,12 +132,24 @@ def run_export_flight(args) -> int:
     from taichi_insect.scenes.scene import load_scene
     from taichi_insect.species import load_species
 
+    out = Path(args.out)
+    if out.suffix != ".glb":
+        raise ValueError(f"export-flight: --out must name a .glb file; got {out}")
+    if args.trajectory:  # a saved flight (demo: out/demo/flight.npz)
+        from taichi_insect.scenes.poses import load_flight
+
+        shapes, traj, scene_name = load_flight(args.trajectory)
+        scene = load_scene(args.scene or scene_name) if (args.scene or scene_name) else None
+        result = write_glb(out, shapes, traj, scene, name=Path(args.trajectory).stem)
+        _emit(args, result, f"wrote {result['glb']}: {result['insects']} insects, "
+              f"{result['frames']} keyframes")
+        return 0
     if args.n < 1 or not (math.isfinite(args.seconds) and args.seconds > 0) \
             or not (math.isfinite(args.fps) and 0 < args.fps <= 20000):
         raise ValueError("export-flight: need -n >= 1, --seconds finite > 0 and --fps in (0, 20000]")
     if args.n * args.seconds * args.fps > 2 * 10**6:
         raise ValueError("export-flight: -n x --seconds x --fps must be at most 2 x 10^6 keyframes")
-    scene = load_scene(args.scene)
+    scene = load_scene(args.scene or "pillars")
     species = load_species(args.species)
     _init()
     if args.motion == "physics":
@@ -146,9 +158,6 @@ def run_export_flight(args) -> int:
         shapes, traj, _ = simulated_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
     else:
         shapes, traj = straight_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
-    out = Path(args.out)
-    if out.suffix != ".glb":
-        raise ValueError(f"export-flight: --out must name a .glb file; got {out}")
     result = write_glb(out, shapes, traj, scene, name=f"{species.name} in {scene.name}")
     result["frames_per_wingbeat"] = args.fps / species.baseline_frequency_hz
     _emit(args, result, f"wrote {result['glb']}: {result['insects']} insects, {result['wings']} wings, "
@@ -180,7 +189,10 @@ def add_commands(subparsers) -> None:
 
     ep = subparsers.add_parser("export-flight", help="fly insects in a scene and write an animated glTF 2.0 "
                                ".glb (Blender, Unity)")
-    ep.add_argument("--scene", default="pillars", help="built-in scene name or path to a TOML file")
+    ep.add_argument("--trajectory", default=None, help="a saved flight (.npz, as `demo` writes) to convert "
+                    "instead of flying a new one")
+    ep.add_argument("--scene", default=None,
+                    help="built-in scene name or path (default pillars, or the saved flight's)")
     ep.add_argument("--species", default="hoverfly", help="built-in species name or path")
     ep.add_argument("-n", type=int, default=4, help="number of insects")
     ep.add_argument("--seconds", type=float, default=0.1)

@@ -133,6 +133,51 @@ class Trajectory:
         return np.concatenate([self.position_m[k], self.quaternion[k]], axis=1)
 
 
+FLIGHT_FORMAT = "taichi_insect.flight.v1"
+
+
+def save_flight(path, shapes: InsectShapes, traj: Trajectory, scene_name: str = "") -> str:
+    """Write a flight (its shapes and trajectory, SI units as documented above) to an .npz file,
+    atomically; `load_flight` reads it back (`export-flight --trajectory`)."""
+    import os
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as fh:
+        np.savez_compressed(fh, format=np.array(FLIGHT_FORMAT), scene=np.array(scene_name),
+                            semi_axes_m=shapes.semi_axes_m, hinge_m=shapes.hinge_m,
+                            wing_span_m=shapes.wing_span_m, wing_edges_m=shapes.wing_edges_m,
+                            camera_mount_m=shapes.camera_mount_m,
+                            time_s=traj.time_s, position_m=traj.position_m, quaternion=traj.quaternion,
+                            wing_rotation=traj.wing_rotation, contact=traj.contact)
+    os.replace(tmp, path)
+    return str(path)
+
+
+def load_flight(path):
+    """(InsectShapes, Trajectory, scene name) of a flight file; a bad file raises DataFileError."""
+    from taichi_insect.errors import DataFileError
+
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            if str(d["format"]) != FLIGHT_FORMAT:
+                raise DataFileError(path, "format", f"expected {FLIGHT_FORMAT!r}")
+            shapes = InsectShapes(d["semi_axes_m"], d["hinge_m"], d["wing_span_m"], d["wing_edges_m"],
+                                  d["camera_mount_m"])
+            traj = Trajectory(d["time_s"], d["position_m"], d["quaternion"], d["wing_rotation"], d["contact"])
+            scene = str(d["scene"])
+    except DataFileError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise DataFileError(path, None, f"not a readable flight file: {type(exc).__name__}: {exc}") from None
+    for name in ("position_m", "quaternion", "wing_rotation"):
+        if not np.isfinite(getattr(traj, name)).all():
+            raise DataFileError(path, name, "holds NaN or infinite values; allowed: finite numbers")
+    return shapes, traj, scene
+
+
 def heading_quaternion(yaw: float, pitch: float) -> np.ndarray:
     """(4,) quaternion of yaw about world z, then the nose raised by pitch (rad)."""
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)

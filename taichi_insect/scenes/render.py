@@ -184,22 +184,32 @@ def insect_tile_lists(view: ViewCamera, centres: np.ndarray, reach: np.ndarray, 
 
 
 def draw_trails(frame: Frame, view: ViewCamera, history: np.ndarray, colour=(40, 40, 230)) -> None:
-    """Draw past positions history (T', N, 3) world m as polylines into frame.image, in place."""
+    """Draw past positions history (T', N, 3) world m as polylines into frame.image, in place:
+    the segments between consecutive points that are on screen and not hidden behind the
+    drawn surface (the depth buffer), one polyline per visible run of each insect."""
     import cv2
 
     h, w = frame.zbuf.shape
-    for n in range(history.shape[1]):
-        px, dist = view.project(history[:, n])
-        ok = np.isfinite(px).all(axis=1)
-        col = np.clip(np.nan_to_num(px[:, 0]).round().astype(int), 0, w - 1)
-        row = np.clip(np.nan_to_num(px[:, 1]).round().astype(int), 0, h - 1)
-        ok &= (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
-        ok &= dist <= frame.zbuf[row, col] * (1 + 1e-3) + 1e-3
-        for a in range(len(px) - 1):
-            if ok[a] and ok[a + 1]:
-                a0, a1 = (int(col[a]), int(row[a])), (int(col[a + 1]), int(row[a + 1]))
-                cv2.line(frame.image, a0, a1, colour, 1,
-                         cv2.LINE_AA)
+    t, n = history.shape[:2]
+    px, dist = view.project(history.reshape(-1, 3))
+    px, dist = px.reshape(t, n, 2), dist.reshape(t, n)
+    ok = np.isfinite(px).all(-1)
+    col = np.clip(np.nan_to_num(px[..., 0]).round().astype(int), 0, w - 1)
+    row = np.clip(np.nan_to_num(px[..., 1]).round().astype(int), 0, h - 1)
+    ok &= (px[..., 0] >= 0) & (px[..., 0] < w) & (px[..., 1] >= 0) & (px[..., 1] < h)
+    ok &= dist <= frame.zbuf[row, col] * (1 + 1e-3) + 1e-3
+    points = np.stack([col, row], -1).astype(np.int32)
+    runs = []
+    for i in range(n):
+        good = ok[:, i]
+        if good.sum() < 2:
+            continue
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], good.astype(np.int8), [0]])))
+        for a, b in zip(edges[0::2], edges[1::2]):
+            if b - a >= 2:
+                runs.append(np.ascontiguousarray(points[a:b, i]).reshape(-1, 1, 2))
+    if runs:
+        cv2.polylines(frame.image, runs, False, colour, 1, cv2.LINE_AA)
 
 
 def follow_view(trajectory, k: int, shapes, width: int, height: int, distance_m: float | None = None,
@@ -239,6 +249,44 @@ def swarm_view(trajectory, width: int, height: int, fov_deg: float = 50.0) -> Vi
     return ViewCamera.look_at(eye, centre, width, height, fov_deg=fov_deg)
 
 
+def swarm_follow_views(trajectory, width: int, height: int, fov_deg: float = 50.0,
+                       smooth_s: float = 1.0) -> list:
+    """One camera per frame that follows the swarm: aimed at the median position of the insects
+    at that frame, from above one side, far enough back to hold 90 % of them; the aim point
+    and distance are averaged over `smooth_s` (a steady camera)."""
+    t = trajectory.n_frames
+    centre, spread = np.zeros((t, 3)), np.zeros(t)
+    for k in range(t):
+        pos = trajectory.position_m[k]
+        pos = pos[np.isfinite(pos).all(1)]
+        centre[k] = np.median(pos, axis=0) if len(pos) else 0.0
+        spread[k] = float(np.quantile(np.linalg.norm(pos - centre[k], axis=1), 0.9)) if len(pos) else 1.0
+    dt = float(np.median(np.diff(trajectory.time_s))) if t > 1 else 1.0
+    half = max(0, int(round(0.5 * smooth_s / dt)))
+    direction = np.array([-0.45, -0.75, 0.5]) / np.linalg.norm([-0.45, -0.75, 0.5])
+    views = []
+    for k in range(t):
+        sl = slice(max(0, k - half), min(t, k + half + 1))
+        c, r = centre[sl].mean(0), spread[sl].mean()
+        distance = max(0.5, r / math.tan(math.radians(fov_deg) / 2) * 1.3)
+        views.append(ViewCamera.look_at(c + distance * direction, c, width, height, fov_deg=fov_deg))
+    return views
+
+
+def draw_goals(frame: Frame, view: ViewCamera, goals: np.ndarray, colour=(60, 200, 60)) -> None:
+    """Outline each goal sphere (G, 4: centre xyz, radius, world m) in frame.image, in place."""
+    import cv2
+
+    h, w = frame.zbuf.shape
+    px, dist = view.project(goals[:, :3])
+    for (x, y), d, r in zip(px, dist, goals[:, 3]):
+        if np.isfinite(x) and np.isfinite(y) and d > 0:
+            radius = int(round(r / (d * view.tan_half) * h / 2))
+            if -radius <= x < w + radius and -radius <= y < h + radius:
+                centre = (int(round(x)), int(round(y)))
+                cv2.circle(frame.image, centre, max(radius, 2), colour, 2, cv2.LINE_AA)
+
+
 def depth_mosaic(depth, path, columns: int | None = None, pixel_scale: int = 3, max_tiles: int = 64) -> dict:
     """Tile the first max_tiles depth images (N, 1, H, W) in [0, 1] into one PNG (near = bright).
 
@@ -267,10 +315,13 @@ def depth_mosaic(depth, path, columns: int | None = None, pixel_scale: int = 3, 
 def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, height: int = 360,
                       fps: float | None = None, view: str = "follow", trails: bool = True,
                       insect_scale: float = 1.0, write_frames: bool = True, camera_resolution: int = 64,
-                      camera_range_m: float = 5.0, progress: bool = False) -> dict:
+                      camera_range_m: float = 5.0, progress: bool = False, trail_s: float | None = None,
+                      goals: bool = False) -> dict:
     """Render every frame of a trajectory: frames/frame_00000.png..., video.mp4 (H.264; see
-    scenes/video.py),
-    depth_mosaic.png (the insects' eyes at the last frame). Returns the written paths."""
+    scenes/video.py), depth_mosaic.png (the insects' eyes at the last frame). view: follow
+    (insect 0), overview, swarm (one fixed view of the whole flight) or swarm_follow (a camera
+    that follows the swarm); trail_s: trails of the last seconds only (None: the whole
+    flight); goals: draw the scene's goal spheres. Returns the written paths."""
     import cv2
 
     from taichi_insect.scenes.camera import DepthCamera
@@ -287,14 +338,19 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     frames = []
     fixed = overview_view(scene, width, height) if view == "overview" else \
         swarm_view(trajectory, width, height) if view == "swarm" else None
+    following = swarm_follow_views(trajectory, width, height) if view == "swarm_follow" else None
+    keep = trajectory.n_frames if trail_s is None else max(2, int(round(trail_s * fps)))
     bar = progress_bar(trajectory.n_frames, "render") if progress else None
     for k in range(trajectory.n_frames):
         if bar is not None:
             bar.update(1)
-        cam = fixed or follow_view(trajectory, k, shapes, width, height, scale=insect_scale)
+        cam = fixed or (following[k] if following is not None else
+                        follow_view(trajectory, k, shapes, width, height, scale=insect_scale))
         frame = renderer.render(cam, trajectory.pose(k), trajectory.wing_rotation[k])
+        if goals and len(scene.goals):
+            draw_goals(frame, cam, scene.goals)
         if trails and k > 0:
-            draw_trails(frame, cam, trajectory.position_m[:k + 1])
+            draw_trails(frame, cam, trajectory.position_m[max(0, k + 1 - keep):k + 1])
         writer.write(frame.image)
         if write_frames:
             path = out / "frames" / f"frame_{k:05d}.png"
