@@ -25,6 +25,13 @@ def _rot(q_xyzw):
                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
+def rotation_angle(r):
+    """Angle (rad) of a rotation matrix near the identity, from its skew part (arccos of the
+    trace loses precision there)."""
+    skew = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / 2
+    return float(np.arcsin(min(1.0, np.linalg.norm(skew))))
+
+
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
     from taichi_insect.scenes.gltf import write_glb
@@ -84,7 +91,7 @@ def test_keyframes_reproduce_the_simulated_wing_tip_positions(flight):
                 want = r_root @ (traj.position_m[k, i] + rq @ (shapes.hinge_m[i, w]
                                                                + traj.wing_rotation[k, i, w].T @ tip))
                 assert np.abs(got - want).max() < 1e-5
-                angle = np.arccos(np.clip((np.trace(rb.T @ rq) - 1) / 2, -1, 1))
+                angle = rotation_angle(rb.T @ rq)
                 assert angle < 1e-4
 
 
