@@ -52,6 +52,16 @@ PI = 3.141592653589793
 
 
 @ti.func
+def added_mass_blocks(k, axis, s0, p1, p2):
+    """Blocks (11, 12, 22) of the sum over a wing's elements of k c^2 dr g g^T with
+    g = (axis, p x axis), p = hinge + x t + r s, from the wing's tabulated added-mass moments:
+    s0 = sum c^2 dr, p1 = sum c^2 dr p, p2 = sum c^2 dr p p^T (block 21 is 12 transposed)."""
+    ax = frames.skew(axis)
+    return (k * s0 * axis.outer_product(axis), k * axis.outer_product(p1.cross(axis)),
+            k * (ax @ p2 @ ax.transpose()))
+
+
+@ti.func
 def solve_blocks(a11, a12, a21, a22, f, g):
     """Solve [[a11, a12], [a21, a22]] (x, y) = (f, g) with 3x3 blocks through the Schur
     complement of a11 (a11 = the insect's mass plus its added mass: well conditioned): vec6."""
@@ -287,20 +297,18 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                                 + pair[sid, p, L.AMXX] * t_ax.outer_product(t_ax) \
                                 + pair[sid, p, L.AMRR] * s_ax.outer_product(s_ax) \
                                 + pair[sid, p, L.AMXR] * (t_ax.outer_product(s_ax) + s_ax.outer_product(t_ax))
-                            nx = frames.skew(n_ax)
-                            m_nt = kc * n_ax.outer_product(p1.cross(n_ax))
-                            m11 += kc * s0 * n_ax.outer_product(n_ax)
-                            m12 += m_nt
-                            m21 += m_nt.transpose()
-                            m22 += kc * (nx @ p2 @ nx.transpose())
+                            a11, a12, a22 = added_mass_blocks(kc, n_ax, s0, p1, p2)
+                            m11 += a11
+                            m12 += a12
+                            m21 += a12.transpose()
+                            m22 += a22
                             if ti.static(rich):  # qsm: the same with g = (t, p x t), C_am_tan
-                                kt = am_tangential * 0.25 * PI * rho
-                                tx = frames.skew(t_ax)
-                                m_tt = kt * t_ax.outer_product(p1.cross(t_ax))
-                                m11 += kt * s0 * t_ax.outer_product(t_ax)
-                                m12 += m_tt
-                                m21 += m_tt.transpose()
-                                m22 += kt * (tx @ p2 @ tx.transpose())
+                                t11, t12, t22 = added_mass_blocks(am_tangential * 0.25 * PI * rho, t_ax, s0,
+                                                                  p1, p2)
+                                m11 += t11
+                                m12 += t12
+                                m21 += t12.transpose()
+                                m22 += t22
                         p_total += wing_power
                 if stage == 0:
                     rot1 = rot
