@@ -199,6 +199,16 @@ def cmd_bench_render(args):
     return 0
 
 
+def cmd_bench_train(args):
+    from taichi_insect.rl import bench_train
+
+    result = bench_train.run(sizes=(4,) if args.quick else bench_train.SIZES,
+                             num_steps=4 if args.quick else 64, iterations=1 if args.quick else 2, log=_log)
+    clean = strict_json(result)
+    print(json.dumps(clean, allow_nan=False) if args.json else json.dumps(clean, indent=2))
+    return 0
+
+
 def cmd_bench_env(args):
     from taichi_insect.rl import bench_env
 
@@ -292,6 +302,11 @@ def build_parser() -> argparse.ArgumentParser:
     br.add_argument("--quick", action="store_true", help="one small size (smoke test)")
     br.add_argument("--json", action="store_true")
     br.set_defaults(func=cmd_bench_render)
+    bt = bsub.add_parser("train", help="a PPO iteration's time by part (physics, camera, policy, update, "
+                         "bookkeeping) next to the bare env's steps/s")
+    bt.add_argument("--quick", action="store_true", help="one tiny size (smoke test)")
+    bt.add_argument("--json", action="store_true")
+    bt.set_defaults(func=cmd_bench_train)
     be = bsub.add_parser("env", help="environment steps/s: native vector env vs SyncVectorEnv")
     be.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     be.add_argument("--json", action="store_true")

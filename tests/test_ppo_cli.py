@@ -86,3 +86,19 @@ def test_cli_reports_a_corrupt_checkpoint_by_name(tmp_path, capsys):
     assert main(["eval", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "broken.pt" in err and "truncated or corrupt" in err
+
+
+def test_bench_train_splits_an_iteration_into_its_parts(capsys, f32):
+    """`bench train --quick`: the parts add up to the iteration (none negative) and the bare
+    env runs faster than training on it."""
+    from taichi_insect.cli import main as top
+
+    capsys.readouterr()
+    assert top(["bench", "train", "--quick", "--json"]) == 0
+    row = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["rows"][0]
+    parts = row["seconds_per_iteration"]
+    assert set(parts) == {"physics", "camera", "env_bookkeeping", "policy_forward", "update",
+                          "trainer_bookkeeping"}
+    assert all(v >= 0 for v in parts.values()) and parts["physics"] > 0 and parts["update"] > 0
+    assert sum(row["fraction_of_iteration"].values()) == pytest.approx(1.0, abs=1e-9)
+    assert row["bare_env_steps_per_s"] > row["training_sps"] > 0
