@@ -189,7 +189,6 @@ def csv_text(seed: int = 0) -> str:
         wings[sfx] = {"alpha": np.radians(10 + 50 * np.sin(ph)), "phi": np.radians(60 * np.cos(ph)),
                       "theta": np.radians(5 * np.sin(2 * ph)), "fx": rng.normal(size=81),
                       "fy": rng.normal(size=81), "fz": 1 + rng.normal(size=81)}
-    import io
     import tempfile
 
     with tempfile.TemporaryDirectory() as d:
@@ -198,7 +197,7 @@ def csv_text(seed: int = 0) -> str:
                        {"species": "bumblebee", "length": 1.0, "rho": 1.0, "wind": [1.2, 0.0, 0.0],
                         "hinge_left": [0.3, 0.23, 0.23], "train": [0.0, 1.0], "test": [1.0, 2.0],
                         "elements": 8})
-        return io.StringIO(p.read_text()).getvalue()
+        return p.read_text()
 
 
 @st.composite

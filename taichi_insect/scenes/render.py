@@ -168,15 +168,16 @@ def insect_tile_lists(view: ViewCamera, centres: np.ndarray, reach: np.ndarray, 
     off = (col.max(1) < -1) | (col.min(1) > w) | (row.max(1) < -1) | (row.min(1) > h)
     tx0, tx1 = np.where(everywhere, 0, tx0), np.where(everywhere, n_tx - 1, tx1)
     ty0, ty1 = np.where(everywhere, 0, ty0), np.where(everywhere, n_ty - 1, ty1)
-    keep = everywhere | (~off & (tx1 >= tx0) & (ty1 >= ty0))
-    tiles, insects = [], []
-    for k in np.flatnonzero(keep):
-        ty, tx = np.mgrid[ty0[k]:ty1[k] + 1, tx0[k]:tx1[k] + 1]
-        tiles.append((ty * n_tx + tx).ravel())
-        insects.append(np.full(tiles[-1].size, k))
-    if not tiles:
+    keep = np.flatnonzero(everywhere | (~off & (tx1 >= tx0) & (ty1 >= ty0)))
+    if len(keep) == 0:
         return np.zeros(n_tx * n_ty + 1, np.int64), np.zeros(0, np.int64)
-    tiles, insects = np.concatenate(tiles), np.concatenate(insects)
+    # every (insect, tile) pair of each insect's tile rectangle, without a loop over insects
+    widths = tx1[keep] - tx0[keep] + 1
+    counts = widths * (ty1[keep] - ty0[keep] + 1)
+    owner = np.repeat(np.arange(len(keep)), counts)
+    local = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    tiles = (ty0[keep][owner] + local // widths[owner]) * n_tx + tx0[keep][owner] + local % widths[owner]
+    insects = keep[owner]
     order = np.lexsort((insects, tiles))
     start = np.zeros(n_tx * n_ty + 1, np.int64)
     np.add.at(start, tiles + 1, 1)
