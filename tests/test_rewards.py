@@ -97,24 +97,27 @@ def test_turn_cost_is_half_one_minus_cos_of_a_turn_and_ignores_rotation_about_th
 
 
 ALL_TERMS = {"goal": 1.0, "kinematic": 0.02, "dynamics": 1e-4, "balance": 1e-8, "collision": 1.0,
-             "alive": 0.7, "progress": 0.5, "approach": 0.3, "reach": 2.0, "turn": 0.4}
+             "alive": 0.7, "progress": 0.5, "approach": 0.3, "reach": 2.0, "finish": 1.5, "turn": 0.4}
 
 
 def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_outside(f32):
     """Every shaping term recomputed from quantities read around env.step (distances, attitudes,
-    termination, first reach by a plain loop), and the reward = clip(sum sign w r)."""
+    termination, first reach and steps left by a plain loop), and the reward = clip(sum sign w r
+    of the per-step terms) + w_finish r_finish; an arrival (end_at_target) ends the episode."""
     from taichi_insect.rl import make
 
     env = make("goal", num_envs=6, species=("hoverfly",), goal_radius_m=0.03, rewards=ALL_TERMS,
-               reward_clip=50.0, episode_seconds={"hoverfly": 0.1}, approach_floor_body_lengths=1.0)
+               reward_clip=2.0, episode_seconds={"hoverfly": 0.1}, approach_floor_body_lengths=1.0,
+               end_at_target=True)
     assert env.reward_names == tuple(TERMS)  # the registry's order, whatever the config's
     env.reset(seed=5)
     g = torch.Generator().manual_seed(1)
     col = {n: i for i, n in enumerate(env.reward_names)}
     seen = torch.zeros(6, dtype=torch.bool)
-    reaches = 0
+    reaches = arrivals = 0
     for _ in range(14):
         d0, q0 = env.distance_m().clone(), env.sim.quaternion.double().clone()
+        steps = env.steps.clone() + 1  # episodes may start part-way (staggered starts)
         action = env.trim_action.float() + 0.3 * (torch.rand(6, env.n_actions, generator=g) - 0.5)
         _, reward, term, trunc, info = env.step(action)
         terms, d1, done = info["reward_terms"].double(), info["distance_m"].double(), term | trunc
@@ -125,11 +128,17 @@ def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_out
         torch.testing.assert_close(terms[live, col["approach"]],
                                    approach_reward(d0, d1,
                                                    env.body_length_m())[live], rtol=1e-5, atol=1e-6)
-        assert torch.equal(terms[live, col["alive"]], (~term[live]).double())
+        arrived = info["arrived"]
+        crashed = term & ~arrived
+        assert torch.equal(terms[live, col["alive"]], (~crashed[live]).double())
         near = d1 < 2 * env.body_length_m()
         first = near & ~seen
         reaches += int(first.sum())
+        arrivals += int(arrived.sum())
         assert torch.equal(terms[live, col["reach"]], first[live].double())
+        assert torch.equal(arrived, first & ~crashed) and bool(term[arrived].all())
+        left = (env.max_steps - steps).clamp(min=0).double()
+        assert torch.equal(terms[live, col["finish"]], torch.where(first, left, 0.0)[live])
         seen = (seen | near) & ~done
         flying = ~done  # after an auto-reset the attitude read here is the next episode's
         torch.testing.assert_close(terms[flying, col["turn"]],
@@ -137,9 +146,36 @@ def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_out
                                    rtol=1e-4, atol=1e-6)
         signs = torch.tensor([TERMS[n].sign for n in env.reward_names], dtype=torch.float64)
         w = torch.tensor([ALL_TERMS[n] for n in env.reward_names], dtype=torch.float64)
-        torch.testing.assert_close(reward.double(), (terms * signs * w).sum(-1).clamp(-50, 50),
-                                   rtol=1e-5, atol=1e-5)
-    assert reaches > 0, "no insect reached its goal: the reach check would be empty"
+        once = torch.tensor([n == "finish" for n in env.reward_names])
+        expect = (terms * signs * w * ~once).sum(-1).clamp(-2, 2) + (terms * signs * w * once).sum(-1)
+        torch.testing.assert_close(reward.double(), expect, rtol=1e-5, atol=1e-5)
+    assert reaches > 0 and arrivals > 0, "no insect reached its goal: the reach checks would be empty"
+
+
+def test_an_arrival_is_a_success_and_finish_needs_end_at_target():
+    """The tracker reads an arrival as an episode that reached its limit: a success unless it
+    collided, its record not terminated; without end_at_target the finish term is refused."""
+    from taichi_insect.rl.env.config import EnvConfig
+    from taichi_insect.rl.env.tasks import get as task
+    from taichi_insect.rl.eval.success import EpisodeTracker
+
+    n = 3
+    tr = EpisodeTracker(n, task("avoid"), torch.full((n,), 0.01), torch.tensor([10, 10, 10]),
+                        torch.full((n,), 0.1), 1)
+    z, f = torch.zeros(n), torch.zeros(n, dtype=torch.bool)
+    far = torch.ones(n)
+    assert tr.step(z, z[:, None], far, f, f, f) is None
+    near = torch.tensor([0.005, 0.005, 1.0])  # 0 and 1 within 2 L; 1 collided, 2 crashes
+    hit = torch.tensor([False, True, False])
+    ends = torch.tensor([True, True, True])
+    arrived = torch.tensor([True, False, False])
+    rec = tr.step(z, z[:, None], near, hit, ends, f, arrived)
+    assert rec["success"].tolist() == [True, False, False]
+    assert rec["terminated"].tolist() == [False, True, True]
+    assert rec["time_to_goal_s"][0].item() == pytest.approx(0.2)
+    with pytest.raises(ValueError, match="'finish'.*end_at_target = true"):
+        EnvConfig(task="avoid", rewards={"goal": 1.0, "finish": 2.0})
+    EnvConfig(task="avoid", rewards={"goal": 1.0, "finish": 2.0}, end_at_target=True)
 
 
 def test_reward_terms_the_task_cannot_have_and_unknown_terms_are_refused():

@@ -79,6 +79,12 @@ class EnvConfig:
     reinforcement learning"). For tasks whose success needs arrival before the limit (`avoid`):
     without it the policy cannot know time is short, and a bootstrapped critic values arriving
     after the limit as much as before it. Our option, not the paper's."""
+    end_at_target: bool = False
+    """Reach tasks (`goal`, `avoid`): the episode ends at the first step within the reach radius,
+    a success where nothing collided before it (terminated, info["arrived"]), instead of flying
+    on to the time limit. For insects that cannot hover (the Morpho needs about 0.7 m/s to stay
+    up on physics v2), flying on past the target means turning back inside the scene. Pair it
+    with the `finish` reward term. Our option, not the paper's."""
     episode_seconds: dict = field(default_factory=lambda: dict(DEFAULT_EPISODE_S))
     """Time limit per species (s) (others: 2); `avoid` extends it to 1.5 x the course length
     over the species' top speed."""
@@ -176,6 +182,9 @@ class EnvConfig:
                 raise ValueError(f"reward term {name!r} needs a task with one target to reach "
                                  f"({', '.join(t for t in TASKS if task_registry.get(t).reaches_target)}), "
                                  f"not {self.task!r}")
+        if self.rewards.get("finish", 0) > 0 and not self.end_at_target:
+            raise ValueError("reward term 'finish' pays the steps an arrival leaves unflown; it needs "
+                             "env setting end_at_target = true")
         if self.reward_clip is not None and not self.reward_clip > 0:
             raise ValueError(f"env setting reward_clip must be > 0 or None; got {self.reward_clip!r}")
         if self.action_set not in ("paper", "extended", "symmetric"):

@@ -26,6 +26,13 @@ Shaping terms (ours, not the paper's; each measured in the policies README):
 - progress (+): progress toward the target over the step per top-speed step, at most 1.
 - approach (+): progress in log distance, floored at the reach radius (two body lengths).
 - reach (+): 1 at the first step of an episode within the reach radius.
+- finish (+): at the first step within the reach radius, the control steps left to the time
+  limit (a count), else 0. With `end_at_target` the episode ends there, forfeiting the per-step
+  pay of alive (1 a step) and goal (at most 1): a finish weight of at least their weights' sum
+  makes arriving now pay more than lingering and arriving a step later, for any discount
+  gamma < 1 (the per-step terms alone make a slow arrival pay: measured, a Morpho `open_course`
+  policy trained 15 s episodes with them learned to arrive at the limit, policies README). Paid
+  once, it is outside `reward_clip`, which bounds the per-step terms.
 - turn (-): (1 - cos dpsi) / 2 of the heading change of the body's span axis over the step.
 """
 
@@ -73,6 +80,8 @@ class StepQuantities:
     reach_radius_m: torch.Tensor
     approach_floor_m: torch.Tensor | None = None
     """(N,) m: where the approach term stops paying (None: the reach radius)."""
+    steps_left: torch.Tensor | None = None
+    """(N,) control steps from this step to the time limit (float; None: not known)."""
 
 
 def goal_term(s: StepQuantities) -> torch.Tensor:
@@ -127,6 +136,12 @@ def reach_term(s: StepQuantities) -> torch.Tensor:
     return s.first_reach.to(s.speed.dtype)
 
 
+def finish_term(s: StepQuantities) -> torch.Tensor:
+    if s.steps_left is None:
+        return torch.zeros_like(s.speed)
+    return torch.where(s.first_reach, s.steps_left.to(s.speed.dtype), torch.zeros_like(s.speed))
+
+
 def turn_term(s: StepQuantities) -> torch.Tensor:
     return turn_cost(s.q_before, s.q_after)
 
@@ -141,6 +156,8 @@ class RewardTerm:
     paper: bool
     needs_target: bool = False
     """Only for tasks with one fixed target to reach (Task.reaches_target)."""
+    clipped: bool = True
+    """Part of the per-step total that `reward_clip` bounds (False: added after the clip)."""
 
 
 TERMS = {t.name: t for t in (
@@ -153,6 +170,7 @@ TERMS = {t.name: t for t in (
     RewardTerm("progress", 1.0, progress_term, False),
     RewardTerm("approach", 1.0, approach_term, False, needs_target=True),
     RewardTerm("reach", 1.0, reach_term, False, needs_target=True),
+    RewardTerm("finish", 1.0, finish_term, False, needs_target=True, clipped=False),
     RewardTerm("turn", -1.0, turn_term, False),
 )}
 PAPER_TERMS = tuple(n for n, t in TERMS.items() if t.paper)
@@ -178,6 +196,11 @@ def compute_terms(names, quantities: StepQuantities) -> torch.Tensor:
 
 def signs_of(names) -> tuple:
     return tuple(TERMS[n].sign for n in names)
+
+
+def clipped_of(names) -> tuple:
+    """(K,) bool: which of `names` the reward clip bounds."""
+    return tuple(TERMS[n].clipped for n in names)
 
 
 def progress_reward(d_before, d_after, unit_m):

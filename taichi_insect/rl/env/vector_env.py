@@ -26,9 +26,11 @@ side's action being mean +/- asymmetry_range x half-difference (then clipped to 
 the two sides can differ by at most 2 x asymmetry_range of the range. Out-of-range actions are clipped and
 non-finite ones replaced by the trim command; both are counted in `info`.
 Reward: the env's own, sum_i sign_i w_i r_i over the terms `EnvConfig.rewards` names
-(rewards.py), clipped to +-reward_clip; the raw terms (N, K) in info["reward_terms"].
+(rewards.py), its per-step terms clipped to +-reward_clip; the raw terms (N, K) in
+info["reward_terms"].
 Termination: collision with an obstacle or the ground, leaving the scene bounds, or
-divergence (non-finite state, |v| > max_speed_m_s, |w| > max_rate_rad_s: counted);
+divergence (non-finite state, |v| > max_speed_m_s, |w| > max_rate_rad_s: counted); with
+`end_at_target`, also the first step within the reach radius (an arrival, info["arrived"]);
 truncation: the task's time limit. The task (tasks.py) owns spawn, targets, limit, scene,
 vision and success.
 """
@@ -233,6 +235,8 @@ class InsectVectorEnv(FlightVectorEnv):
         self.truncated = torch.zeros(n, dtype=torch.bool, device=self.device)
         self.reward_names = rewards.term_names(cfg.rewards)
         self.reward_signs = torch.tensor(rewards.signs_of(self.reward_names), **kw)
+        self.reward_clipped = torch.tensor(rewards.clipped_of(self.reward_names), device=self.device)
+        self.ends_at_target = bool(cfg.end_at_target and self.task.reaches_target)
         self.terms = torch.zeros(n, len(self.reward_names), **f32)
         self.weights = torch.tensor([cfg.rewards[k] for k in self.reward_names], **f32)
         self.reached = torch.zeros(n, dtype=torch.bool, device=self.device)
@@ -440,6 +444,8 @@ class InsectVectorEnv(FlightVectorEnv):
         first_reach = ~self.reached & (distance < self.reach_radius)
         self.reached |= first_reach
         self._reward(d, distance_before, distance, q_before, term, first_reach, diverged)
+        arrived = first_reach & ~term if self.ends_at_target else torch.zeros_like(term)
+        term = term | arrived
         self.terminated.copy_(term)
         self.truncated.copy_((self.steps >= self.max_steps) & ~term)
         done = self.terminated | self.truncated
@@ -447,7 +453,7 @@ class InsectVectorEnv(FlightVectorEnv):
         self.counts["collisions"] += int((contacts.contact & ~diverged).sum())
         self.counts["out_of_bounds"] += int((contacts.out_of_bounds & ~diverged).sum())
         info = {"reward_terms": self.terms, "counts": dict(self.counts), "diverged": diverged,
-                "collision": contacts.contact, "distance_m": distance.float()}
+                "collision": contacts.contact, "distance_m": distance.float(), "arrived": arrived}
         if bool(done.any()):
             self.counts["episodes"] += int(done.sum())
             for k, v in self.obs.items():
@@ -475,13 +481,17 @@ class InsectVectorEnv(FlightVectorEnv):
             delta_fine_m=self.goal_fine_delta, terminated=terminated, q_before=q_before,
             q_after=self.sim.quaternion.double(), first_reach=first_reach,
             top_speed_step_m=self.top_speed_step_m(), reach_radius_m=self.reach_radius,
-            approach_floor_m=self.approach_floor)
+            approach_floor_m=self.approach_floor,
+            steps_left=(self.max_steps - self.steps).clamp(min=0).double())
         terms = rewards.compute_terms(self.reward_names, quantities)
         terms = torch.where(diverged[:, None], torch.zeros_like(terms), torch.nan_to_num(terms))
         self.terms.copy_(terms)
-        total = weighted_reward(terms, self.weights.double(), self.reward_signs)
+        clip = self.reward_clipped
+        total = weighted_reward(terms * clip, self.weights.double(), self.reward_signs)
         if self.config.reward_clip is not None:
             total = total.clamp(-self.config.reward_clip, self.config.reward_clip)
+        if not bool(clip.all()):  # terms paid once (finish) are outside the per-step clip
+            total = total + weighted_reward(terms * ~clip, self.weights.double(), self.reward_signs)
         self.rewards.copy_(total)
 
     # ------------------------------------------------------------------ the contract's queries

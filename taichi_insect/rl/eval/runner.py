@@ -56,7 +56,8 @@ def run_first_episodes(env, policy, steps: int, stochastic: bool = False, seed: 
         if on_step is not None:
             on_step(k, action, flying.clone())
         obs, reward, term, trunc, info = env.step(action)
-        rec = tracker.step(reward, info["reward_terms"], info["distance_m"], info["collision"], term, trunc)
+        rec = tracker.step(reward, info["reward_terms"], info["distance_m"], info["collision"], term, trunc,
+                           info.get("arrived"))
         if rec is not None:
             first = flying[rec["index"]]
             idx = rec["index"][first]

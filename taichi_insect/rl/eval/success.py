@@ -42,10 +42,16 @@ class EpisodeTracker:
         """(N,) bool: the episodes that came within the reach radius (2 L) for the first time at
         the last `step` (transient: not part of the saved state)."""
 
-    def step(self, reward, terms, distance, collision, terminated, truncated) -> dict | None:
-        """All (N,) (terms (N, K)) tensors of one env step; None when no episode ended."""
+    def step(self, reward, terms, distance, collision, terminated, truncated, arrived=None) -> dict | None:
+        """All (N,) (terms (N, K)) tensors of one env step; None when no episode ended. arrived
+        (N,) bool: episodes that ended at their target (env info["arrived"], `end_at_target`):
+        terminated, but ended as the time limit would have ended them (their success rule reads
+        them as reaching the limit; their record's `terminated` is False)."""
         reward, terms, d = reward.double().cpu(), terms.double().cpu(), distance.double().cpu()
         terminated, truncated = terminated.cpu(), truncated.cpu()
+        if arrived is not None:
+            arrived = arrived.cpu()
+            terminated, truncated = terminated & ~arrived, truncated | arrived
         self.length += 1
         self.ret += reward
         self.terms += terms

@@ -290,7 +290,7 @@ class Trainer:
                     fo = policy.normalise({k: v[mask] for k, v in info["final_obs"].items()})
                     final_values[t, mask] = model.get_value(fo)
                 rec = self.tracker.step(reward, info["reward_terms"], info["distance_m"],
-                                        info["collision"], term, trunc)
+                                        info["collision"], term, trunc, info.get("arrived"))
                 if rec is not None:
                     episodes.append(rec)
             last_value = model.get_value(policy.normalise(obs))
