@@ -6,10 +6,12 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 export TI_SKIP_VERSION_CHECK := ON
-export TI_OFFLINE_CACHE_FILE_PATH := $(CURDIR)/.cache/taichi
+# Taichi's compiled kernels: the package's default cache, $XDG_CACHE_HOME/taichi_insect (else
+# ~/.cache/taichi_insect), kept across checkouts (keyed by kernel source and Taichi version), so
+# that only a machine's first run compiles them; set TI_OFFLINE_CACHE_FILE_PATH to move it.
 export MPLBACKEND := Agg
 
-.PHONY: demo test bench lint fuzz clean setup
+.PHONY: demo test bench lint fuzz clean clean-cache setup
 
 setup: $(STAMP)
 
@@ -37,3 +39,6 @@ lint: $(STAMP)
 
 clean:
 	rm -rf out .cache .pytest_cache
+
+clean-cache:
+	rm -rf "$$($(PY) -c 'from taichi_insect.backend import default_cache_dir; print(default_cache_dir())')"

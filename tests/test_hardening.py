@@ -194,17 +194,18 @@ def test_strict_json_turns_non_finite_numbers_into_null():
 
 
 # ---------------------------------------------------------------- long flights
-def test_phase_keeps_full_precision_over_ten_million_wingbeats(ti64):
-    """A bare hoverfly body (no wing loads: fast) flies 10^7 wingbeats in one launch at 4
-    substeps per wingbeat in float32: the phase wraps below kinematics.PHASE_WRAP and its
-    fraction is exact (dt f = 1/4 is exact in binary); unwrapped it froze at 2^22 / 4."""
+def test_phase_keeps_full_precision_over_two_million_wingbeats(ti64):
+    """A bare hoverfly body (no wing loads: fast) flies 2 x 10^6 wingbeats in one launch at 4
+    substeps per wingbeat in float32, past the 2^22 / 4 (about 10^6) where the unwrapped phase
+    froze: the phase wraps below kinematics.PHASE_WRAP and its fraction is exact (dt f = 1/4 is
+    exact in binary)."""
     from taichi_insect import backend
     from taichi_insect.physics.kinematics import PHASE, PHASE_WRAP
     from taichi_insect.physics.simulator import Simulator
 
     backend.ensure(precision="f32", arch="cpu")
     try:
-        sim = Simulator(["hoverfly"], [0], wings=False, control_wingbeats=1e7, substeps_per_wingbeat=4)
+        sim = Simulator(["hoverfly"], [0], wings=False, control_wingbeats=2e6, substeps_per_wingbeat=4)
         sim.reset(phase=[0.25], tethered=[True])
         sim.advance()
         phase = float(sim.wingbeat[0, 0, PHASE])

@@ -121,7 +121,6 @@ def test_readme_command_runs_at_a_tiny_size(command, tmp_path):
     run_argv = tiny_argv(argv, tiny, tmp_path)
     env = dict(os.environ)
     env.setdefault("TI_SKIP_VERSION_CHECK", "ON")
-    env.setdefault("TI_OFFLINE_CACHE_FILE_PATH", str(ROOT / ".cache" / "taichi"))
     env.setdefault("MPLBACKEND", "Agg")
     env.setdefault("TAICHI_INSECT_ARCH", "cpu")
     proc = subprocess.run([sys.executable, "-m", "taichi_insect", *run_argv], cwd=ROOT, env=env,

@@ -1,6 +1,7 @@
 """The shipped policies load and fly to their goals (a regression check on few episodes; the
 targets are measured with `eval` over 256 episodes, see data/policies/README.md)."""
 
+import functools
 import importlib.resources
 from pathlib import Path
 
@@ -9,6 +10,15 @@ import pytest
 
 def policy(name) -> Path:
     return Path(str(importlib.resources.files("taichi_insect") / "data" / "policies" / name))
+
+
+@functools.cache
+def evaluated(name) -> dict:
+    """`evaluate` of a shipped policy over 16 episodes (seed 7), flown once for all the tests
+    of this module that read it (each test calls it under the module's float32 backend)."""
+    from taichi_insect.rl.eval.evaluate import evaluate
+
+    return evaluate(policy(name), episodes=16, seed=7)
 
 
 # measured (policies README): hoverfly (v2) 1.00 and 0.992 success over 128 episodes (seeds 4242, 31337),
@@ -22,9 +32,7 @@ def policy(name) -> Path:
 ])
 def test_shipped_goal_policy_reaches_goals_with_measured_kinematics(
         name, species, min_success, amplitude_deg, frequency_hz, frequency_tol_hz, f32):
-    from taichi_insect.rl.eval.evaluate import evaluate
-
-    res = evaluate(policy(name), episodes=16, seed=7)
+    res = evaluated(name)
     assert res["collision_rate"] <= 0.1
     assert res["success_rate"] >= min_success
     kin = res["kinematics"][species]
@@ -40,18 +48,14 @@ def test_shipped_policies_fly_without_spinning(name, species, f32):
     """Net heading turn rate per episode; measured 75 deg/s (hoverfly goal, 256 episodes),
     17 deg/s (hoverfly avoid on v2, 128), 49 deg/s (Morpho goal, 256) and 24 deg/s (Morpho avoid,
     128). The Morpho goal policy shipped before the mid-beat latches turned 261 deg/s."""
-    from taichi_insect.rl.eval.evaluate import evaluate
-
-    motion = evaluate(policy(name), episodes=8, seed=7)["body_motion"][species]
+    motion = evaluated(name)["body_motion"][species]
     assert motion["heading_turn_rate_mean_deg_s"] < 150.0, (name, motion)
 
 
 def test_shipped_hoverfly_avoid_policy_crosses_the_pillars(f32):
     """Stage 1 with depth vision on physics v2 (15 s limit); measured over 128 episodes (policies
     README): 92.2 % success, 7.8 % collisions (seed 4242), 94.5 % / 5.5 % (seed 31337)."""
-    from taichi_insect.rl.eval.evaluate import evaluate
-
-    res = evaluate(policy("hoverfly_avoid_extended.pt"), episodes=16, seed=7)
+    res = evaluated("hoverfly_avoid_extended.pt")
     assert res["task"] == "avoid"
     assert res["success_rate"] >= 0.6 and res["collision_rate"] <= 0.3, res
     assert res["kinematics"]["hoverfly"]["frequency_mean_hz"] == pytest.approx(186.0, abs=15)
@@ -61,9 +65,7 @@ def test_shipped_morpho_avoid_policy_crosses_the_pillars_to_its_target_point(f32
     """Stage 1 with depth vision, within the Morpho's 6 s; measured over 128 episodes (policies
     README): 94.5 % success, 0.8 % collisions, closest approach to the target point 1.7 cm (median),
     6.60 Hz. The policy shipped before `observe_time` reached 0 %, ending 0.4 m short."""
-    from taichi_insect.rl.eval.evaluate import evaluate
-
-    res = evaluate(policy("morpho_avoid_extended.pt"), episodes=16, seed=7)
+    res = evaluated("morpho_avoid_extended.pt")
     assert res["task"] == "avoid" and res["collision_rate"] <= 0.2, res
     assert res["success_rate"] >= 0.6, res
     assert res["closest_approach_m"]["median"] < 0.06, res["closest_approach_m"]
