@@ -28,11 +28,11 @@ Shaping terms (ours, not the paper's; each measured in the policies README):
 - reach (+): 1 at the first step of an episode within the reach radius.
 - finish (+): at the first step within the reach radius, the control steps left to the time
   limit (a count), else 0. With `end_at_target` the episode ends there, forfeiting the per-step
-  pay of alive (1 a step) and goal (at most 1): a finish weight of at least their weights' sum
-  makes arriving now pay more than lingering and arriving a step later, for any discount
-  gamma < 1 (the per-step terms alone make a slow arrival pay: measured, a Morpho `open_course`
-  policy trained 15 s episodes with them learned to arrive at the limit, policies README). Paid
-  once, it is outside `reward_clip`, which bounds the per-step terms.
+  pay of alive (1 a step) and goal (at most 1): a finish weight above their weights' sum makes
+  arriving now pay more than lingering and arriving a step later, for any discount gamma < 1
+  (at exactly their sum, by only (1 - gamma) of the pay ahead). Without it the per-step terms
+  make a slow arrival pay (measured on the Morpho, policies README). Paid once, it is outside
+  `reward_clip`, which bounds the per-step terms.
 - turn (-): (1 - cos dpsi) / 2 of the heading change of the body's span axis over the step.
 """
 
