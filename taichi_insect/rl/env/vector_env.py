@@ -235,7 +235,9 @@ class InsectVectorEnv(FlightVectorEnv):
         self.truncated = torch.zeros(n, dtype=torch.bool, device=self.device)
         self.reward_names = rewards.term_names(cfg.rewards)
         self.reward_signs = torch.tensor(rewards.signs_of(self.reward_names), **kw)
-        self.reward_clipped = torch.tensor(rewards.clipped_of(self.reward_names), device=self.device)
+        clipped = rewards.clipped_of(self.reward_names)
+        self.reward_clipped = torch.tensor(clipped, device=self.device)
+        self.reward_paid_once = not all(clipped)  # a host-side flag: no device sync per step
         self.ends_at_target = bool(cfg.end_at_target and self.task.reaches_target)
         self.terms = torch.zeros(n, len(self.reward_names), **f32)
         self.weights = torch.tensor([cfg.rewards[k] for k in self.reward_names], **f32)
@@ -490,7 +492,7 @@ class InsectVectorEnv(FlightVectorEnv):
         total = weighted_reward(terms * clip, self.weights.double(), self.reward_signs)
         if self.config.reward_clip is not None:
             total = total.clamp(-self.config.reward_clip, self.config.reward_clip)
-        if not bool(clip.all()):  # terms paid once (finish) are outside the per-step clip
+        if self.reward_paid_once:  # terms paid once (finish) are outside the per-step clip
             total = total + weighted_reward(terms * ~clip, self.weights.double(), self.reward_signs)
         self.rewards.copy_(total)
 
