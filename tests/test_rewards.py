@@ -176,6 +176,8 @@ def test_an_arrival_is_a_success_and_finish_needs_end_at_target():
     with pytest.raises(ValueError, match="'finish'.*end_at_target = true"):
         EnvConfig(task="avoid", rewards={"goal": 1.0, "finish": 2.0})
     EnvConfig(task="avoid", rewards={"goal": 1.0, "finish": 2.0}, end_at_target=True)
+    with pytest.raises(ValueError, match="end_at_target needs a task with one target"):
+        EnvConfig(task="hover", end_at_target=True)
 
 
 def test_reward_terms_the_task_cannot_have_and_unknown_terms_are_refused():

@@ -182,6 +182,9 @@ class EnvConfig:
                 raise ValueError(f"reward term {name!r} needs a task with one target to reach "
                                  f"({', '.join(t for t in TASKS if task_registry.get(t).reaches_target)}), "
                                  f"not {self.task!r}")
+        if self.end_at_target and not task.reaches_target:
+            raise ValueError(f"env setting end_at_target needs a task with one target to reach, not "
+                             f"{self.task!r}")
         if self.rewards.get("finish", 0) > 0 and not self.end_at_target:
             raise ValueError("reward term 'finish' pays the steps an arrival leaves unflown; it needs "
                              "env setting end_at_target = true")

@@ -238,7 +238,6 @@ class InsectVectorEnv(FlightVectorEnv):
         clipped = rewards.clipped_of(self.reward_names)
         self.reward_clipped = torch.tensor(clipped, device=self.device)
         self.reward_paid_once = not all(clipped)  # a host-side flag: no device sync per step
-        self.ends_at_target = bool(cfg.end_at_target and self.task.reaches_target)
         self.terms = torch.zeros(n, len(self.reward_names), **f32)
         self.weights = torch.tensor([cfg.rewards[k] for k in self.reward_names], **f32)
         self.reached = torch.zeros(n, dtype=torch.bool, device=self.device)
@@ -446,7 +445,7 @@ class InsectVectorEnv(FlightVectorEnv):
         first_reach = ~self.reached & (distance < self.reach_radius)
         self.reached |= first_reach
         self._reward(d, distance_before, distance, q_before, term, first_reach, diverged)
-        arrived = first_reach & ~term if self.ends_at_target else torch.zeros_like(term)
+        arrived = first_reach & ~term if self.config.end_at_target else torch.zeros_like(term)
         term = term | arrived
         self.terminated.copy_(term)
         self.truncated.copy_((self.steps >= self.max_steps) & ~term)
