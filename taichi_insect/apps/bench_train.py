@@ -63,8 +63,10 @@ def train_breakdown(num_envs: int, task: str = "goal", species=("hoverfly",), nu
         if env.camera is not None:
             env.camera.render_pose = _timed(spent, "camera", env.camera.render_pose)
         env.step = _timed(spent, "env_step", env.step)
-        model.get_action_and_value = _timed(spent, "policy_forward", model.get_action_and_value)
-        model.get_value = _timed(spent, "policy_forward", model.get_value)
+        # get_action_and_value calls get_value: marked, so the inner call is not counted twice
+        model.get_action_and_value = _timed(spent, "policy_forward", model.get_action_and_value,
+                                            inside="policy_forward")
+        model.get_value = _timed(spent, "policy_forward", model.get_value, inside="policy_forward")
         trainer.update = _timed(spent, "update", trainer.update, inside="update")
         trainer.update_weights = _timed(spent, "update", trainer.update_weights, inside="update")
         t0 = time.perf_counter()
