@@ -276,6 +276,42 @@ def test_observe_time_appends_the_fraction_of_the_episode_left(f32):
     assert float(info["final_obs"]["state"][0, -1]) == 0.0
 
 
+def test_spawn_speed_starts_level_flight_at_the_trim_of_that_speed(f32):
+    """spawn_speed_m_s: every reset starts in level flight along the heading, at the body pitch
+    of trim.solve at that speed; holding that trim's command keeps the speed and the pitch."""
+    from taichi_insect.physics import trim
+
+    speed = 1.0
+    env = make(task="goal", num_envs=3, action_set="extended", spawn_speed_m_s={"hoverfly": speed})
+    obs, _ = env.reset(seed=1)
+    sol = trim.solve(env.sim.species[0].path, speed_m_s=speed)
+    assert sol["converged"]
+    v = env.sim.velocity.double()
+    yaw = obs["state"][:, 5].double()
+    torch.testing.assert_close(v.norm(dim=-1), torch.full((3,), speed, dtype=torch.float64),
+                               atol=1e-6, rtol=0)
+    torch.testing.assert_close(torch.atan2(v[:, 1], v[:, 0]), yaw, atol=1e-5, rtol=0)
+    assert float(v[:, 2].abs().max()) < 1e-9 and float(yaw.abs().max()) > 1e-3  # random headings
+    torch.testing.assert_close(obs["state"][:, 4].double(),
+                               torch.full((3,), math.radians(sol["body_pitch_deg"]), dtype=torch.float64),
+                               atol=1e-5, rtol=0)
+    a = env.trim_action.clone()
+    a[:, 2:4] = (2 * (sol["frequency_hz"] - env.f_lo) / env.f_span - 1).float()
+    a[:, 4:6] = math.radians(sol["stroke_offset_deg"]) / env.offset_range
+    for _ in range(3):  # 12 wingbeats at the trim of that speed
+        obs, *_ = env.step(a.float())
+    assert float((env.sim.velocity.double().norm(dim=-1) - speed).abs().max()) < 0.05 * speed
+    pitch_error = obs["state"][:, 4].double() - math.radians(sol["body_pitch_deg"])
+    assert float(pitch_error.abs().max()) < math.radians(5)
+    rest = make(task="goal", num_envs=3)
+    rest.reset(seed=1)
+    assert float(rest.sim.velocity.abs().max()) == 0.0
+    with pytest.raises(ValueError, match=r"spawn_speed_m_s\['hoverfly'\] must be a number in \[0, 10\]"):
+        make(spawn_speed_m_s={"hoverfly": -1.0})
+    with pytest.raises(ValueError, match="spawn_speed_m_s names species 'bee'"):
+        make(spawn_speed_m_s={"bee": 1.0})
+
+
 def test_track_on_real_flights_uses_disjoint_train_and_test_segments(f32):
     """`trajectory = "flydra:train"`: the targets are real flight segments (relative to the
     start), picked per episode from the training ids only; the test ids are disjoint."""

@@ -88,6 +88,12 @@ class EnvConfig:
     episode_seconds: dict = field(default_factory=lambda: dict(DEFAULT_EPISODE_S))
     """Time limit per species (s) (others: 2); `avoid` extends it to 1.5 x the course length
     over the species' top speed."""
+    spawn_speed_m_s: dict = field(default_factory=dict)
+    """Spawn speed per species (m/s; others: 0, at rest): level flight along the spawn heading,
+    at the body pitch and wingbeat frequency (within the species' range) of the full trim at
+    that speed (trim.solve; physics v2). For insects that cannot hover (the Morpho trims in
+    range only from about 0.7 m/s on physics v2), a start at rest begins every episode with a
+    stall. Our option, not the paper's."""
     goal_radius_m: float = 0.5
     """`goal`: goals uniform in a ball of this radius around the start (m)."""
     goal_delta_m: float = 0.3
@@ -166,8 +172,12 @@ class EnvConfig:
             for name, value in getattr(self, key).items():
                 if not value > 0:
                     raise ValueError(f"env setting {key}[{name!r}] must be > 0; got {value!r}")
+        for name, value in self.spawn_speed_m_s.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 10:
+                raise ValueError(f"env setting spawn_speed_m_s[{name!r}] must be a number in [0, 10] m/s; "
+                                 f"got {value!r}")
         known = set(self.species) | set(DEFAULT_EPISODE_S)
-        for key in ("control_wingbeats", "episode_seconds", "latches_per_wingbeat"):
+        for key in ("control_wingbeats", "episode_seconds", "latches_per_wingbeat", "spawn_speed_m_s"):
             unknown = sorted(set(getattr(self, key)) - known)
             if unknown:
                 raise ValueError(f"env setting {key} names species {unknown[0]!r}, which is neither "

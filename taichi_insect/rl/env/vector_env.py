@@ -66,16 +66,17 @@ ACTION_NAMES = {"paper": ("A_l", "A_r", "f_l", "f_r"),
 
 @functools.lru_cache(maxsize=None)
 def trim_command(species_path: str, model: str, kinematics: str,
-                 dynamics: str = "coupled") -> tuple[float, float, float | None]:
+                 dynamics: str = "coupled", speed_m_s: float = 0.0) -> tuple[float, float, float | None]:
     """(frequency Hz, stroke-mean offset rad, body pitch rad or None) that hold the species'
-    weight (cached). With the coupled dynamics (physics v2) and the Fourier wingbeat, the full
-    trim (trim.solve: cycle-mean Fx = 0, Fz = W and pitching moment 0 together); otherwise
-    the tethered frequency at the species' flight pitch with no offset (the first milestone's
-    start, which the v1 policies were trained from)."""
+    weight (cached), in hover or in steady level flight at speed_m_s. With the coupled dynamics
+    (physics v2) and the Fourier wingbeat, the full trim (trim.solve: cycle-mean Fx = 0, Fz = W
+    and pitching moment 0 together); otherwise the tethered hover frequency at the species'
+    flight pitch with no offset (the first milestone's start, which the v1 policies were
+    trained from), whatever the speed."""
     from taichi_insect.physics import plausibility, trim
 
     if dynamics == "coupled" and kinematics == "fourier":
-        res = trim.solve(species_path, model=model)
+        res = trim.solve(species_path, speed_m_s=speed_m_s, model=model)
         if res["converged"]:
             return (res["frequency_hz"], math.radians(res["stroke_offset_deg"]),
                     math.radians(res["body_pitch_deg"]))
@@ -167,9 +168,18 @@ class InsectVectorEnv(FlightVectorEnv):
         if self.extended:  # the trim's stroke-mean offset, within the commandable range
             off = per_env([t[1] for t in trims]) / max(self.offset_range, 1e-12)
             self.trim_action = torch.cat([self.trim_action, off.clamp(-1.0, 1.0)[:, None].expand(n, 2)], -1)
-        # spawn attitude: the trim's body pitch where solved (else the species' flight pitch)
+        # spawn: at rest with the hover trim's body pitch where solved (else the species' flight
+        # pitch), or, with spawn_speed_m_s, in level flight along the heading at the trim of that
+        # speed (its pitch, and its frequency within the species' range, on both sides)
+        spawn_v = [float(cfg.spawn_speed_m_s.get(key, 0.0)) for key in keys]
+        spawn_trims = [t if v == 0 else trim_command(s.path, cfg.model, cfg.kinematics, cfg.dynamics, v)
+                       for t, s, v in zip(trims, sp, spawn_v)]
         self.spawn_pitch = np.array([s.body_pitch_rad if t[2] is None else t[2]
-                                     for t, s in zip(trims, sp)])[self.species_index]
+                                     for t, s in zip(spawn_trims, sp)])[self.species_index]
+        self.spawn_speed = np.array(spawn_v)[self.species_index]
+        self.spawn_frequency = np.array([min(max(t[0], s.frequency_range_hz[0]), s.frequency_range_hz[1])
+                                         if v > 0 else s.baseline_frequency_hz
+                                         for t, s, v in zip(spawn_trims, sp, spawn_v)])[self.species_index]
         if self.symmetric:  # (mean, half-difference) of each per-side pair; trim is symmetric
             self.trim_action[:, 1::2] = 0.0
         # statistics of Eqs 14-15
@@ -271,14 +281,15 @@ class InsectVectorEnv(FlightVectorEnv):
         times = np.arange(self.t_max + 1)[None] * period[:, None]
         tgt = self.task.targets(start, times, self.speeds[sel], u, self.scene, self.config, self.task_data,
                                 [self._species_names[i] for i in sel])
-        full = lambda a: np.broadcast_to(a, (self.num_envs,) + a.shape[1:]).copy()  # noqa: E731
         pos, yw = np.zeros((self.num_envs, 3)), np.zeros(self.num_envs)
         pos[sel], yw[sel] = start, yaw
         phase = np.zeros(self.num_envs)
         phase[sel] = u[:, 2]
         velocity = np.zeros((self.num_envs, 3))
+        v0 = self.spawn_speed[sel]
+        velocity[sel] = np.stack([v0 * np.cos(yaw), v0 * np.sin(yaw), np.zeros_like(v0)], 1)
         self.sim.reset(mask=mask, position=pos, pitch=self.spawn_pitch, yaw=yw, phase=phase,
-                       velocity=full(velocity))
+                       velocity=velocity, frequency=np.repeat(self.spawn_frequency[:, None], 2, 1))
         self.targets[idx] = torch.as_tensor(tgt, dtype=self.targets.dtype, device=self.device)
         if clock_offset:  # desynchronise the first episodes
             self.steps[idx] = torch.as_tensor((u[:, 0] * self.max_steps[idx].cpu().numpy() * 0.5)
