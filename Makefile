@@ -24,8 +24,13 @@ $(STAMP): pyproject.toml constraints.txt
 demo: $(STAMP)
 	$(PY) -m taichi_insect demo --out out/demo
 
+# the suite runs in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time
+# (--dist loadfile: a file's module-scoped fixtures and ordered tests stay together); 2 suits a
+# 2-core CPU (Taichi's CPU kernels are multithreaded too); TEST_WORKERS=0 runs it in one process
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(PY) -m pytest -q -ra
+	$(PY) -m pytest -q -ra -n $(TEST_WORKERS) --dist loadfile
 
 fuzz: $(STAMP)
 	TAICHI_INSECT_FUZZ=long $(PY) -m pytest -q -p no:cacheprovider tests/test_fuzz.py
