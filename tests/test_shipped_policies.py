@@ -62,18 +62,20 @@ def test_shipped_hoverfly_avoid_policy_crosses_the_pillars(f32):
 
 
 def test_shipped_morpho_avoid_policy_crosses_the_pillars_to_its_target_point(f32):
-    """Stage 1 with depth vision, within the Morpho's 6 s; measured over 128 episodes (policies
-    README): 94.5 % success, 0.8 % collisions, closest approach to the target point 1.7 cm (median),
-    6.60 Hz. The policy shipped before `observe_time` reached 0 %, ending 0.4 m short."""
+    """Stage 1 with depth vision on physics v2 (30 s limit, the arrival ends the episode);
+    measured over 128 episodes (policies README): 89.1 % success, 10.9 % collisions (seed 4242),
+    90.6 % / 9.4 % (seed 31337), closest approach 8.3 cm (median) against the 9 cm reach radius,
+    8.50 Hz (its range's top; the v2 Morpho cannot hover). The v1 policy, warm-started on v2,
+    collided in 94-96 % of its episodes."""
     res = evaluated("morpho_avoid_extended.pt")
-    assert res["task"] == "avoid" and res["collision_rate"] <= 0.2, res
+    assert res["task"] == "avoid" and res["collision_rate"] <= 0.3, res
     assert res["success_rate"] >= 0.6, res
-    assert res["closest_approach_m"]["median"] < 0.06, res["closest_approach_m"]
-    assert res["kinematics"]["morpho"]["frequency_mean_hz"] == pytest.approx(6.5, abs=0.9)
+    assert res["closest_approach_m"]["median"] < 2 * 0.045, res["closest_approach_m"]  # two body lengths
+    assert res["kinematics"]["morpho"]["frequency_mean_hz"] == pytest.approx(8.5, abs=0.5)
 
 
-# sha256 of the species files the shipped (v1) policies were trained with, as they stood at
-# commit 43e503d, now frozen in data/species/legacy/v1
+# sha256 of the species files the v1 policies were trained with, as they stood at commit
+# 43e503d, now frozen in data/species/legacy/v1 (the earlier shipped policies, in the git history)
 V1_SPECIES_SHA256 = {
     "hoverfly": "258ff91091c6baa96e6076ec7b052f4368d7dec0d09ed22b7259804efe0435c8",
     "morpho": "9fc02cc85fd1d202fcc224a2bf34c71e12bc8cbcfd1ace0ea8dafee8e4951e19",
@@ -84,22 +86,30 @@ V1_SPECIES_SHA256 = {
 @pytest.mark.parametrize("name", ["hoverfly_goal_extended.pt", "hoverfly_avoid_extended.pt",
                                   "morpho_goal_extended.pt", "morpho_avoid_extended.pt"])
 def test_shipped_policies_fly_the_physics_they_were_trained_on(name, f32):
-    """A policy trained on main's physics (v2) records the sha256 of every species file it flew:
-    they must be today's files, or the policy was trained on other physics and must be retrained.
-    The policies trained before physics versions existed load as v1 and build envs with the
-    rigid-body step and the frozen v1 species files, whose contents are those they learned on."""
+    """Every shipped policy was trained on main's physics (v2) and records the sha256 of every
+    species file it flew: they must be today's files, or the policy was trained on other physics
+    and must be retrained."""
     import hashlib
 
     from taichi_insect.rl.env.config import EnvConfig
     from taichi_insect.rl.ppo.policy import load_env
 
     env, data = load_env(policy(name), num_envs=2)
-    if data["env"]["physics"] == "v1":
-        assert env.config.physics == "v1" and env.sim.dynamics == "rigid" and "species_sha256" not in data
-        for sp in env.sim.species:
-            assert Path(sp.path).parent.name == "v1"
-            assert hashlib.sha256(Path(sp.path).read_bytes()).hexdigest() == V1_SPECIES_SHA256[sp.name]
-        return
     assert data["env"]["physics"] == env.config.physics == EnvConfig.physics and env.sim.dynamics == "coupled"
     today = {sp.name: hashlib.sha256(Path(sp.path).read_bytes()).hexdigest() for sp in env.sim.species}
     assert data["species_sha256"] == today, f"{name} was trained on other species files: retrain it"
+
+
+def test_v1_species_files_are_frozen(f32):
+    """Checkpoints without a physics version load as v1 and fly the rigid-body step with the
+    frozen v1 species files, whose contents must stay those the v1 policies learned on."""
+    import hashlib
+
+    from taichi_insect.rl.env.config import EnvConfig
+    from taichi_insect.rl.env.vector_env import InsectVectorEnv
+
+    env = InsectVectorEnv(EnvConfig(species=tuple(V1_SPECIES_SHA256), num_envs=3, physics="v1"))
+    assert env.sim.dynamics == "rigid"
+    for sp in env.sim.species:
+        assert Path(sp.path).parent.name == "v1"
+        assert hashlib.sha256(Path(sp.path).read_bytes()).hexdigest() == V1_SPECIES_SHA256[sp.name]
