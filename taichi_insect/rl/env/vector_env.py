@@ -149,14 +149,15 @@ class InsectVectorEnv(FlightVectorEnv):
         self.amp_lo, self.amp_span = amp_lo[:, None], (amp_hi - amp_lo)[:, None]
         self.f_lo, self.f_span = f_lo[:, None], (f_hi - f_lo)[:, None]
         trims = [trim_command(s.path, cfg.model, cfg.kinematics, cfg.dynamics) for s in sp]
-        trim_f = per_env([min(max(t[0], s.frequency_range_hz[0]), s.frequency_range_hz[1])
-                          for t, s in zip(trims, sp)])
+
+        def in_range_hz(f, s):  # a frequency clamped to species s's range
+            return min(max(f, s.frequency_range_hz[0]), s.frequency_range_hz[1])
+
+        trim_f = per_env([in_range_hz(t[0], s) for t, s in zip(trims, sp)])
         # a trim frequency outside the species' range is clamped to it; the amplitude then keeps
         # the product f x A of the trim (the force scales with the square of the wing speed), so
         # that a fresh policy still starts near hover
-        trim_a = per_env([s.baseline_amplitude_rad * t[0] / min(max(t[0], s.frequency_range_hz[0]),
-                                                                 s.frequency_range_hz[1])
-                          for t, s in zip(trims, sp)])
+        trim_a = per_env([s.baseline_amplitude_rad * t[0] / in_range_hz(t[0], s) for t, s in zip(trims, sp)])
         self.trim_action = torch.stack([2 * (trim_a - amp_lo) / (amp_hi - amp_lo) - 1] * 2
                                        + [2 * (trim_f - f_lo) / (f_hi - f_lo) - 1] * 2, -1)
         self.trim_action = torch.clamp(self.trim_action, -1.0, 1.0)
@@ -177,8 +178,7 @@ class InsectVectorEnv(FlightVectorEnv):
         self.spawn_pitch = np.array([s.body_pitch_rad if t[2] is None else t[2]
                                      for t, s in zip(spawn_trims, sp)])[self.species_index]
         self.spawn_speed = np.array(spawn_v)[self.species_index]
-        self.spawn_frequency = np.array([min(max(t[0], s.frequency_range_hz[0]), s.frequency_range_hz[1])
-                                         if v > 0 else s.baseline_frequency_hz
+        self.spawn_frequency = np.array([in_range_hz(t[0], s) if v > 0 else s.baseline_frequency_hz
                                          for t, s, v in zip(spawn_trims, sp, spawn_v)])[self.species_index]
         if self.symmetric:  # (mean, half-difference) of each per-side pair; trim is symmetric
             self.trim_action[:, 1::2] = 0.0
