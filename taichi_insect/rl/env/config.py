@@ -172,8 +172,8 @@ class EnvConfig:
             for name, value in getattr(self, key).items():
                 if not value > 0:
                     raise ValueError(f"env setting {key}[{name!r}] must be > 0; got {value!r}")
-        for name, value in self.spawn_speed_m_s.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 10:
+        for name, value in self.spawn_speed_m_s.items():  # finite numbers: check_field_types
+            if not 0 <= value <= 10:
                 raise ValueError(f"env setting spawn_speed_m_s[{name!r}] must be a number in [0, 10] m/s; "
                                  f"got {value!r}")
         known = set(self.species) | set(DEFAULT_EPISODE_S)
