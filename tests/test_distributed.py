@@ -163,6 +163,41 @@ def test_c_a_killed_rank_is_named_and_the_checkpoint_stays_good(killed):
     assert not list((run / "checkpoints").glob(".*tmp*"))
 
 
+class DictStore:
+    """The few calls `lost_contact` makes of the rendezvous store, on a dict."""
+
+    def __init__(self):
+        self.d = {}
+
+    def set(self, k, v):
+        self.d[k] = v.encode()
+
+    def check(self, keys):
+        return all(k in self.d for k in keys)
+
+    def get(self, k):
+        return self.d[k]
+
+
+def test_a_rank_whose_end_shows_in_proc_only_after_its_sockets_closed_is_still_named_ended(monkeypatch):
+    """The race the killed-rank test met under load: the peer's socket is closed (the collective
+    fails) a moment before /proc shows the process ended, so the first look finds nobody ended."""
+    store, looks = DictStore(), []
+
+    def dead_here(_store, k):
+        looks.append(k)
+        return [1] if len(looks) >= 3 else []  # the third look sees rank 1 ended
+
+    for name, value in (("_store", lambda: store), ("_dead_here", dead_here), ("rank", lambda: 0),
+                        ("world_size", lambda: 2)):
+        monkeypatch.setattr(distributed, name, value)
+    monkeypatch.setenv(distributed.GRACE_ENV, "5")
+    msg = str(distributed.lost_contact(RuntimeError("[x] Connection reset by peer. more"), "an all-reduce"))
+    assert msg == "rank 0 of 2: lost contact with rank 1 (its process ended) during an all-reduce " \
+                  "(Connection reset by peer)", msg
+    assert len(looks) == 3  # it stopped looking as soon as every rank was accounted for
+
+
 def test_b_resume_after_the_kill_equals_the_uninterrupted_run(killed, uninterrupted):
     run, _ = killed
     full, _ = uninterrupted

@@ -362,17 +362,19 @@ def lost_contact(exc: BaseException, what: str) -> RankFailure:
     try:
         store = _store()
         store.set(_key(f"alive/{me}"), "1")
-        gone = dict.fromkeys(_dead_here(store, k), "its process ended")
-        if not gone:
-            deadline, known = time.monotonic() + float(os.environ.get(GRACE_ENV, "3")), {me}
-            while True:  # until every rank is alive or told its error, or the grace is over
-                known |= {r for r in range(k) if store.check([_key(f"alive/{r}")])
-                          or store.check([_key(f"failed/{r}")])}
-                if len(known) == k or time.monotonic() > deadline:
-                    break
-                time.sleep(0.05)
-            gone = {r: "it did not answer: died or hung" for r in range(k)
-                    if not store.check([_key(f"alive/{r}")])}
+        # A killed rank's sockets close while the kernel tears it down, a little before /proc shows it
+        # ended: so look for ended processes again on every pass of the wait, not only once.
+        deadline, known = time.monotonic() + float(os.environ.get(GRACE_ENV, "3")), {me}
+        while True:  # until every rank is alive, told its error or ended, or the grace is over
+            dead = _dead_here(store, k)
+            known |= set(dead) | {r for r in range(k) if store.check([_key(f"alive/{r}")])
+                                  or store.check([_key(f"failed/{r}")])}
+            if len(known) == k or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+        gone = dict.fromkeys(dead, "its process ended")
+        gone |= {r: "it did not answer: died or hung" for r in range(k)
+                 if r not in gone and not store.check([_key(f"alive/{r}")])}
         for r in gone:  # its own error, when it could tell
             if store.check([_key(f"failed/{r}")]):
                 gone[r] = store.get(_key(f"failed/{r}")).decode()
