@@ -25,8 +25,9 @@ edge), s (span) and n (normal):
   forces (bumblebee CFD, held-out wingbeat: `full` 0.41 with v_t, 0.35 with V). The term
   is continuous in v, and mirror-symmetric wings give exactly mirrored forces.
 
-Each term is returned per unit coefficient so that fitting (force linear in C_Pa, C_D0,
-C_r) and simulation share one function.
+All of these forces lie in the chord-normal plane, so the kernels compute them as two
+components (f.n, f.t) from v.n and v.t (`element_force_nt`); the float64 reference
+(physics/reference.py) keeps the terms per unit coefficient, in three dimensions, for fitting.
 
 Model `qsm` (model id 3, taichi_insect/physics/qsm.py: the terms, their sources and bounds) is a
 richer force linear in 15 coefficients; `element_force` evaluates either model for one
@@ -44,59 +45,45 @@ PI = 3.141592653589793
 
 
 @ti.func
-def element_force_terms(v, a_n, w_span, t, n, chord, dr, rho):
-    """4x3 matrix of force terms (body coordinates, N per unit coefficient).
-
-    Row 0: coefficient of C_Pa; row 1: of C_D0; row 2: added mass (no coefficient);
-    row 3: coefficient of C_r.
-    """
-    v_n = v.dot(n)
-    v_t = v.dot(t)
+def paper_force_nt(model, v_n, v_t, a_n, w_span, chord, dr, rho, c_pa, c_d0, c_r, c_am):
+    """Element force of a paper variant (qs, qs_am: + c_am x added mass, full: + rotational
+    circulation) as its components along the wing normal and chord: vec2 (f.n, f.t), N.
+    Every term lies in the chord-normal plane (module doc)."""
     speed = ti.sqrt(v_n * v_n + v_t * v_t)
     q = -0.5 * rho * chord * dr * speed
-    f_pa = q * v_n * n
-    f_d0 = q * (v_n * n + v_t * t)
-    f_am = -0.25 * PI * rho * chord * chord * dr * a_n * n
-    f_rot = -rho * chord * chord * dr * w_span * speed * n
-    out = ti.Matrix.zero(float, 4, 3)
-    for c in ti.static(range(3)):
-        out[0, c] = f_pa[c]
-        out[1, c] = f_d0[c]
-        out[2, c] = f_am[c]
-        out[3, c] = f_rot[c]
-    return out
+    f_n = (c_pa + c_d0) * q * v_n
+    f_t = c_d0 * q * v_t
+    if model >= QS_AM:
+        f_n += c_am * (-0.25 * PI * rho * chord * chord * dr * a_n)
+    if model >= FULL:
+        f_n += c_r * (-rho * chord * chord * dr * w_span * speed)
+    return ti.Vector([f_n, f_t])
 
 
 @ti.func
-def combine_terms(terms, c_pa, c_d0, c_r, c_am, model):
-    """Total element force (vec3) of a model variant: qs, qs_am (+ c_am x added mass),
-    full (+ rotational circulation)."""
-    f = c_pa * ti.Vector([terms[0, 0], terms[0, 1], terms[0, 2]]) \
-        + c_d0 * ti.Vector([terms[1, 0], terms[1, 1], terms[1, 2]])
-    if model >= QS_AM:
-        f += c_am * ti.Vector([terms[2, 0], terms[2, 1], terms[2, 2]])
-    if model >= FULL:
-        f += c_r * ti.Vector([terms[3, 0], terms[3, 1], terms[3, 2]])
-    return f
+def qs_velocity_jacobian_nt(v_n, v_t, c_pa, c_d0, chord, dr, rho):
+    """d F_qs / d v of one element in the chord-normal plane: 2x2, rows and columns (n, t),
+    N s/m. F_qs = -k V M v with k = rho c dr / 2, M = diag(C_Pa + C_D0, C_D0) and V the
+    speed in that plane, so dF/dv = -k [ (M v) v^T / V + V M ]; the 3x3 Jacobian is
+    B J B^T with B = [n t] (F depends on v only through v.n and v.t)."""
+    speed = ti.sqrt(v_n * v_n + v_t * v_t)
+    out = ti.Matrix.zero(float, 2, 2)
+    if speed > 0.0:
+        k = 0.5 * rho * chord * dr
+        a_n = c_pa + c_d0
+        m_v = ti.Vector([a_n * v_n, c_d0 * v_t])
+        p_v = ti.Vector([v_n, v_t])
+        out = -k * (m_v.outer_product(p_v) / speed + speed * ti.Matrix([[a_n, 0.0], [0.0, c_d0]]))
+    return out
 
 
 @ti.func
 def qs_velocity_jacobian(v, t, n, c_pa, c_d0, chord, dr, rho):
-    """d F_qs / d v of one element (3x3, N s/m): F_qs = -k V M v with k = rho c dr / 2,
-    M = (C_Pa + C_D0) n n^T + C_D0 t t^T and V the speed in the chord-normal plane, so
-    dF/dv = -k [ (M v)(P v)^T / V + V M ], P v the projection of v on that plane."""
-    v_n = v.dot(n)
-    v_t = v.dot(t)
-    speed = ti.sqrt(v_n * v_n + v_t * v_t)
-    out = ti.Matrix.zero(float, 3, 3)
-    if speed > 0.0:
-        k = 0.5 * rho * chord * dr
-        a_n = c_pa + c_d0
-        m_v = a_n * v_n * n + c_d0 * v_t * t
-        p_v = v_n * n + v_t * t
-        out = -k * (m_v.outer_product(p_v) / speed
-                    + speed * (a_n * n.outer_product(n) + c_d0 * t.outer_product(t)))
-    return out
+    """d F_qs / d v of one element (3x3, N s/m, body coordinates): B J B^T of
+    `qs_velocity_jacobian_nt`, B = [n t]."""
+    j = qs_velocity_jacobian_nt(v.dot(n), v.dot(t), c_pa, c_d0, chord, dr, rho)
+    b = ti.Matrix.cols([n, t])
+    return b @ j @ b.transpose()
 
 
 @ti.func
@@ -114,25 +101,26 @@ def qsm_coefficients(body: ti.template(), sid):
 
 
 @ti.func
-def qsm_force(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr, rho, q, v_soft):
-    """Element force (vec3, N) of the qsm model (taichi_insect/physics/qsm.py) with coefficients q.
+def qsm_force_nt(v_n, v_t, a_n, vn_dot, wd_span, a_t, w_span, chord, x_mid, x_le, dr, rho, q, v_soft):
+    """Element force of the qsm model (taichi_insect/physics/qsm.py) with coefficients q, as
+    its components along the wing normal and chord: vec2 (f.n, f.t), N.
 
-    a_n: rate of change of v.n (a.n + v.dn/dt); vn_dot: its part v.dn/dt; wd_span: the wing's
-    angular acceleration about its span axis relative to the body; a_t: rate of change of
-    v.t; w_span: angular velocity about the span axis; x_mid, x_le: half chord and leading
-    edge from the span axis (m); v_soft: the softening speed of the speed-change terms (m/s).
+    v_n, v_t: the element's velocity relative to the air along n and t; a_n: rate of change
+    of v.n (a.n + v.dn/dt); vn_dot: its part v.dn/dt; wd_span: the wing's angular
+    acceleration about its span axis relative to the body; a_t: rate of change of v.t;
+    w_span: angular velocity about the span axis; x_mid, x_le: half chord and leading edge
+    from the span axis (m); v_soft: the softening speed of the speed-change terms (m/s).
+    In (n, t) components the flow direction is along = (v_n, v_t), across = (v_t, -v_n).
     """
-    v_n = v.dot(n)
-    v_t = v.dot(t)
     speed = ti.sqrt(v_n * v_n + v_t * v_t)
-    f = ti.Vector([0.0, 0.0, 0.0])
+    f = ti.Vector([0.0, 0.0])
     m_a = -0.25 * PI * rho * chord * chord * dr
     if speed > 0.0:
         u = v_n * v_n / (speed * speed)
         b0, b1, b2 = (1.0 - u) * (1.0 - u), 2.0 * u * (1.0 - u), u * u
         k = -0.5 * rho * chord * dr
-        along = v_n * n + v_t * t
-        across = v_t * n - v_n * t
+        along = ti.Vector([v_n, v_t])
+        across = ti.Vector([v_t, -v_n])
         lift = (k * 2.0 * v_n * v_t / speed) * across
         drag = (k * speed) * along
         f = (q[0] * b0 + q[1] * b1 + q[2] * b2) * lift + (q[3] * b0 + q[4] * b1 + q[5] * b2) * drag
@@ -145,25 +133,35 @@ def qsm_force(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr
     a_pacc = -x_mid * wd_span
     a_prate = w_span * v_t
     a_normal = q[8] * (a_n - vn_dot - a_pacc) + q[9] * (vn_dot - a_prate) + q[10] * a_pacc + q[11] * a_prate
-    f += (-q[6] * rho * chord * chord * dr * w_span * speed
-          + q[7] * 0.5 * rho * dr * drag_moment * w_span * ti.abs(w_span) + m_a * a_normal) * n
-    f += (q[12] * m_a * a_t) * t
+    f[0] += -q[6] * rho * chord * chord * dr * w_span * speed \
+        + q[7] * 0.5 * rho * dr * drag_moment * w_span * ti.abs(w_span) + m_a * a_normal
+    f[1] += q[12] * m_a * a_t
+    return f
+
+
+@ti.func
+def element_force_nt(rich: ti.template(), model, v_n, v_t, a_n, vn_dot, wd_span, a_t, w_span, chord,
+                     x_mid, x_le, dr, rho, c_pa, c_d0, c_r, c_am, q, v_soft):
+    """Element force as vec2 (f.n, f.t), N: qsm when `rich` (a compile-time flag: the kernels
+    are built once for the paper's variants, selected at run time by `model`, and once for
+    qsm, so the paper's step pays nothing for qsm), else the paper's variant `model`."""
+    f = ti.Vector([0.0, 0.0])
+    if ti.static(rich):
+        f = qsm_force_nt(v_n, v_t, a_n, vn_dot, wd_span, a_t, w_span, chord, x_mid, x_le, dr, rho, q,
+                         v_soft)
+    else:
+        f = paper_force_nt(model, v_n, v_t, a_n, w_span, chord, dr, rho, c_pa, c_d0, c_r, c_am)
     return f
 
 
 @ti.func
 def element_force(rich: ti.template(), model, v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord,
                   x_mid, x_le, dr, rho, c_pa, c_d0, c_r, c_am, q, v_soft):
-    """Element force (vec3, N): qsm when `rich` (a compile-time flag: the kernels are built
-    once for the paper's variants, selected at run time by `model`, and once for qsm, so the
-    paper's step pays nothing for qsm), else the paper's variant `model`."""
-    f = ti.Vector([0.0, 0.0, 0.0])
-    if ti.static(rich):
-        f = qsm_force(v, a_n, vn_dot, wd_span, a_t, w_span, t, n, chord, x_mid, x_le, dr, rho, q, v_soft)
-    else:
-        f = combine_terms(element_force_terms(v, a_n, w_span, t, n, chord, dr, rho), c_pa, c_d0, c_r, c_am,
-                          model)
-    return f
+    """Element force (vec3, N, body coordinates) of `element_force_nt` for a velocity v
+    relative to the air (vec3) and wing axes t, n."""
+    f = element_force_nt(rich, model, v.dot(n), v.dot(t), a_n, vn_dot, wd_span, a_t, w_span, chord, x_mid,
+                         x_le, dr, rho, c_pa, c_d0, c_r, c_am, q, v_soft)
+    return f[0] * n + f[1] * t
 
 
 @ti.func

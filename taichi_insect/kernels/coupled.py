@@ -49,6 +49,7 @@ from taichi_insect.kernels import layout as L
 
 ROS2_GAMMA = 1.7071067811865475  # 1 + 1/sqrt(2)
 PI = 3.141592653589793
+MAX_PAIRS = 2  # wing pairs per species (physics/species.py MAX_WING_PAIRS)
 
 
 @ti.func
@@ -157,7 +158,10 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
         wdot = ti.Vector([0.0, 0.0, 0.0])
         f_world = ti.Vector([0.0, 0.0, 0.0])
         torque = ti.Vector([0.0, 0.0, 0.0])
-        for _ in range(steps):
+        # the wings' poses at a substep's end (its stage 2) are those at the next one's start:
+        # kept here, row 2 * side + pair, the 5x3 pose flattened row by row
+        poses = ti.Matrix.zero(float, 2 * MAX_PAIRS, 15)
+        for substep in range(steps):
             sides_next = sides
             for sd in ti.static(range(2)):
                 side_state = ti.Vector([sides[sd, j] for j in ti.static(range(wingbeat.N_WB_STATE))])
@@ -210,12 +214,26 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                     side_state = ti.Vector.zero(float, wingbeat.N_WB_STATE)
                     for j in ti.static(range(wingbeat.N_WB_STATE)):
                         side_state[j] = sides[sd, j] if stage == 0 else sides_next[sd, j]
-                    prof = wingbeat.command_profile(side_state, tau, gamma, latches, variant)
-                    off = wingbeat.offset_profile(side_state, tau, gamma, latches, variant)
+                    fresh = stage == 1 or substep == 0  # else the pose is the last substep's stage 2
+                    prof = ti.Vector.zero(float, 5)
+                    off = ti.Vector.zero(float, 3)
+                    if fresh:
+                        prof = wingbeat.command_profile(side_state, tau, gamma, latches, variant)
+                        off = wingbeat.offset_profile(side_state, tau, gamma, latches, variant)
                     mirror = 1.0 - 2.0 * sd
                     for p in range(n_pairs):
-                        wf = wing_pose(body, pair, coeff, sid, p, sd, prof, off, side_state[wingbeat.PHASE],
-                                       variant)
+                        row = 2 * sd + p
+                        wf = ti.Matrix.zero(float, 5, 3)
+                        if fresh:
+                            wf = wing_pose(body, pair, coeff, sid, p, sd, prof, off,
+                                           side_state[wingbeat.PHASE], variant)
+                            for a in ti.static(range(5)):
+                                for b in ti.static(range(3)):
+                                    poses[row, 3 * a + b] = wf[a, b]
+                        else:
+                            for a in ti.static(range(5)):
+                                for b in ti.static(range(3)):
+                                    wf[a, b] = poses[row, 3 * a + b]
                         t_ax = ti.Vector([wf[0, 0], wf[0, 1], wf[0, 2]])
                         s_ax = ti.Vector([wf[1, 0], wf[1, 1], wf[1, 2]])
                         n_ax = ti.Vector([wf[2, 0], wf[2, 1], wf[2, 2]])
@@ -248,43 +266,93 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                             j_h = j_b + m_w * (lc.dot(lc) * eye - lc.outer_product(lc))
                             wing_power = w_w.dot(j_h @ wd_w + w_w.cross(j_h @ w_w))
                             p_inertial += wing_power
-                        w_span = (w_w + w_s).dot(s_ax)
-                        n_dot = (w_w + w_s).cross(n_ax)
-                        t_dot = (w_w + w_s).cross(t_ax)
+                        # Every element's kinematics is affine in its place (x_mid, r) on the
+                        # wing: lever = x t + r s, v = v0 + Omega x lever, and so are its normal
+                        # and chordwise accelerations; each is (value at the hinge, d/dx, d/dr).
+                        omega = w_s + w_w
+                        w_span = omega.dot(s_ax)
                         wd_span = wd_w.dot(s_ax)
+                        n_dot = omega.cross(n_ax)
+                        t_dot = omega.cross(t_ax)
+                        v0 = -u_air_b + w_s.cross(hinge)
+                        v_x = omega.cross(t_ax)
+                        v_r = omega.cross(s_ax)
+                        a0 = w_s.cross(w_s.cross(hinge))
+                        a_x = w_s.cross(w_s.cross(t_ax)) + 2.0 * w_s.cross(w_w.cross(t_ax)) \
+                            + wd_w.cross(t_ax) + w_w.cross(w_w.cross(t_ax))
+                        a_r = w_s.cross(w_s.cross(s_ax)) + 2.0 * w_s.cross(w_w.cross(s_ax)) \
+                            + wd_w.cross(s_ax) + w_w.cross(w_w.cross(s_ax))
+                        vn = ti.Vector([v0.dot(n_ax), v_x.dot(n_ax), v_r.dot(n_ax)])
+                        vt = ti.Vector([v0.dot(t_ax), v_x.dot(t_ax), v_r.dot(t_ax)])
+                        vnd = ti.Vector([v0.dot(n_dot), v_x.dot(n_dot), v_r.dot(n_dot)])
+                        an = ti.Vector([a0.dot(n_ax), a_x.dot(n_ax), a_r.dot(n_ax)]) + vnd
+                        at = ti.Vector([a0.dot(t_ax), a_x.dot(t_ax), a_r.dot(t_ax)]) \
+                            + ti.Vector([v0.dot(t_dot), v_x.dot(t_dot), v_r.dot(t_dot)])
+                        # sums over the elements: force (n, t), its first moments in x and r,
+                        # and the damping Jacobian's moments (2x2 in (n, t)): 1, x, r, xx, xr, rr
+                        f_nt = ti.Vector([0.0, 0.0])
+                        m_x = ti.Vector([0.0, 0.0])
+                        m_r = ti.Vector([0.0, 0.0])
+                        j0 = ti.Matrix.zero(float, 2, 2)
+                        jx = ti.Matrix.zero(float, 2, 2)
+                        jr = ti.Matrix.zero(float, 2, 2)
+                        jxx = ti.Matrix.zero(float, 2, 2)
+                        jxr = ti.Matrix.zero(float, 2, 2)
+                        jrr = ti.Matrix.zero(float, 2, 2)
                         elements = ti.cast(pair[sid, p, L.N_ELEMS], ti.i32)
                         for k in range(elements):
                             chord = elem[sid, p, k, L.ECHORD]
                             dr = elem[sid, p, k, L.EDR]
                             x_mid = elem[sid, p, k, L.EXMID]
-                            lever = x_mid * t_ax + elem[sid, p, k, L.ER] * s_ax
-                            pe = hinge + lever
-                            w_lev = w_w.cross(lever)
-                            v = -u_air_b + w_s.cross(pe) + w_lev
-                            a_known = w_s.cross(w_s.cross(pe)) + 2.0 * w_s.cross(w_lev) \
-                                + wd_w.cross(lever) + w_w.cross(w_lev)
-                            vn_dot = v.dot(n_dot)
-                            a_n = a_known.dot(n_ax) + vn_dot
-                            a_t = a_known.dot(t_ax) + v.dot(t_dot)
-                            f = aero.element_force(rich, model, v, a_n, vn_dot, wd_span, a_t, w_span,
-                                                   t_ax, n_ax, chord, x_mid, elem[sid, p, k, L.EXLE], dr,
-                                                   rho, c_pa, c_d0, c_r, c_am, qsm_c, v_soft)
-                            tq = pe.cross(f)
-                            f_gen += f
-                            t_gen += tq
-                            f_aero += f
-                            t_aero += tq
-                            wing_power -= f.dot(w_lev)
-                            p_aero -= f.dot(w_lev)
+                            r_el = elem[sid, p, k, L.ER]
+                            v_n = vn[0] + x_mid * vn[1] + r_el * vn[2]
+                            v_t = vt[0] + x_mid * vt[1] + r_el * vt[2]
+                            vn_dot = vnd[0] + x_mid * vnd[1] + r_el * vnd[2]
+                            a_n = an[0] + x_mid * an[1] + r_el * an[2]
+                            a_t = at[0] + x_mid * at[1] + r_el * at[2]
+                            f = aero.element_force_nt(rich, model, v_n, v_t, a_n, vn_dot, wd_span, a_t,
+                                                      w_span, chord, x_mid, elem[sid, p, k, L.EXLE], dr, rho,
+                                                      c_pa, c_d0, c_r, c_am, qsm_c, v_soft)
+                            f_nt += f
+                            m_x += x_mid * f
+                            m_r += r_el * f
                             if stage == 0:  # W is formed at the first stage only
-                                jv = aero.qs_velocity_jacobian(v, t_ax, n_ax, damp[0], damp[1], chord, dr,
-                                                               rho)
-                                sk = frames.skew(pe)
-                                jv_sk = jv @ sk
-                                d11 += jv
-                                d12 -= jv_sk
-                                d21 += sk @ jv
-                                d22 -= sk @ jv_sk
+                                jv = aero.qs_velocity_jacobian_nt(v_n, v_t, damp[0], damp[1], chord, dr, rho)
+                                j0 += jv
+                                jx += x_mid * jv
+                                jr += r_el * jv
+                                jxx += (x_mid * x_mid) * jv
+                                jxr += (x_mid * r_el) * jv
+                                jrr += (r_el * r_el) * jv
+                        # back to body coordinates: f = f_n n + f_t t at p = hinge + x t + r s
+                        f = f_nt[0] * n_ax + f_nt[1] * t_ax
+                        tq = hinge.cross(f) + m_x[0] * t_ax.cross(n_ax) + m_r[0] * s_ax.cross(n_ax) \
+                            + m_r[1] * s_ax.cross(t_ax)
+                        f_gen += f
+                        t_gen += tq
+                        f_aero += f
+                        t_aero += tq
+                        # the power against the wing's motion relative to the body, -sum f.(w_w x lever)
+                        wt = w_w.cross(t_ax)
+                        ws = w_w.cross(s_ax)
+                        p_el = -(m_x[0] * wt.dot(n_ax) + m_x[1] * wt.dot(t_ax) + m_r[0] * ws.dot(n_ax)
+                                 + m_r[1] * ws.dot(t_ax))
+                        wing_power += p_el
+                        p_aero += p_el
+                        if stage == 0:
+                            # D = sum of the element blocks [[J, -J [p]x], [[p]x J, -[p]x J [p]x]]
+                            # with J = B j B^T, B = [n t], [p]x B = c_h + x c_t + r c_s
+                            b = ti.Matrix.cols([n_ax, t_ax])
+                            c_h = ti.Matrix.cols([hinge.cross(n_ax), hinge.cross(t_ax)])
+                            c_t = ti.Matrix.cols([t_ax.cross(n_ax), ti.Vector([0.0, 0.0, 0.0])])
+                            c_s = ti.Matrix.cols([s_ax.cross(n_ax), s_ax.cross(t_ax)])
+                            left = c_h @ j0 + c_t @ jx + c_s @ jr  # sum [p]x B j
+                            d11 += b @ j0 @ b.transpose()
+                            d21 += left @ b.transpose()
+                            d12 += b @ (j0 @ c_h.transpose() + jx @ c_t.transpose() + jr @ c_s.transpose())
+                            d22 += left @ c_h.transpose() \
+                                + (c_h @ jx + c_t @ jxx + c_s @ jxr) @ c_t.transpose() \
+                                + (c_h @ jr + c_t @ jxr + c_s @ jrr) @ c_s.transpose()
                         if model >= aero.QS_AM:
                             # sum over the elements of k g g^T, g = (n, p x n), p = hinge + x t + r s,
                             # from the wing's added-mass moments (layout.AM0..)
