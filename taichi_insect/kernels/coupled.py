@@ -37,6 +37,15 @@ stays stable at any dt (L-stable with the exact J). In body coordinates
 W^-1 f = (M - gamma dt D)^-1 M f, D = dF_qs / d(v, w) (6x6). The position and the
 quaternion see no W (Heun's rule); the quaternion is normalised after each stage.
 
+Cost (same results, fewer operations): every blade element's velocity and accelerations
+are affine in its place (x, r) on the wing and every element force lies in the wing's
+chord-normal plane, so the element loop does scalar work in (n, t) components and sums the
+force's first moments and the damping Jacobian's 2x2 moments (weights 1, x, r, xx, xr, rr);
+each wing's force, torque, power and D blocks are assembled from those sums. The wing poses
+and the mass matrix at a substep's second stage are those at the next substep's first (they
+depend on the wings' prescribed motion alone), so they are kept, and W is factored once
+per substep for both stages.
+
 Diagnostics: `diag` holds the aerodynamic force and torque at each substep's start (the
 added-mass part due to the body's own acceleration is in the mass matrix, not in them),
 the effective acceleration of the last substep, and the powers of kernels/layout.py.
@@ -63,12 +72,18 @@ def added_mass_blocks(k, axis, s0, p1, p2):
 
 
 @ti.func
-def solve_blocks(a11, a12, a21, a22, f, g):
-    """Solve [[a11, a12], [a21, a22]] (x, y) = (f, g) with 3x3 blocks through the Schur
-    complement of a11 (a11 = the insect's mass plus its added mass: well conditioned): vec6."""
+def factor_blocks(a11, a12, a21, a22):
+    """The inverses of a11 and of its Schur complement a22 - a21 a11^-1 a12, which solve
+    [[a11, a12], [a21, a22]] (x, y) = (f, g) with 3x3 blocks (`solve_factored`; a11 = the
+    insect's mass plus its added mass: well conditioned)."""
     a11_inv = a11.inverse()
-    s = a22 - a21 @ a11_inv @ a12
-    y = s.inverse() @ (g - a21 @ (a11_inv @ f))
+    return a11_inv, (a22 - a21 @ a11_inv @ a12).inverse()
+
+
+@ti.func
+def solve_factored(a11_inv, s_inv, a12, a21, f, g):
+    """(x, y) of the block system factored by `factor_blocks`: vec6."""
+    y = s_inv @ (g - a21 @ (a11_inv @ f))
     x = a11_inv @ (f - a12 @ y)
     return ti.Vector([x[0], x[1], x[2], y[0], y[1], y[2]])
 
@@ -161,6 +176,11 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
         # the wings' poses at a substep's end (its stage 2) are those at the next one's start:
         # kept here, row 2 * side + pair, the 5x3 pose flattened row by row
         poses = ti.Matrix.zero(float, 2 * MAX_PAIRS, 15)
+        # and so is the mass matrix, which depends on the wings' poses alone (body coordinates)
+        mc_11 = eye
+        mc_12 = eye
+        mc_21 = eye
+        mc_22 = eye
         for substep in range(steps):
             sides_next = sides
             for sd in ti.static(range(2)):
@@ -181,6 +201,8 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
             w_12 = eye
             w_21 = eye
             w_22 = eye
+            w_inv11 = eye
+            w_inv_s = eye
             k1_v = ti.Vector([0.0, 0.0, 0.0])
             k1_w = ti.Vector([0.0, 0.0, 0.0])
             k1_q = ti.Vector([0.0, 0.0, 0.0, 0.0])
@@ -210,11 +232,11 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                 p_aero = 0.0
                 p_inertial = 0.0
                 p_total = 0.0
+                fresh = stage == 1 or substep == 0  # else the poses and M are the last substep's stage 2
                 for sd in range(2):  # a loop, not unrolled: one copy of the wing code
                     side_state = ti.Vector.zero(float, wingbeat.N_WB_STATE)
                     for j in ti.static(range(wingbeat.N_WB_STATE)):
                         side_state[j] = sides[sd, j] if stage == 0 else sides_next[sd, j]
-                    fresh = stage == 1 or substep == 0  # else the pose is the last substep's stage 2
                     prof = ti.Vector.zero(float, 5)
                     off = ti.Vector.zero(float, 3)
                     if fresh:
@@ -256,10 +278,11 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                             omega = w_s + w_w
                             omega_dot0 = wd_w + w_s.cross(w_w)
                             sk = frames.skew(r_w)
-                            m11 += m_w * eye
-                            m12 -= m_w * sk
-                            m21 += m_w * sk
-                            m22 += j_b - m_w * (sk @ sk)
+                            if fresh:
+                                m11 += m_w * eye
+                                m12 -= m_w * sk
+                                m21 += m_w * sk
+                                m22 += j_b - m_w * (sk @ sk)
                             load = m_w * (g_b - a_known)
                             f_gen += load
                             t_gen += r_w.cross(load) - j_b @ omega_dot0 - omega.cross(j_b @ omega)
@@ -353,7 +376,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                             d22 += left @ c_h.transpose() \
                                 + (c_h @ jx + c_t @ jxx + c_s @ jxr) @ c_t.transpose() \
                                 + (c_h @ jr + c_t @ jxr + c_s @ jrr) @ c_s.transpose()
-                        if model >= aero.QS_AM:
+                        if model >= aero.QS_AM and fresh:
                             # sum over the elements of k g g^T, g = (n, p x n), p = hinge + x t + r s,
                             # from the wing's added-mass moments (layout.AM0..)
                             kc = am_normal * 0.25 * PI * rho
@@ -378,6 +401,16 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                                 m21 += t12.transpose()
                                 m22 += t22
                         p_total += wing_power
+                if fresh:
+                    mc_11 = m11
+                    mc_12 = m12
+                    mc_21 = m21
+                    mc_22 = m22
+                else:
+                    m11 = mc_11
+                    m12 = mc_12
+                    m21 = mc_21
+                    m22 = mc_22
                 if stage == 0:
                     rot1 = rot
                     m1_11 = m11
@@ -388,7 +421,8 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                     w_12 = m12 - gdt * d12
                     w_21 = m21 - gdt * d21
                     w_22 = m22 - gdt * d22
-                    k1 = solve_blocks(w_11, w_12, w_21, w_22, f_gen, t_gen)
+                    w_inv11, w_inv_s = factor_blocks(w_11, w_12, w_21, w_22)
+                    k1 = solve_factored(w_inv11, w_inv_s, w_12, w_21, f_gen, t_gen)
                     k1_v = rot @ ti.Vector([k1[0], k1[1], k1[2]])
                     k1_w = ti.Vector([k1[3], k1[4], k1[5]])
                     k1_q = quat_rate(q, w)
@@ -398,11 +432,12 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                     mean_t += t_aero
                     mean_p += ti.Vector([p_aero, p_inertial, ti.max(p_total, 0.0)])
                 else:
-                    a2 = solve_blocks(m11, m12, m21, m22, f_gen, t_gen)
+                    m_inv11, m_inv_s = factor_blocks(m11, m12, m21, m22)
+                    a2 = solve_factored(m_inv11, m_inv_s, m12, m21, f_gen, t_gen)
                     z_v = rot1.transpose() @ (rot @ ti.Vector([a2[0], a2[1], a2[2]]) - 2.0 * k1_v)
                     z_w = ti.Vector([a2[3], a2[4], a2[5]]) - 2.0 * k1_w
-                    k2 = solve_blocks(w_11, w_12, w_21, w_22, m1_11 @ z_v + m1_12 @ z_w,
-                                      m1_21 @ z_v + m1_22 @ z_w)
+                    k2 = solve_factored(w_inv11, w_inv_s, w_12, w_21, m1_11 @ z_v + m1_12 @ z_w,
+                                        m1_21 @ z_v + m1_22 @ z_w)
                     k2_v = rot1 @ ti.Vector([k2[0], k2[1], k2[2]])
                     k2_w = ti.Vector([k2[3], k2[4], k2[5]])
                     k2_q = quat_rate(q_s, w_s) - 2.0 * k1_q
