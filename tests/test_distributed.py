@@ -198,6 +198,20 @@ def test_a_rank_whose_end_shows_in_proc_only_after_its_sockets_closed_is_still_n
     assert len(looks) == 3  # it stopped looking as soon as every rank was accounted for
 
 
+def test_a_survivor_slow_to_answer_is_not_blamed_beside_an_ended_rank(monkeypatch):
+    """Three ranks: rank 2's process ended, rank 1 is alive but has not yet marked itself so
+    within the grace; only rank 2 is named. A rank that answered and then exited is not lost."""
+    store = DictStore()
+    store.set(distributed._key("alive/3"), "1")  # answered, then its process ended
+
+    for name, value in (("_store", lambda: store), ("_dead_here", lambda _s, k: [2, 3]),
+                        ("rank", lambda: 0), ("world_size", lambda: 4)):
+        monkeypatch.setattr(distributed, name, value)
+    monkeypatch.setenv(distributed.GRACE_ENV, "0.2")
+    msg = str(distributed.lost_contact(RuntimeError("Connection reset by peer"), "an all-reduce"))
+    assert "lost contact with rank 2 (its process ended) during" in msg, msg
+
+
 def test_b_resume_after_the_kill_equals_the_uninterrupted_run(killed, uninterrupted):
     run, _ = killed
     full, _ = uninterrupted

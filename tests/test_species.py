@@ -211,3 +211,12 @@ def test_species_table_carries_every_aerodynamic_coefficient():
     assert species[0].C_am == 1.0 and species[1].C_am < 1.0  # the bumblebee carries its fitted C_am
     over = SpeciesTable.build(species, aero={"C_am": 0.5})
     assert (over.body[:, L.C_AM] == 0.5).all()
+
+
+def test_the_coupled_step_keeps_a_pose_for_every_wing_pair_a_species_may_have():
+    """The coupled step's pose cache has MAX_PAIRS rows per side (kernels import only taichi,
+    so the kernel holds its own copy of the species limit)."""
+    from taichi_insect.kernels.coupled import MAX_PAIRS
+    from taichi_insect.physics.species import MAX_WING_PAIRS
+
+    assert MAX_PAIRS == MAX_WING_PAIRS

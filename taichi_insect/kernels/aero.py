@@ -30,8 +30,9 @@ components (f.n, f.t) from v.n and v.t (`element_force_nt`); the float64 referen
 (physics/reference.py) keeps the terms per unit coefficient, in three dimensions, for fitting.
 
 Model `qsm` (model id 3, taichi_insect/physics/qsm.py: the terms, their sources and bounds) is a
-richer force linear in 15 coefficients; `element_force` evaluates either model for one
-element. Fitting uses the float64 NumPy twin `qsm.element_terms`.
+richer force linear in 15 coefficients; `element_force_nt` (the coupled step's) and
+`element_force` (the rigid step's, in body coordinates) evaluate either model for one element.
+Fitting uses the float64 NumPy twin `qsm.element_terms`.
 """
 
 import taichi as ti

@@ -58,7 +58,7 @@ from taichi_insect.kernels import layout as L
 
 ROS2_GAMMA = 1.7071067811865475  # 1 + 1/sqrt(2)
 PI = 3.141592653589793
-MAX_PAIRS = 2  # wing pairs per species (physics/species.py MAX_WING_PAIRS)
+MAX_PAIRS = 2  # wing pairs per species: physics/species.py MAX_WING_PAIRS (a test holds them equal)
 
 
 @ti.func
@@ -173,7 +173,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
         wdot = ti.Vector([0.0, 0.0, 0.0])
         f_world = ti.Vector([0.0, 0.0, 0.0])
         torque = ti.Vector([0.0, 0.0, 0.0])
-        # the wings' poses at a substep's end (its stage 2) are those at the next one's start:
+        # the wings' poses at a substep's end (its second stage) are those at the next one's start:
         # kept here, row 2 * side + pair, the 5x3 pose flattened row by row
         poses = ti.Matrix.zero(float, 2 * MAX_PAIRS, 15)
         # and so is the mass matrix, which depends on the wings' poses alone (body coordinates)
@@ -232,7 +232,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                 p_aero = 0.0
                 p_inertial = 0.0
                 p_total = 0.0
-                fresh = stage == 1 or substep == 0  # else the poses and M are the last substep's stage 2
+                fresh = stage == 1 or substep == 0  # else poses and M are the last substep's second stage's
                 for sd in range(2):  # a loop, not unrolled: one copy of the wing code
                     side_state = ti.Vector.zero(float, wingbeat.N_WB_STATE)
                     for j in ti.static(range(wingbeat.N_WB_STATE)):

@@ -355,8 +355,9 @@ def _dead_here(store, k: int) -> list[int]:
 
 def lost_contact(exc: BaseException, what: str) -> RankFailure:
     """A RankFailure for a collective that failed, naming the lost ranks: those on this machine
-    whose process has ended, else those that do not mark themselves alive in the rendezvous store
-    within TAICHI_INSECT_DDP_GRACE_S seconds (default 3; every surviving rank marks itself)."""
+    whose process has ended without marking itself alive, or, when none has, those that do not
+    mark themselves alive in the rendezvous store within TAICHI_INSECT_DDP_GRACE_S seconds
+    (default 3; every surviving rank marks itself)."""
     me, k = rank(), world_size()
     cause = re.sub(r"^\[[^\]]*\]\s*", "", (str(exc).splitlines() or [""])[0]).split(". ")[0][:200]
     try:
@@ -372,9 +373,12 @@ def lost_contact(exc: BaseException, what: str) -> RankFailure:
             if len(known) == k or time.monotonic() > deadline:
                 break
             time.sleep(0.05)
-        gone = dict.fromkeys(dead, "its process ended")
-        gone |= {r: "it did not answer: died or hung" for r in range(k)
-                 if r not in gone and not store.check([_key(f"alive/{r}")])}
+        alive = {r for r in range(k) if store.check([_key(f"alive/{r}")])}
+        # a survivor that answered and has exited since is not lost; while an ended rank is
+        # known, a survivor slow to answer is not blamed beside it
+        gone = dict.fromkeys((r for r in dead if r not in alive), "its process ended")
+        if not gone:
+            gone = {r: "it did not answer: died or hung" for r in range(k) if r not in alive}
         for r in gone:  # its own error, when it could tell
             if store.check([_key(f"failed/{r}")]):
                 gone[r] = store.get(_key(f"failed/{r}")).decode()
