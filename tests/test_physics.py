@@ -132,7 +132,8 @@ def angular_momentum_and_energy(sim):
 def test_torque_free_rotation_conserves_momentum_and_energy(ti64, dynamics, tol):
     """Asymmetric body (I = 1, 2, 3 x 1e-9), tumbling: 10^4 steps (RK4 in the rigid step;
     second order in the coupled one, hence its looser bound)."""
-    sim = make(ti64, ["hoverfly"], [0], wings=False, gravity=0.0, dynamics=dynamics)
+    sim = make(ti64, ["hoverfly"], [0], wings=False, gravity=0.0, dynamics=dynamics,
+               substeps_per_wingbeat=32)  # the step set here, not the species' own setting
     sim.tables["body"][0, INERTIA[dynamics]] = torch.tensor([1e-9, 2e-9, 3e-9], dtype=sim.dtype)
     sim.reset()
     sim.state[0, L.WX:L.WZ + 1] = torch.tensor([30.0, 5.0, 20.0], dtype=sim.dtype)  # rad/s

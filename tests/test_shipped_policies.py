@@ -21,8 +21,8 @@ def evaluated(name) -> dict:
     return evaluate(policy(name), episodes=16, seed=7)
 
 
-# measured (policies README): hoverfly (v2) 1.00 and 0.992 success over 128 episodes (seeds 4242, 31337),
-# 100.6 deg, 186.2 Hz; (v1, 256 episodes)
+# measured (policies README): hoverfly (v2, 16 substeps) 1.00 success over 128 episodes on each of
+# seeds 4242 and 31337, 100.9 deg, 186.2 Hz; (v1, 256 episodes)
 # Morpho (v2) 1.00 success on both seeds, 129.2 deg, 8.50 Hz: on physics v2 its trim needs 8.25 Hz
 # (`trim morpho`), above the measured 6.5 +/- 0.9 Hz, and the policy flies at its range's top
 # (8.5 Hz); the hoverfly flies at its measured 186 Hz
@@ -45,8 +45,9 @@ def test_shipped_goal_policy_reaches_goals_with_measured_kinematics(
                                            ("morpho_goal_extended.pt", "morpho"),
                                            ("morpho_avoid_extended.pt", "morpho")])
 def test_shipped_policies_fly_without_spinning(name, species, f32):
-    """Net heading turn rate per episode; measured 75 deg/s (hoverfly goal, 256 episodes),
-    17 deg/s (hoverfly avoid on v2, 128), 49 deg/s (Morpho goal, 256) and 24 deg/s (Morpho avoid,
+    """Net heading turn rate per episode; measured 68 deg/s (hoverfly goal on 16 substeps, 128
+    episodes; the hoverfly-goal preset from scratch gave one of 142-164 deg/s, not shipped),
+    47 deg/s (hoverfly avoid on 16 substeps, 128), 49 deg/s (Morpho goal, 256) and 24 deg/s (Morpho avoid,
     128). The Morpho goal policy shipped before the mid-beat latches turned 261 deg/s."""
     motion = evaluated(name)["body_motion"][species]
     assert motion["heading_turn_rate_mean_deg_s"] < 150.0, (name, motion)
@@ -54,7 +55,7 @@ def test_shipped_policies_fly_without_spinning(name, species, f32):
 
 def test_shipped_hoverfly_avoid_policy_crosses_the_pillars(f32):
     """Stage 1 with depth vision on physics v2 (15 s limit); measured over 128 episodes (policies
-    README): 92.2 % success, 7.8 % collisions (seed 4242), 94.5 % / 5.5 % (seed 31337)."""
+    README): 94.5 % success, 5.5 % collisions (seed 4242), 93.8 % / 6.3 % (seed 31337)."""
     res = evaluated("hoverfly_avoid_extended.pt")
     assert res["task"] == "avoid"
     assert res["success_rate"] >= 0.6 and res["collision_rate"] <= 0.3, res
