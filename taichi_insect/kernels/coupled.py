@@ -265,6 +265,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                                            pair[sid, p, L.HZ]])
                         # the wing as a rigid body in prescribed motion relative to the body
                         m_w = pair[sid, p, L.WMASS]
+                        omega = w_s + w_w  # the wing's angular velocity (body coordinates)
                         wing_power = 0.0
                         if m_w > 0.0:
                             lc = pair[sid, p, L.WCX] * t_ax + pair[sid, p, L.WCY] * s_ax \
@@ -275,7 +276,6 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                             w_lc = w_w.cross(lc)
                             a_known = w_s.cross(w_s.cross(r_w)) + 2.0 * w_s.cross(w_lc) \
                                 + wd_w.cross(lc) + w_w.cross(w_lc)
-                            omega = w_s + w_w
                             omega_dot0 = wd_w + w_s.cross(w_w)
                             sk = frames.skew(r_w)
                             if fresh:
@@ -292,7 +292,6 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                         # Every element's kinematics is affine in its place (x_mid, r) on the
                         # wing: lever = x t + r s, v = v0 + Omega x lever, and so are its normal
                         # and chordwise accelerations; each is (value at the hinge, d/dx, d/dr).
-                        omega = w_s + w_w
                         w_span = omega.dot(s_ax)
                         wd_span = wd_w.dot(s_ax)
                         n_dot = omega.cross(n_ax)
