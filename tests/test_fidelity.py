@@ -109,6 +109,12 @@ def test_a_split_of_the_real_tracks_keeps_only_its_ids():
     assert res["tracks"]["real"] == len(parts["test"]) and res["tracks"]["sim"] == len(set(all_tracks.ids))
     with pytest.raises(ValueError, match="split 'dev' unknown"):
         F.compare("flydra:dev", "flydra", bootstrap_samples=5)
+    # a split on the simulated side too: the same split scores 1 exactly (both sides take the
+    # dataset's tracked volume), the training ids against the held-out ones near the halves
+    same, _, _ = F.compare("flydra:test", "flydra:test", bootstrap_samples=3)
+    assert same["E"] == 1.0 and same["tracks"]["sim"] == len(parts["test"])
+    held, _, _ = F.compare("flydra:test", "flydra:train", bootstrap_samples=3)
+    assert held["tracks"]["sim"] == len(parts["train"]) and 0.8 < held["E"] < 0.95
 
 
 def test_eval_writes_its_flights_as_tracks_that_fidelity_reads(tmp_path, capsys):
@@ -129,3 +135,32 @@ def test_eval_writes_its_flights_as_tracks_that_fidelity_reads(tmp_path, capsys)
     for t, _pos in tracks.tracks:
         assert len(t) <= res["mean_length_steps"] * 3 and np.allclose(np.diff(t), 0.05)  # DT of the stand-in
     assert res["tracks_out"] == str(csv)
+
+
+def test_ablation_scores_each_variant_and_the_real_reference_on_the_held_out_flights(tmp_path, capsys):
+    """`ablation` at a tiny size: every variant trained on the real training flights, flown on
+    the held-out ones and scored; the real training flights scored beside them; the table,
+    the JSON and one figure per variant written."""
+    import json
+
+    from taichi_insect.apps.rl_cli import main
+
+    if not F.DATASETS["flydra"].exists():
+        pytest.skip("the flydra tracks live in ../shared beside the checkout")
+    run = tmp_path / "ab"
+    tiny = ["--set", "env.num_envs=2", "--set", "ppo.total_timesteps=16", "--set", "ppo.num_steps=8",
+            "--set", "ppo.num_minibatches=1",  # spawned at trim in level flight: flight segments at once
+            "--set", 'env.spawn_speed_m_s={"drosophila": 0.3}']
+    assert main(["ablation", "--variants", "full,qs", *tiny, "--run-dir", str(run), "--episodes", "2",
+                 "--bootstrap", "3", "--no-progress", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])  # after anything Taichi prints
+    assert set(out["variants"]) == {"full", "qs"} and out["real"] == "flydra:test"
+    for name, row in out["variants"].items():
+        assert 0.0 <= row["E"] <= 1.0 and set(row["E_kappa"]) == set(F.METRICS)
+        assert row["tracks"]["sim"] == 2 and (run / f"fidelity_{name}.png").stat().st_size > 0
+    cfg = json.loads((run / "qs" / "1_track" / "config.json").read_text())
+    assert cfg["env"]["model"] == "qs"
+    ref = out["reference"]
+    assert ref["tracks"] == "flydra:train" and 0.8 < ref["E"] < 0.95
+    table = (run / "ablation.md").read_text()
+    assert "| full |" in table and "| qs |" in table and "real flights (flydra:train)" in table

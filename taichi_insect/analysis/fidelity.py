@@ -213,12 +213,16 @@ def fidelity(real: dict, sim: dict) -> dict:
 
 
 def bootstrap(real_tracks: Tracks, sim_tracks: Tracks, real_ids, sim_ids, samples: int = 200,
-              seed: int = 0, volume=None) -> dict:
+              seed: int = 0, volume=None, sim_volume=None) -> dict:
     """Percentile interval (2.5, 97.5) of E over resamplings of whole tracks, with
-    replacement, on both sides (a seeded generator)."""
+    replacement, on both sides (a seeded generator); volume / sim_volume: the tracked volumes
+    of flight_samples (None: each side's own extent)."""
     rng = np.random.default_rng(seed)
     per_real = {k: flight_samples(real_tracks, [k], volume) for k in sorted(set(real_ids))}
-    per_sim = {k: flight_samples(sim_tracks, [k]) for k in sorted(set(sim_ids))}
+    if sim_volume is None:  # one extent for every track of the side, as the point estimate takes
+        every = np.concatenate([p for _, p in sim_tracks.tracks])
+        sim_volume = (every.min(0), every.max(0))
+    per_sim = {k: flight_samples(sim_tracks, [k], sim_volume) for k in sorted(set(sim_ids))}
     per_real = {k: v for k, v in per_real.items() if len(v["speed_m_s"])}
     per_sim = {k: v for k, v in per_sim.items() if len(v["speed_m_s"])}
     values = []
@@ -239,25 +243,39 @@ def split_halves(tracks: Tracks, seed: int = 0):
     return sorted(ids[: len(ids) // 2]), sorted(ids[len(ids) // 2:])
 
 
+def _dataset_and_split(name):
+    """(name, split) of DATASET:SPLIT, else (name, None)."""
+    if isinstance(name, str) and ":" in name and name.split(":", 1)[0] in DATASETS:
+        return tuple(name.split(":", 1))
+    return name, None
+
+
+def _one_split(tracks: Tracks, split: str) -> Tracks:
+    """The tracks of one split of the track ids (the track task's)."""
+    if split not in SPLITS:
+        raise ValueError(f"fidelity: split {split!r} unknown; allowed: {', '.join(SPLITS)}")
+    keep = set(split_ids(tracks.ids)[split])
+    pairs = [(k, tr) for k, tr in zip(tracks.ids, tracks.tracks) if k in keep]
+    return Tracks(f"{tracks.name}:{split}", [k for k, _ in pairs], [tr for _, tr in pairs])
+
+
 def compare(real: str, sim: str | None = None, halves: bool = False, bootstrap_samples: int = 200,
             seed: int = 0) -> dict:
     """The fidelity report of `sim` tracks against `real` ones (dataset names, DATASET:SPLIT for
     one split of its track ids as the track task splits them, or CSV paths);
     halves=True compares two disjoint halves of the real tracks (the ceiling a perfect model
-    could reach on this data). Returns the per-metric errors, E, its bootstrap interval, the
-    sample sizes and the pooled samples (for the figure)."""
-    split = None
-    if isinstance(real, str) and ":" in real and real.split(":", 1)[0] in DATASETS:
-        real, split = real.split(":", 1)
+    could reach on this data). `sim` may be another split of the real dataset (`flydra:train`
+    against `flydra:test`: real flights as a perfect model of them would fly, scored on the
+    same held-out flights as a simulation; both sides then share the tracked volume). Returns
+    the per-metric errors, E, its bootstrap interval, the sample sizes and the pooled samples
+    (for the figure)."""
+    real, split = _dataset_and_split(real)
     real_tracks = load_tracks(real)
     every = np.concatenate([p for _, p in real_tracks.tracks])
     volume = (every.min(0), every.max(0))
     if split is not None:  # one split of the track ids (the track task's): the held-out flights
-        if split not in SPLITS:
-            raise ValueError(f"fidelity: split {split!r} unknown; allowed: {', '.join(SPLITS)}")
-        keep = set(split_ids(real_tracks.ids)[split])
-        pairs = [(k, tr) for k, tr in zip(real_tracks.ids, real_tracks.tracks) if k in keep]
-        real_tracks = Tracks(f"{real_tracks.name}:{split}", [k for k, _ in pairs], [tr for _, tr in pairs])
+        real_tracks = _one_split(real_tracks, split)
+    sim_volume = volume if halves else None
     if halves:
         a, b = split_halves(real_tracks, seed)
         sim_tracks, real_ids, sim_ids = real_tracks, a, b
@@ -265,17 +283,21 @@ def compare(real: str, sim: str | None = None, halves: bool = False, bootstrap_s
     else:
         if sim is None:
             raise ValueError("fidelity: give --sim TRACKS or --halves")
+        sim, sim_split = _dataset_and_split(sim)
         sim_tracks = load_tracks(sim)
+        if sim_split is not None:
+            sim_tracks = _one_split(sim_tracks, sim_split)
+            sim_volume = volume if sim == real else None
         real_ids, sim_ids = sorted(set(real_tracks.ids)), sorted(set(sim_tracks.ids))
         label = f"{real_tracks.name} vs {sim_tracks.name}"
     r = flight_samples(real_tracks, real_ids, volume)
-    s = flight_samples(sim_tracks, sim_ids, volume if halves else None)
+    s = flight_samples(sim_tracks, sim_ids, sim_volume)
     result = fidelity(r, s)
     result.update({"comparison": label, "metrics": list(result["E_kappa"]),
                    "flight_samples": {"real": int(len(r["speed_m_s"])), "sim": int(len(s["speed_m_s"]))},
                    "tracks": {"real": len(set(real_ids)), "sim": len(set(sim_ids))},
                    "bootstrap": bootstrap(real_tracks, sim_tracks, real_ids, sim_ids, bootstrap_samples, seed,
-                                          volume),
+                                          volume, sim_volume),
                    "pipeline": {"rate_hz": RATE_HZ, "smooth_s": SMOOTH_S, "min_speed_m_s": MIN_SPEED_M_S,
                                 "min_segment_s": MIN_SEGMENT_S, "edge_m": EDGE_M,
                                 "turn_rate": "stand-in for |w|: the turning rate of the velocity direction"}})

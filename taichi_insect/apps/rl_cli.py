@@ -170,7 +170,7 @@ def cmd_ablation(args) -> int:
     res = run_ablation(args.preset, args.run_dir, tuple(v.strip() for v in args.variants.split(",")),
                        tuple(args.set or ()), eval_trajectory=args.eval_trajectory, real=args.real,
                        episodes=args.episodes, seed=args.seed, bootstrap_samples=args.bootstrap,
-                       progress=not args.no_progress)
+                       progress=not args.no_progress, reference=args.reference or None)
     _print(args, res, table(res))
     return 0
 
@@ -234,6 +234,8 @@ def add_commands(subparsers):
     ab.add_argument("--run-dir", default="runs/ablation")
     ab.add_argument("--eval-trajectory", default="flydra:test", help="the track task's references for eval")
     ab.add_argument("--real", default="flydra:test", help="the real flights to score against")
+    ab.add_argument("--reference", default="flydra:train",
+                    help="real flights scored beside the variants against --real ('' for none)")
     ab.add_argument("--episodes", type=int, default=128)
     ab.add_argument("--seed", type=int, default=777, help="eval seed (never a training seed)")
     ab.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples of E")

@@ -10,7 +10,9 @@ Variants (VARIANTS, each a set of `--set` overrides of the preset):
 skipped), evaluates its last stage with `eval` on `eval_trajectory` (the held-out split) and
 writes its flights as tracks, computes E per metric and E with a bootstrap interval against
 the real held-out flights, and writes RUN_DIR/ablation.json, ablation.md and one Fig 14-style
-picture per variant. The paper reports E = 0.71 for its model (Morpho) against 0.54 for
+picture per variant. Beside the variants, `reference` (the real flights of the training ids)
+is scored against the same held-out flights: what a model that flew exactly as the real flies
+do would reach with these sample sizes. The paper reports E = 0.71 for its model (Morpho) against 0.54 for
 Chen et al. 2022; its Table III lists the variants' E. Numbers are published as measured.
 """
 
@@ -27,7 +29,7 @@ PAPER = {"E_full_morpho": 0.71, "E_chen_2022": 0.54,
 
 def run_ablation(preset: str, run_dir, variants=tuple(VARIANTS), overrides=(), eval_trajectory="flydra:test",
                  real="flydra:test", episodes: int = 128, seed: int = 777, bootstrap_samples: int = 200,
-                 progress: bool = True) -> dict:
+                 progress: bool = True, reference: str | None = "flydra:train") -> dict:
     from taichi_insect.analysis import fidelity
     from taichi_insect.rl.eval.evaluate import evaluate
     from taichi_insect.rl.ppo import presets
@@ -52,6 +54,11 @@ def run_ablation(preset: str, run_dir, variants=tuple(VARIANTS), overrides=(), e
                                                   "tracking_error_body_lengths", "mean_length_steps")}}
     out = {"preset": preset, "real": real, "eval_trajectory": eval_trajectory, "eval_seed": seed,
            "episodes": episodes, "variants": rows, "paper": PAPER}
+    if reference:
+        result, _, _ = fidelity.compare(real, reference, bootstrap_samples=bootstrap_samples, seed=seed)
+        out["reference"] = {"tracks": reference, "E": result["E"], "E_kappa": result["E_kappa"],
+                            "bootstrap": result["bootstrap"], "flight_samples": result["flight_samples"],
+                            "tracks_count": result["tracks"]}
     _write(root / "ablation.json", json.dumps(out, indent=1, default=float))
     _write(root / "ablation.md", table(out))
     return out
@@ -70,6 +77,12 @@ def table(out: dict) -> str:
         lines.append(f"| {name} | {r['E']:.3f} | {interval} | "
                      + " | ".join(f"{r['E_kappa'][m]:.3f}" for m in metrics)
                      + f" | {r['eval']['success_rate']:.3f} |")
+    ref = out.get("reference")
+    if ref:
+        b = ref["bootstrap"]
+        interval = f"{b['E_2.5']:.3f}-{b['E_97.5']:.3f}"
+        lines.append(f"| real flights ({ref['tracks']}) | {ref['E']:.3f} | {interval} | "
+                     + " | ".join(f"{ref['E_kappa'][m]:.3f}" for m in metrics) + " | - |")
     lines += ["", f"Paper: E = {PAPER['E_full_morpho']} (its model, Morpho) vs {PAPER['E_chen_2022']} "
               f"(Chen et al. 2022); {PAPER['source']}."]
     return "\n".join(lines) + "\n"
