@@ -256,6 +256,27 @@ def test_mid_beat_latches_and_the_observed_phase(f32):
         make(latches_per_wingbeat={"morpho": 4})
 
 
+def test_observe_target_velocity_appends_the_reference_velocity_in_the_body_frame(f32):
+    """`forward` moves its target at the cruise speed along world x: the appended 3 values are
+    that velocity seen from the body (its length the cruise speed at every step, its world
+    form (speed, 0, 0)); a fixed `goal` target reads zero."""
+    env = make(task="forward", num_envs=4, species=("hoverfly",), observe_target_velocity=True)
+    plain = make(task="forward", num_envs=4, species=("hoverfly",))
+    dim = env.single_observation_space["state"].shape[0]
+    assert dim == plain.single_observation_space["state"].shape[0] + 3
+    obs, _ = env.reset(seed=0)
+    speed = torch.as_tensor(env.speeds)
+    for _ in range(3):
+        world = env.target_velocity()
+        torch.testing.assert_close(world[:, 0], speed, rtol=1e-9, atol=1e-12)
+        assert torch.all(world[:, 1:] == 0)
+        torch.testing.assert_close(obs["state"][:, -3:].double().norm(dim=-1), speed, rtol=1e-5, atol=1e-7)
+        obs, *_ = env.step(env.trim_action.clone())
+    goal = make(task="goal", num_envs=3, species=("hoverfly",), observe_target_velocity=True)
+    obs, _ = goal.reset(seed=0)
+    assert torch.all(obs["state"][:, -3:] == 0)
+
+
 def test_observe_time_appends_the_fraction_of_the_episode_left(f32):
     env = make(task="goal", num_envs=3, species=("hoverfly",), observe_time=True)
     plain = make(task="goal", num_envs=3, species=("hoverfly",))

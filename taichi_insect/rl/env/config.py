@@ -79,6 +79,13 @@ class EnvConfig:
     reinforcement learning"). For tasks whose success needs arrival before the limit (`avoid`):
     without it the policy cannot know time is short, and a bootstrapped critic values arriving
     after the limit as much as before it. Our option, not the paper's."""
+    observe_target_velocity: bool = False
+    """Append the target's velocity in the body frame (3, m/s, after any `observe_time` value):
+    the finite difference of the target over the next control interval, zero for a fixed
+    target. For follow tasks (`track`, `forward`, ...): with the displacement alone a policy
+    sees where the reference is, not where it is going, and lags a moving one; flybody's
+    tracking tasks likewise show the policy the reference ahead (Vaxenburg et al. 2024). Our
+    option, not the paper's."""
     end_at_target: bool = False
     """Reach tasks (`goal`, `avoid`): the episode ends at the first step within the reach radius,
     a success where nothing collided before it (terminated, info["arrived"]), instead of flying

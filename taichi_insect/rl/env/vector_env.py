@@ -14,7 +14,8 @@ Observation (dict):
   velocity (3, body, rad/s), current commands A_l, A_r, f_l, f_r mapped to [-1, 1] (4).
   With `paper_state` only the first 12 (the paper's (d, b, v, a)). With `observe_phase`,
   then cos and sin of 2 pi x the left and the right wingbeat phase (4). With `observe_time`,
-  then the fraction of the episode left, 1 - step / time limit (1, last).
+  then the fraction of the episode left, 1 - step / time limit (1). With
+  `observe_target_velocity`, then the target's velocity in the body frame (3, m/s).
 - "depth" (N, 1, H, W) float32 in [0, 1] (1 = nothing within range), when vision is on.
 Action (N, 4) in [-1, 1]: A_l, A_r, f_l, f_r mapped linearly onto the species' allowed
 amplitude and frequency ranges (glide: frequency from 0, the wings may stop); latched at
@@ -227,6 +228,7 @@ class InsectVectorEnv(FlightVectorEnv):
         dim = PAPER_STATE_DIM if cfg.paper_state else STATE_DIM + (2 if self.extended else 0)
         dim += 4 if cfg.observe_phase else 0
         dim += 1 if cfg.observe_time else 0
+        dim += 3 if cfg.observe_target_velocity else 0
         spaces = {"state": gym.spaces.Box(-np.inf, np.inf, (dim,), np.float32)}
         if self.camera is not None:
             h = cfg.image_size
@@ -398,6 +400,14 @@ class InsectVectorEnv(FlightVectorEnv):
         of its measured speed range); the unit of the trainer's progress reward."""
         return (self.stats["v_max"] * self.period).double()
 
+    def target_velocity(self) -> torch.Tensor:
+        """(N, 3) float64 world m/s: the target's velocity over the control interval ahead,
+        (target at step k + 1 - target at k) / period (the last interval's at the time limit;
+        zero for a fixed target)."""
+        k = torch.clamp(self.steps, max=self.t_max - 1)
+        rows = torch.arange(self.num_envs, device=self.device)
+        return (self.targets[rows, k + 1] - self.targets[rows, k]) / self.period.double()[:, None]
+
     def _target(self) -> torch.Tensor:
         k = torch.clamp(self.steps, max=self.t_max)
         return self.targets[torch.arange(self.num_envs, device=self.device), k]
@@ -424,6 +434,8 @@ class InsectVectorEnv(FlightVectorEnv):
             parts += [torch.cos(angle), torch.sin(angle)]
         if self.config.observe_time:
             parts.append(self.time_left()[:, None])
+        if self.config.observe_target_velocity:
+            parts.append(rotate_into_body(q, self.target_velocity()))
         state = torch.cat(parts, -1)
         self.obs["state"].copy_(torch.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0))
         if self.camera is not None:
