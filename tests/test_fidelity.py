@@ -164,3 +164,14 @@ def test_ablation_scores_each_variant_and_the_real_reference_on_the_held_out_fli
     assert ref["tracks"] == "flydra:train" and 0.8 < ref["E"] < 0.95
     table = (run / "ablation.md").read_text()
     assert "| full |" in table and "| qs |" in table and "real flights (flydra:train)" in table
+
+
+def test_the_scale_report_writes_a_table_and_a_picture_per_comparison(tmp_path, tracks):
+    """demo --extras' fidelity/: the real-data comparisons, each with E, its table row and picture."""
+    rows = F.scale_report(tmp_path, bootstrap_samples=3)
+    assert set(rows) == {name for name, *_ in F.SCALE_COMPARISONS}
+    assert rows["halves"]["E"] > rows["fly_vs_mosquito"]["E"] + 0.2
+    assert 0.8 < rows["train_vs_test"]["E"] < 0.95
+    table = (tmp_path / "scale.md").read_text()
+    for name, row in rows.items():
+        assert (tmp_path / f"{name}.png").stat().st_size > 0 and f"{row['E']:.3f}" in table

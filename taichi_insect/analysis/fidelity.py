@@ -329,3 +329,44 @@ def write_figure(path, real: dict, sim: dict, result: dict):
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+SCALE_COMPARISONS = (
+    ("halves", "flydra", None, True,
+     "two disjoint halves of the fly tracks: the ceiling a perfect model reaches"),
+    ("train_vs_test", "flydra:test", "flydra:train", False,
+     "the real training flights against the held-out ones the track task is scored on"),
+    ("fly_vs_mosquito", "flydra", "mosquito", False, "another species: what a wrong model scores"),
+)
+"""The scale of E on real data alone: (name, real, sim, halves, what it shows)."""
+
+
+def scale_report(out_dir, bootstrap_samples: int = 200, seed: int = 0) -> dict:
+    """Write the scale of E on the real datasets (SCALE_COMPARISONS) under out_dir: one Fig
+    14-style picture per comparison (<name>.png), scale.json and scale.md (the per-metric
+    table). Returns {name: {E, E_kappa, bootstrap, tracks, what}}; a DataFileError when the
+    datasets (../shared) are absent."""
+    import json
+    import os
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = {}
+    for name, real, sim, halves, what in SCALE_COMPARISONS:
+        result, r, s = compare(real, sim, halves=halves, bootstrap_samples=bootstrap_samples, seed=seed)
+        write_figure(out / f"{name}.png", r, s, result)
+        rows[name] = {"comparison": result["comparison"], "E": result["E"], "E_kappa": result["E_kappa"],
+                      "bootstrap": result["bootstrap"], "tracks": result["tracks"], "what": what}
+    lines = ["| comparison | E | bootstrap 2.5-97.5 % | " + " | ".join(f"E_{m}" for m in METRICS) + " |",
+             "| --- | --- | --- | " + " | ".join("---" for _ in METRICS) + " |"]
+    for row in rows.values():
+        b = row["bootstrap"]
+        interval = f"{b['E_2.5']:.3f}-{b['E_97.5']:.3f}"
+        lines.append(f"| {row['comparison']} ({row['what']}) | {row['E']:.3f} | {interval} | "
+                     + " | ".join(f"{row['E_kappa'][m]:.3f}" for m in METRICS) + " |")
+    for fname, text in (("scale.json", json.dumps(rows, indent=1, default=float)),
+                        ("scale.md", "\n".join(lines) + "\n")):
+        tmp = out / f".{fname}.tmp"
+        tmp.write_text(text)
+        os.replace(tmp, out / fname)
+    return rows

@@ -11,8 +11,10 @@ else `goal`; see taichi_insect/data/policies/README.md). Writes under OUT (defau
 - metrics.json: per species the policy, how many reached the goal, collided or are still
   flying, time to goal, and the commanded amplitude and frequency against the species'
   measured ones; wall times.
-With `extras`: also wingbeats/ (Eqs 1-2 plots), trim/ (trim checks) and aero_fit/ (Table II
-analog on the bumblebee CFD data, when ../shared is present).
+With `extras`: also wingbeats/ (Eqs 1-2 plots), trim/ (trim checks), aero_fit/ (Table II
+analog on the bumblebee CFD data) and fidelity/ (the scale of the flight-fidelity metric on the
+real fly and mosquito tracks: table and Fig 14-style pictures; a simulated fly's table is
+`taichi-insect ablation`'s), the last two when ../shared is present.
 """
 
 from __future__ import annotations
@@ -83,8 +85,10 @@ def run(out="out/demo", insects=256, seconds=DEMO_SECONDS, extras=False, progres
 
 def run_extras(out, species=("hoverfly", "morpho")) -> dict:
     from taichi_insect import backend
+    from taichi_insect.analysis import fidelity
     from taichi_insect.apps.fit_aero_cli import fit_aero
     from taichi_insect.apps.wingbeat_demo import plot_species_wingbeats
+    from taichi_insect.errors import DataFileError
     from taichi_insect.physics import plausibility
     from taichi_insect.physics.species import builtin_species_names
 
@@ -104,5 +108,10 @@ def run_extras(out, species=("hoverfly", "morpho")) -> dict:
                                for name, v in fit["variants"].items()}
     except Exception as exc:  # ../shared absent: the rest of the demo still runs
         summary["aero_fit"] = {"skipped": str(exc)}
+    try:
+        summary["fidelity_scale"] = {name: {"E": v["E"], "E_kappa": v["E_kappa"]}
+                                     for name, v in fidelity.scale_report(out / "fidelity").items()}
+    except DataFileError as exc:  # ../shared absent
+        summary["fidelity_scale"] = {"skipped": str(exc)}
     _atomic_json(out / "extras.json", summary)
     return summary
