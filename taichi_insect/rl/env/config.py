@@ -85,7 +85,7 @@ class EnvConfig:
     target. For follow tasks (`track`, `forward`, ...): with the displacement alone a policy
     sees where the reference is, not where it is going, and lags a moving one; flybody's
     tracking tasks likewise show the policy the reference ahead (Vaxenburg et al. 2024). Our
-    option, not the paper's."""
+    option, not the paper's; measured on `drosophila-track` it did not help (docs/training.md)."""
     end_at_target: bool = False
     """Reach tasks (`goal`, `avoid`): the episode ends at the first step within the reach radius,
     a success where nothing collided before it (terminated, info["arrived"]), instead of flying
