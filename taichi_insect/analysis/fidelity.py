@@ -331,6 +331,13 @@ def write_figure(path, real: dict, sim: dict, result: dict):
     plt.close(fig)
 
 
+def table_row(label: str, e: float, interval: dict, e_kappa: dict, metrics, *extra) -> str:
+    """One markdown table row: label, E, its bootstrap interval (E_2.5-E_97.5), E_kappa per
+    metric, then any `extra` cells."""
+    cells = [label, f"{e:.3f}", f"{interval['E_2.5']:.3f}-{interval['E_97.5']:.3f}"]
+    return "| " + " | ".join(cells + [f"{e_kappa[m]:.3f}" for m in metrics] + list(extra)) + " |"
+
+
 SCALE_COMPARISONS = (
     ("halves", "flydra", None, True,
      "two disjoint halves of the fly tracks: the ceiling a perfect model reaches"),
@@ -359,11 +366,8 @@ def scale_report(out_dir, bootstrap_samples: int = 200, seed: int = 0) -> dict:
                       "bootstrap": result["bootstrap"], "tracks": result["tracks"], "what": what}
     lines = ["| comparison | E | bootstrap 2.5-97.5 % | " + " | ".join(f"E_{m}" for m in METRICS) + " |",
              "| --- | --- | --- | " + " | ".join("---" for _ in METRICS) + " |"]
-    for row in rows.values():
-        b = row["bootstrap"]
-        interval = f"{b['E_2.5']:.3f}-{b['E_97.5']:.3f}"
-        lines.append(f"| {row['comparison']} ({row['what']}) | {row['E']:.3f} | {interval} | "
-                     + " | ".join(f"{row['E_kappa'][m]:.3f}" for m in METRICS) + " |")
+    lines += [table_row(f"{row['comparison']} ({row['what']})", row["E"], row["bootstrap"], row["E_kappa"],
+                        METRICS) for row in rows.values()]
     for fname, text in (("scale.json", json.dumps(rows, indent=1, default=float)),
                         ("scale.md", "\n".join(lines) + "\n")):
         tmp = out / f".{fname}.tmp"

@@ -66,23 +66,19 @@ def run_ablation(preset: str, run_dir, variants=tuple(VARIANTS), overrides=(), e
 
 def table(out: dict) -> str:
     """A markdown table of the variants' E and E_kappa."""
+    from taichi_insect.analysis.fidelity import table_row
+
     rows = out["variants"]
     metrics = sorted({m for r in rows.values() for m in r["E_kappa"]})
     lines = [f"Fidelity against {out['real']} (eval seed {out['eval_seed']}, {out['episodes']} episodes)", "",
              "| variant | E | bootstrap | " + " | ".join(f"E_{m}" for m in metrics) + " | eval success |",
              "| --- | --- | --- | " + " | ".join("---" for _ in metrics) + " | --- |"]
-    for name, r in rows.items():
-        b = r["bootstrap"]
-        interval = f"{b['E_2.5']:.3f}-{b['E_97.5']:.3f}"
-        lines.append(f"| {name} | {r['E']:.3f} | {interval} | "
-                     + " | ".join(f"{r['E_kappa'][m]:.3f}" for m in metrics)
-                     + f" | {r['eval']['success_rate']:.3f} |")
+    lines += [table_row(name, r["E"], r["bootstrap"], r["E_kappa"], metrics,
+                        f"{r['eval']['success_rate']:.3f}") for name, r in rows.items()]
     ref = out.get("reference")
     if ref:
-        b = ref["bootstrap"]
-        interval = f"{b['E_2.5']:.3f}-{b['E_97.5']:.3f}"
-        lines.append(f"| real flights ({ref['tracks']}) | {ref['E']:.3f} | {interval} | "
-                     + " | ".join(f"{ref['E_kappa'][m]:.3f}" for m in metrics) + " | - |")
+        lines.append(table_row(f"real flights ({ref['tracks']})", ref["E"], ref["bootstrap"], ref["E_kappa"],
+                               metrics, "-"))
     lines += ["", f"Paper: E = {PAPER['E_full_morpho']} (its model, Morpho) vs {PAPER['E_chen_2022']} "
               f"(Chen et al. 2022); {PAPER['source']}."]
     return "\n".join(lines) + "\n"
