@@ -158,12 +158,17 @@ def flight_mask(speed: np.ndarray, pos: np.ndarray, lo: np.ndarray, hi: np.ndarr
     return out
 
 
+def tracked_volume(tracks: Tracks):
+    """(lo (3,), hi (3,)) m: the extent of all the tracks' samples."""
+    every = np.concatenate([p for _, p in tracks.tracks])
+    return every.min(0), every.max(0)
+
+
 def flight_samples(tracks: Tracks, ids=None, volume=None) -> dict:
     """{metric: (K,)} pooled over the flight segments of the tracks (all, or those in `ids`);
     volume: (lo, hi) of the tracked volume (default: the extent of all the tracks' samples)."""
     if volume is None:
-        every = np.concatenate([p for _, p in tracks.tracks])
-        volume = (every.min(0), every.max(0))
+        volume = tracked_volume(tracks)
     out = {m: [] for m in METRICS}
     for k, (t, pos) in zip(tracks.ids, tracks.tracks):
         if ids is not None and k not in ids:
@@ -220,8 +225,7 @@ def bootstrap(real_tracks: Tracks, sim_tracks: Tracks, real_ids, sim_ids, sample
     rng = np.random.default_rng(seed)
     per_real = {k: flight_samples(real_tracks, [k], volume) for k in sorted(set(real_ids))}
     if sim_volume is None:  # one extent for every track of the side, as the point estimate takes
-        every = np.concatenate([p for _, p in sim_tracks.tracks])
-        sim_volume = (every.min(0), every.max(0))
+        sim_volume = tracked_volume(sim_tracks)
     per_sim = {k: flight_samples(sim_tracks, [k], sim_volume) for k in sorted(set(sim_ids))}
     per_real = {k: v for k, v in per_real.items() if len(v["speed_m_s"])}
     per_sim = {k: v for k, v in per_sim.items() if len(v["speed_m_s"])}
@@ -271,8 +275,7 @@ def compare(real: str, sim: str | None = None, halves: bool = False, bootstrap_s
     (for the figure)."""
     real, split = _dataset_and_split(real)
     real_tracks = load_tracks(real)
-    every = np.concatenate([p for _, p in real_tracks.tracks])
-    volume = (every.min(0), every.max(0))
+    volume = tracked_volume(real_tracks)
     if split is not None:  # one split of the track ids (the track task's): the held-out flights
         real_tracks = _one_split(real_tracks, split)
     sim_volume = volume if halves else None

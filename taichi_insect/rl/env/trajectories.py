@@ -42,8 +42,7 @@ def real_flight_segments(spec: str) -> list:
         raise DataFileError(fidelity.DATASETS[name], None,
                             f"split {split!r} unknown; allowed: {', '.join(SPLITS)}")
     tracks = fidelity.load_tracks(name)
-    every = np.concatenate([p for _, p in tracks.tracks])
-    lo, hi = every.min(0), every.max(0)
+    lo, hi = fidelity.tracked_volume(tracks)
     keep = set(fidelity.split_ids(tracks.ids)[split])
     out = []
     for k, (t, pos) in zip(tracks.ids, tracks.tracks):
