@@ -67,3 +67,29 @@ def test_episode_records_hold_the_closest_approach_and_reset_it():
     step([0.7, 0.05])
     rec = step([0.6, 0.3], terminated=torch.tensor([True, True]))
     assert rec["closest_m"].tolist() == [0.6, 0.05]
+
+
+def test_auto_threads_one_in_the_rollout_and_the_cores_in_the_update(tmp_path, monkeypatch):
+    import os
+
+    from taichi_insect.rl.ppo.trainer import torch_threads
+
+    monkeypatch.setattr(os, "cpu_count", lambda: 4)
+    assert torch_threads(0, vision=False) == (1, 4)
+    assert torch_threads(0, vision=False, world_size=2) == (1, 2)  # the cores shared over the ranks
+    assert torch_threads(0, vision=True) == (2, 2)
+    assert torch_threads(3, vision=False) == (3, 3)
+    assert torch_threads(None, vision=True) == (None, None)
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    before = torch.get_num_threads()
+    try:
+        tr = Trainer(tmp_path / "t", PPOConfig(total_timesteps=64, num_steps=8, save_every=1000),
+                     {"task": "altitude", "num_envs": 8}, progress=False)
+        ro = tr.rollout()
+        assert torch.get_num_threads() == 1
+        tr.update(ro)
+        assert torch.get_num_threads() == 2
+        tr.rollout()
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)

@@ -9,7 +9,7 @@ step is its bookkeeping (rewards, observations, resets), what is left of the ite
 trainer's (rollout buffers, normalisation, episode tracking). An iteration here is the core
 of `Trainer.train`'s loop: rollout, update, reward-weight step (no logging or checkpoints).
 In the same run the bare env is stepped with random actions for the same number of steps
-(env-steps/s).
+(env-steps/s), one rollout's worth after each timed iteration.
 """
 
 from __future__ import annotations
@@ -69,21 +69,24 @@ def train_breakdown(num_envs: int, task: str = "goal", species=("hoverfly",), nu
         model.get_value = _timed(spent, "policy_forward", model.get_value, inside="policy_forward")
         trainer.update = _timed(spent, "update", trainer.update, inside="update")
         trainer.update_weights = _timed(spent, "update", trainer.update_weights, inside="update")
-        t0 = time.perf_counter()
-        for _ in range(iterations):
-            iteration()
-        wall = time.perf_counter() - t0
-        steps = iterations * num_envs * num_steps
-        # the bare env on the same machine and process: random actions, same number of steps
+        # the bare env on the same machine and process, the same steps with random actions, timed
+        # in turns with the training iterations: this machine's speed drifts by tens of percent
+        # over a minute, and the turns give both sides the same drift
         gen = torch.Generator().manual_seed(seed)
         actions = [torch.rand((num_envs, env.n_actions), generator=gen) * 2 - 1 for _ in range(8)]
-        env.step = type(env).step.__get__(env)
-        physics_before = spent["physics"]
-        b0 = time.perf_counter()
-        for k in range(iterations * num_steps):
-            env.step(actions[k % len(actions)])
-        bare = time.perf_counter() - b0
-        spent["physics"] = physics_before
+        bare_step = type(env).step.__get__(env)
+        wall = bare = 0.0
+        for _ in range(iterations):
+            t0 = time.perf_counter()
+            iteration()
+            wall += time.perf_counter() - t0
+            before = spent["physics"], spent["camera"]  # the bare steps' own are not the iteration's
+            b0 = time.perf_counter()
+            for k in range(num_steps):
+                bare_step(actions[k % len(actions)])
+            bare += time.perf_counter() - b0
+            spent["physics"], spent["camera"] = before
+        steps = iterations * num_envs * num_steps
     per_iter = {
         "physics": spent["physics"] / iterations,
         "camera": spent["camera"] / iterations,
@@ -146,7 +149,7 @@ def world_size_rows(world_sizes, num_envs: int = 1024, task: str = "goal", speci
     return rows
 
 
-def run(sizes=SIZES, task: str = "goal", num_steps: int = 64, iterations: int = 2, log=None) -> dict:
+def run(sizes=SIZES, task: str = "goal", num_steps: int = 64, iterations: int = 3, log=None) -> dict:
     from taichi_insect import backend
 
     cfg = backend.ensure(precision="f32")

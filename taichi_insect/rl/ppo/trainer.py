@@ -47,11 +47,20 @@ def _jsonable(x):
     return x
 
 
-def torch_threads(setting: int | None, vision: bool) -> int | None:
-    """torch's CPU thread count for PPOConfig.threads (see there); None: leave torch's."""
+def torch_threads(setting: int | None, vision: bool, world_size: int = 1) -> tuple:
+    """torch's CPU thread counts (rollout, update) for PPOConfig.threads (see there); None: leave
+    torch's. Auto (0) without a depth image: 1 in the rollout, whose small batches are fastest on
+    one thread and which leaves the cores to Taichi's physics, and the cores (over the ranks) in
+    the update, when the physics is idle."""
+    cores = max(1, (os.cpu_count() or 1) // max(1, world_size))
     if setting == 0:
-        return min(2, os.cpu_count() or 1) if vision else 1
-    return setting
+        return (min(2, cores), min(2, cores)) if vision else (1, cores)
+    return setting, setting
+
+
+def _use_threads(n: int | None) -> None:
+    if n and torch.get_num_threads() != n:
+        torch.set_num_threads(n)
 
 
 def env_settings_for(settings: dict, seed: int) -> dict:
@@ -103,9 +112,9 @@ class Trainer:
             config = getattr(env, "config", None)
             self.env_settings = config.to_dict() if config is not None else {"task": env.task.name}
         env = self.env
-        threads = torch_threads(ppo.threads, "depth" in env.single_observation_space.spaces)
-        if threads:
-            torch.set_num_threads(threads)
+        self.rollout_threads, self.update_threads = torch_threads(
+            ppo.threads, "depth" in env.single_observation_space.spaces, self.world_size)
+        _use_threads(self.rollout_threads)
         self.device = env.device
         self.policy = Policy.build(env, self.network)
         self.model, self.norm = self.policy.model, self.policy.norm
@@ -266,6 +275,7 @@ class Trainer:
     def rollout(self):
         env, ppo, model, policy = self.env, self.ppo, self.model, self.policy
         T, n, dev = ppo.num_steps, env.num_envs, self.device
+        _use_threads(self.rollout_threads)
         space = env.single_observation_space
         buf = {k: torch.zeros((T, n) + space[k].shape, device=dev) for k in space.spaces}
         actions = torch.zeros((T, n) + env.single_action_space.shape, device=dev)
@@ -310,6 +320,7 @@ class Trainer:
                        ppo.gamma, ppo.gae_lambda)
 
     def update(self, ro) -> dict:
+        _use_threads(self.update_threads)
         adv, returns = self.advantages(ro)
         B = self.local_batch_size
         batch = {k: ro[k].reshape((B,) + ro[k].shape[2:]) for k in ("actions", "logprobs", "values")}
