@@ -97,7 +97,8 @@ def test_turn_cost_is_half_one_minus_cos_of_a_turn_and_ignores_rotation_about_th
 
 
 ALL_TERMS = {"goal": 1.0, "kinematic": 0.02, "dynamics": 1e-4, "balance": 1e-8, "collision": 1.0,
-             "alive": 0.7, "progress": 0.5, "approach": 0.3, "reach": 2.0, "finish": 1.5, "turn": 0.4}
+             "alive": 0.7, "progress": 0.5, "approach": 0.3, "reach": 2.0, "finish": 1.5, "turn": 0.4,
+             "hold_turn": 0.6}
 
 
 def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_outside(f32):
@@ -144,12 +145,39 @@ def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_out
         torch.testing.assert_close(terms[flying, col["turn"]],
                                    turn_cost(q0, env.sim.quaternion.double())[flying].float().double(),
                                    rtol=1e-4, atol=1e-6)
+        assert not bool(terms[:, col["hold_turn"]].any())  # an arrival ends the episode: nothing is held
         signs = torch.tensor([TERMS[n].sign for n in env.reward_names], dtype=torch.float64)
         w = torch.tensor([ALL_TERMS[n] for n in env.reward_names], dtype=torch.float64)
         once = torch.tensor([n == "finish" for n in env.reward_names])
         expect = (terms * signs * w * ~once).sum(-1).clamp(-2, 2) + (terms * signs * w * once).sum(-1)
         torch.testing.assert_close(reward.double(), expect, rtol=1e-5, atol=1e-5)
     assert reaches > 0 and arrivals > 0, "no insect reached its goal: the reach checks would be empty"
+
+
+def test_hold_turn_is_the_turn_cost_on_the_steps_after_the_arrival(f32):
+    """hold_turn, recomputed by a plain loop: zero until the step after an insect first came
+    within the reach radius, then the turn term, until its episode ends."""
+    from taichi_insect.rl import make
+
+    n = 8
+    env = make("goal", num_envs=n, species=("hoverfly",), goal_radius_m=0.05,
+               rewards={"alive": 1.0, "turn": 1.0, "hold_turn": 1.0}, episode_seconds={"hoverfly": 0.15})
+    env.reset(seed=3)
+    g = torch.Generator().manual_seed(2)
+    col = {k: i for i, k in enumerate(env.reward_names)}
+    held = torch.zeros(n, dtype=torch.bool)
+    held_steps = free_steps = 0
+    for _ in range(16):
+        action = env.trim_action.float() + 0.3 * (torch.rand(n, env.n_actions, generator=g) - 0.5)
+        _, _, term, trunc, info = env.step(action)
+        terms, done = info["reward_terms"].double(), term | trunc
+        live = ~info["diverged"]
+        torch.testing.assert_close(terms[live, col["hold_turn"]],
+                                   torch.where(held, terms[:, col["turn"]], 0.0)[live])
+        held_steps += int((held & live).sum())
+        free_steps += int((~held & live).sum())
+        held = (held | (info["distance_m"].double() < 2 * env.body_length_m())) & ~done
+    assert held_steps > 0 and free_steps > 0, (held_steps, free_steps)
 
 
 def test_an_arrival_is_a_success_and_finish_needs_end_at_target():

@@ -34,6 +34,8 @@ Shaping terms (ours, not the paper's; each measured in the policies README):
   make a slow arrival pay (measured on the Morpho, policies README). Paid once, it is outside
   `reward_clip`, which bounds the per-step terms.
 - turn (-): (1 - cos dpsi) / 2 of the heading change of the body's span axis over the step.
+- hold_turn (-): the turn term on the steps after the first arrival within the reach radius
+  (the holding at the target, not the steering to it).
 """
 
 from __future__ import annotations
@@ -82,6 +84,8 @@ class StepQuantities:
     """(N,) m: where the approach term stops paying (None: the reach radius)."""
     steps_left: torch.Tensor | None = None
     """(N,) control steps from this step to the time limit (float; None: not known)."""
+    held: torch.Tensor | None = None
+    """(N,) bool: arrived within the reach radius at an earlier step of the episode (None: never)."""
 
 
 def goal_term(s: StepQuantities) -> torch.Tensor:
@@ -146,6 +150,15 @@ def turn_term(s: StepQuantities) -> torch.Tensor:
     return turn_cost(s.q_before, s.q_after)
 
 
+def hold_turn_term(s: StepQuantities) -> torch.Tensor:
+    """The turn term after the arrival: a policy trained with `turn` from the start steers less
+    well, and one without it may hold its target spinning (the hoverfly's preset from scratch
+    turned 142-164 deg/s, most of its episode after the arrival; policies README)."""
+    if s.held is None:
+        return torch.zeros_like(s.speed)
+    return torch.where(s.held, turn_cost(s.q_before, s.q_after), torch.zeros_like(s.speed))
+
+
 @dataclass(frozen=True)
 class RewardTerm:
     """One named term: its sign in the total, its function and whether it is the paper's."""
@@ -172,6 +185,7 @@ TERMS = {t.name: t for t in (
     RewardTerm("reach", 1.0, reach_term, False, needs_target=True),
     RewardTerm("finish", 1.0, finish_term, False, needs_target=True, clipped=False),
     RewardTerm("turn", -1.0, turn_term, False),
+    RewardTerm("hold_turn", -1.0, hold_turn_term, False, needs_target=True),
 )}
 PAPER_TERMS = tuple(n for n, t in TERMS.items() if t.paper)
 PAPER_WEIGHTS = {"goal": 1.0, "kinematic": 0.02, "dynamics": 1e-4, "balance": 1e-8, "collision": 1.0}

@@ -465,9 +465,10 @@ class InsectVectorEnv(FlightVectorEnv):
         term = contacts.contact | contacts.out_of_bounds | diverged
         d = self._target() - self.sim.position.double()
         distance = d.norm(dim=-1)
+        held = self.reached.clone()  # arrived at an earlier step
         first_reach = ~self.reached & (distance < self.reach_radius)
         self.reached |= first_reach
-        self._reward(d, distance_before, distance, q_before, term, first_reach, diverged)
+        self._reward(d, distance_before, distance, q_before, term, first_reach, held, diverged)
         arrived = first_reach & ~term if self.config.end_at_target else torch.zeros_like(term)
         term = term | arrived
         self.terminated.copy_(term)
@@ -488,7 +489,7 @@ class InsectVectorEnv(FlightVectorEnv):
             self._observe(render_mask=done)
         return self.obs, self.rewards, self.terminated, self.truncated, info
 
-    def _reward(self, d, distance_before, distance, q_before, terminated, first_reach, diverged):
+    def _reward(self, d, distance_before, distance, q_before, terminated, first_reach, held, diverged):
         """The raw terms of the config's rewards (zero for diverged insects) and their weighted,
         clipped total, into self.terms and self.rewards."""
         near_m = None
@@ -506,7 +507,7 @@ class InsectVectorEnv(FlightVectorEnv):
             q_after=self.sim.quaternion.double(), first_reach=first_reach,
             top_speed_step_m=self.top_speed_step_m(), reach_radius_m=self.reach_radius,
             approach_floor_m=self.approach_floor,
-            steps_left=(self.max_steps - self.steps).clamp(min=0).double())
+            steps_left=(self.max_steps - self.steps).clamp(min=0).double(), held=held)
         terms = rewards.compute_terms(self.reward_names, quantities)
         terms = torch.where(diverged[:, None], torch.zeros_like(terms), torch.nan_to_num(terms))
         self.terms.copy_(terms)
