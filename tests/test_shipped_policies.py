@@ -22,7 +22,7 @@ def evaluated(name) -> dict:
 
 
 # measured (policies README): hoverfly (v2, 16 substeps) 1.00 success over 128 episodes on each of
-# seeds 4242 and 31337, 100.9 deg, 186.2 Hz; (v1, 256 episodes)
+# seeds 4242 and 31337, 100.2 deg, 186.2 Hz; (v1, 256 episodes)
 # Morpho (v2) 1.00 success on both seeds, 129.2 deg, 8.50 Hz: on physics v2 its trim needs 8.25 Hz
 # (`trim morpho`), above the measured 6.5 +/- 0.9 Hz, and the policy flies at its range's top
 # (8.5 Hz); the hoverfly flies at its measured 186 Hz
@@ -45,8 +45,8 @@ def test_shipped_goal_policy_reaches_goals_with_measured_kinematics(
                                            ("morpho_goal_extended.pt", "morpho"),
                                            ("morpho_avoid_extended.pt", "morpho")])
 def test_shipped_policies_fly_without_spinning(name, species, f32):
-    """Net heading turn rate per episode; measured 68 deg/s (hoverfly goal on 16 substeps, 128
-    episodes; the hoverfly-goal preset from scratch gave one of 142-164 deg/s, not shipped),
+    """Net heading turn rate per episode; measured 41-44 deg/s (hoverfly goal, the preset from
+    scratch, 128 episodes; without the fine stage's hold_turn the preset gave 113 deg/s),
     47 deg/s (hoverfly avoid on 16 substeps, 128), 49 deg/s (Morpho goal, 256) and 24 deg/s (Morpho avoid,
     128). The Morpho goal policy shipped before the mid-beat latches turned 261 deg/s."""
     motion = evaluated(name)["body_motion"][species]
