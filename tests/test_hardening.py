@@ -184,6 +184,72 @@ def test_a_failed_checkpoint_write_leaves_no_temporary_file_and_the_old_checkpoi
     assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]
 
 
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_an_interrupted_atomic_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, binary):
+    from taichi_insect import atomic
+
+    path = tmp_path / "sub" / "result.json"
+    atomic.write_text(path, "old")
+
+    def half_then_fail(fh):
+        fh.write(b"new, half" if binary else "new, half")
+        raise KeyboardInterrupt  # an interrupted run, not only an OSError
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic.write_atomically(path, half_then_fail, binary=binary)
+    assert path.read_text() == "old"
+    assert [q.name for q in path.parent.iterdir()] == ["result.json"]
+    atomic.write_json(path, {"a": 1})
+    assert json.loads(path.read_text()) == {"a": 1}
+    assert [q.name for q in path.parent.iterdir()] == ["result.json"]
+
+
+def test_result_writers_keep_their_old_file_when_the_disk_fills(tmp_path, monkeypatch):
+    """Each writer below, failing at its final flush to disk, leaves its old file whole and no
+    temporary beside it: eval's tracks, the force CSV, a run's scalars on resume, the config."""
+    from taichi_insect import atomic
+    from taichi_insect.aero_fit.dataset import write_csv_case
+    from taichi_insect.rl.eval.evaluate import write_tracks
+    from taichi_insect.rl.ppo.logger import ScalarLogger
+
+    def full(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(atomic.os, "fsync", full)
+    run = tmp_path / "run"
+    run.mkdir()
+    scalars = "iteration,global_step\n1,8\n2,16\n"
+    (run / "scalars.csv").write_text(scalars)
+    writers = {
+        "tracks.csv": lambda p: write_tracks(p, [np.zeros((1, 3))], np.array([-1]), np.array([0.1])),
+        "forces.csv": lambda p: write_csv_case(p, np.zeros(2), np.zeros(2), {"l": {"fx": np.zeros(2)}}, {}),
+        "config.json": lambda p: atomic.write_json(p, {"task": "goal"}),
+    }
+    for name, writer in writers.items():
+        (tmp_path / name).write_text("old")
+        with pytest.raises(OSError, match="No space"):
+            writer(tmp_path / name)
+        assert (tmp_path / name).read_text() == "old"
+    with pytest.raises(OSError, match="No space"):
+        ScalarLogger(run, resume_iteration=1, resume_step=9)
+    assert (run / "scalars.csv").read_text() == scalars
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["config.json", "forces.csv", "run", "tracks.csv"]
+    assert [q.name for q in run.iterdir()] == ["scalars.csv"]
+
+
+def test_a_figure_is_saved_atomically_in_the_format_of_its_suffix(tmp_path):
+    from taichi_insect import atomic
+    from taichi_insect.render.plotting import _plt
+
+    plt = _plt()
+    fig = plt.figure(figsize=(1, 1))
+    png, svg = atomic.save_figure(fig, tmp_path / "f.png"), atomic.save_figure(fig, tmp_path / "f.svg")
+    plt.close(fig)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert b"<svg" in svg.read_bytes()[:400]
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["f.png", "f.svg"]
+
 def test_strict_json_turns_non_finite_numbers_into_null():
     from taichi_insect.apps.cli import strict_json
 

@@ -1,5 +1,5 @@
 """The package's layers import one way: apps -> rl -> render, aero_fit -> physics, scenes, analysis ->
-kernels, with the foundation modules (backend, errors, validation, progress) below all; the
+kernels, with the foundation modules (backend, errors, validation, progress, atomic) below all; the
 kernels import only taichi (and each other). Every import is read from the source, function-level
 ones included."""
 
@@ -7,7 +7,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1] / "taichi_insect"
-RANK = {"kernels": 0, "backend": 0, "errors": 0, "validation": 0, "progress": 0,
+RANK = {"kernels": 0, "backend": 0, "errors": 0, "validation": 0, "progress": 0, "atomic": 0,
         "physics": 1, "scenes": 1, "analysis": 1, "aero_fit": 2, "render": 2, "rl": 3, "apps": 4,
         "__init__": 4, "__main__": 4, "data": 0}
 

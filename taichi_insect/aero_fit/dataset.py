@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_insect.atomic import write_atomically
 from taichi_insect.errors import DataFileError
 from taichi_insect.physics import frames
 from taichi_insect.physics.planform import BladeElements, Planform
@@ -459,7 +460,8 @@ def write_csv_case(path, t, eta, wings: dict, settings: dict):
             if key in d:
                 names.append(f"{key}_{sfx}")
                 cols.append(d[key])
-    with open(path, "w") as fh:
+
+    def write(fh):
         fh.write("# taichi-insect force CSV v1\n")
         for k, v in settings.items():
             v = " ".join(str(float(x)) for x in v) if isinstance(v, (list, tuple, np.ndarray)) else v
@@ -467,3 +469,4 @@ def write_csv_case(path, t, eta, wings: dict, settings: dict):
         fh.write(",".join(names) + "\n")
         for row in np.stack(cols, -1):
             fh.write(",".join(f"{x:.12g}" for x in row) + "\n")
+    write_atomically(path, write)

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_insect.aero_fit.dataset import ForceCase
+from taichi_insect.atomic import save_figure, write_atomically, write_text
 
 MODEL_ROWS = ("qs", "qs_am", "full", "qsm")
 FIXED_ROWS = ("seed_paper", "dickinson_1999")
@@ -167,7 +168,8 @@ def write_csv(path, case: ForceCase, rows: dict):
             for j, c in enumerate(comps):
                 names.append(f"{w.name}_{name}_{c}")
                 cols.append(pred[mask, j])
-    np.savetxt(path, np.stack(cols, 1), delimiter=",", header=",".join(names), comments="", fmt="%.8g")
+    write_atomically(path, lambda fh: np.savetxt(fh, np.stack(cols, 1), delimiter=",", header=",".join(names),
+                                                 comments="", fmt="%.8g"))
 
 
 def write_png(path, case: ForceCase, rows: dict):
@@ -199,7 +201,7 @@ def write_png(path, case: ForceCase, rows: dict):
         axes[-1, i].set_xlabel("time (wingbeats)")
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)
 
 
@@ -236,7 +238,7 @@ def write_curves_png(path, rows: dict):
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)
 
 
@@ -248,8 +250,8 @@ def write_all(out_dir, case: ForceCase, rows: dict, settings: dict) -> dict:
     stem = safe_file_stem(case.name)
     paths = {"markdown": out / f"{stem}_table2.md", "json": out / f"{stem}_fit.json",
              "csv": out / f"{stem}_heldout.csv", "png": out / f"{stem}_heldout.png"}
-    paths["markdown"].write_text(table_markdown(case, rows))
-    paths["json"].write_text(dumps_strict(summary(case, rows, settings), indent=1))
+    write_text(paths["markdown"], table_markdown(case, rows))
+    write_text(paths["json"], dumps_strict(summary(case, rows, settings), indent=1))
     write_csv(paths["csv"], case, rows)
     write_png(paths["png"], case, rows)
     if "qsm" in rows:

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_insect.atomic import save_figure, write_text
 from taichi_insect.errors import DataFileError
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "data"
@@ -330,7 +331,7 @@ def write_figure(path, real: dict, sim: dict, result: dict):
     axes[0][0].legend()
     fig.suptitle(f"{result['comparison']}: E = {result['E']:.3f}")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)
 
 
@@ -357,7 +358,6 @@ def scale_report(out_dir, bootstrap_samples: int = 200, seed: int = 0) -> dict:
     table). Returns {name: {E, E_kappa, bootstrap, tracks, what}}; a DataFileError when the
     datasets (../shared) are absent."""
     import json
-    import os
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -371,9 +371,6 @@ def scale_report(out_dir, bootstrap_samples: int = 200, seed: int = 0) -> dict:
              "| --- | --- | --- | " + " | ".join("---" for _ in METRICS) + " |"]
     lines += [table_row(f"{row['comparison']} ({row['what']})", row["E"], row["bootstrap"], row["E_kappa"],
                         METRICS) for row in rows.values()]
-    for fname, text in (("scale.json", json.dumps(rows, indent=1, default=float)),
-                        ("scale.md", "\n".join(lines) + "\n")):
-        tmp = out / f".{fname}.tmp"
-        tmp.write_text(text)
-        os.replace(tmp, out / fname)
+    write_text(out / "scale.json", json.dumps(rows, indent=1, default=float))
+    write_text(out / "scale.md", "\n".join(lines) + "\n")
     return rows

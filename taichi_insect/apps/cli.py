@@ -14,6 +14,7 @@ import os
 import sys
 from pathlib import Path
 
+from taichi_insect.atomic import write_json, write_text
 from taichi_insect.errors import DataFileError
 
 
@@ -94,7 +95,7 @@ def cmd_fit_wingbeat(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     snippet = fourier_fit.species_snippet(fits)
-    (out / "wingbeat_fit.toml").write_text(snippet)
+    write_text(out / "wingbeat_fit.toml", snippet)
     png = out / "wingbeat_fit.png"
     plotting.plot_wingbeat_fit(fits, png, title=f"{Path(args.path).name}: {args.harmonics}-harmonic fit")
     result = {name: f.as_dict() for name, f in fits.items()}
@@ -131,7 +132,7 @@ def cmd_fidelity(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     fidelity.write_figure(out / "fidelity.png", real, sim, result)
-    (out / "fidelity.json").write_text(json.dumps(strict_json(result), indent=1, allow_nan=False))
+    write_json(out / "fidelity.json", strict_json(result), indent=1, allow_nan=False)
     result["files"] = [str(out / "fidelity.png"), str(out / "fidelity.json")]
     rows = "\n".join(f"  E_{m:20s} {v:.3f}" for m, v in result["E_kappa"].items())
     b = result["bootstrap"]

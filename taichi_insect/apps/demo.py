@@ -19,11 +19,11 @@ real fly and mosquito tracks: table and Fig 14-style pictures; a simulated fly's
 
 from __future__ import annotations
 
-import json
-import os
 import sys
 import time
 from pathlib import Path
+
+from taichi_insect.atomic import write_json
 
 DEMO_SECONDS = 10.0
 """Long enough for most insects to reach the goal: a hoverfly's crossing of `pillars` takes
@@ -61,15 +61,9 @@ def run_swarm(out="out/demo", insects=256, seconds=DEMO_SECONDS, scene="pillars"
                     "depth_mosaic": rendered["depth_mosaic"], "render_wall_s": time.perf_counter() - t1,
                     "total_wall_s": time.perf_counter() - t0,
                     "display_note": "poses between a species' control steps are interpolated for display"})
-    _atomic_json(Path(out) / "metrics.json", metrics)
+    write_json(Path(out) / "metrics.json", metrics, default=float)
     return metrics
 
-
-def _atomic_json(path: Path, obj):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, default=float))
-    os.replace(tmp, path)
 
 
 def run(out="out/demo", insects=256, seconds=DEMO_SECONDS, extras=False, progress=True) -> dict:
@@ -97,7 +91,7 @@ def run_extras(out, species=("hoverfly", "morpho")) -> dict:
     backend.ensure(precision="f64")
     for sp in species:
         res = plausibility.run(sp)
-        _atomic_json(out / "trim" / f"{sp}.json", res)
+        write_json(out / "trim" / f"{sp}.json", res, default=float)
         keys = ("trim_frequency_hz", "trim_body_pitch_deg", "pitch_swing_deg", "power_W_kg", "glide_vz_m_s",
                 "climb_vz_m_s")
         summary["trim"][sp] = {k: res[k] for k in keys}
@@ -113,5 +107,5 @@ def run_extras(out, species=("hoverfly", "morpho")) -> dict:
                                      for name, v in fidelity.scale_report(out / "fidelity").items()}
     except DataFileError as exc:  # ../shared absent
         summary["fidelity_scale"] = {"skipped": str(exc)}
-    _atomic_json(out / "extras.json", summary)
+    write_json(out / "extras.json", summary, default=float)
     return summary

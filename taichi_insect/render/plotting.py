@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
+
+from taichi_insect.atomic import save_figure
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -18,11 +19,7 @@ def _plt():
 
 
 def atomic_savefig(fig, path):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, path)
+    save_figure(fig, path, dpi=110)
 
 
 def plot_wingbeat_fit(fits: dict, path, title=""):

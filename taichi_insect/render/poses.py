@@ -139,21 +139,16 @@ FLIGHT_FORMAT = "taichi_insect.flight.v1"
 def save_flight(path, shapes: InsectShapes, traj: Trajectory, scene_name: str = "") -> str:
     """Write a flight (its shapes and trajectory, SI units as documented above) to an .npz file,
     atomically; `load_flight` reads it back (`export-flight --trajectory`)."""
-    import os
-    from pathlib import Path
+    from taichi_insect.atomic import write_atomically
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as fh:
+    def write(fh):
         np.savez_compressed(fh, format=np.array(FLIGHT_FORMAT), scene=np.array(scene_name),
                             semi_axes_m=shapes.semi_axes_m, hinge_m=shapes.hinge_m,
                             wing_span_m=shapes.wing_span_m, wing_edges_m=shapes.wing_edges_m,
                             camera_mount_m=shapes.camera_mount_m,
                             time_s=traj.time_s, position_m=traj.position_m, quaternion=traj.quaternion,
                             wing_rotation=traj.wing_rotation, contact=traj.contact)
-    os.replace(tmp, path)
-    return str(path)
+    return str(write_atomically(path, write, binary=True))
 
 
 def load_flight(path):

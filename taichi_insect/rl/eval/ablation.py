@@ -19,8 +19,9 @@ Chen et al. 2022; its Table III lists the variants' E. Numbers are published as 
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
+
+from taichi_insect.atomic import write_text
 
 VARIANTS = {"full": (), "cosine": ("env.kinematics=cosine",), "qs": ("env.model=qs",)}
 PAPER = {"E_full_morpho": 0.71, "E_chen_2022": 0.54,
@@ -59,8 +60,8 @@ def run_ablation(preset: str, run_dir, variants=tuple(VARIANTS), overrides=(), e
         out["reference"] = {"tracks": reference, "E": result["E"], "E_kappa": result["E_kappa"],
                             "bootstrap": result["bootstrap"], "flight_samples": result["flight_samples"],
                             "tracks_count": result["tracks"]}
-    _write(root / "ablation.json", json.dumps(out, indent=1, default=float))
-    _write(root / "ablation.md", table(out))
+    write_text(root / "ablation.json", json.dumps(out, indent=1, default=float))
+    write_text(root / "ablation.md", table(out))
     return out
 
 
@@ -83,9 +84,3 @@ def table(out: dict) -> str:
               f"(Chen et al. 2022); {PAPER['source']}."]
     return "\n".join(lines) + "\n"
 
-
-def _write(path: Path, text: str):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)

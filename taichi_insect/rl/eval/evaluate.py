@@ -13,13 +13,12 @@ tells a policy that flies level from one that reaches its goals spinning.
 
 from __future__ import annotations
 
-import os
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from taichi_insect.atomic import write_text
 from taichi_insect.rl.eval.body_motion import BodyMotion
 from taichi_insect.rl.eval.runner import run_first_episodes
 from taichi_insect.rl.ppo import checkpoint as ckpt
@@ -120,8 +119,6 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
 def write_tracks(path, positions, ended_at, period_s) -> str:
     """Write the first episodes' flights (positions: one (N, 3) m array per control step, taken
     before the step) as a track CSV, atomically; an insect's track ends at its episode's end."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     pos = np.stack(positions)
     rows = ["obj_id,time_s,x_m,y_m,z_m"]
     for i in range(pos.shape[1]):
@@ -129,7 +126,4 @@ def write_tracks(path, positions, ended_at, period_s) -> str:
         for k in range(steps):
             x, y, z = pos[k, i]
             rows.append(f"{i},{k * period_s[i]:.6f},{x:.7g},{y:.7g},{z:.7g}")
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("\n".join(rows) + "\n")
-    os.replace(tmp, path)
-    return str(path)
+    return str(write_text(path, "\n".join(rows) + "\n"))

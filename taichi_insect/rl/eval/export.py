@@ -13,13 +13,13 @@ from __future__ import annotations
 import contextlib
 import copy
 import io
-import json
 import warnings
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from taichi_insect.atomic import write_json
 from taichi_insect.rl.ppo.policy import Policy, load_env
 
 
@@ -116,7 +116,7 @@ def export(path, out_dir) -> dict:
         onnx.checker.check_model(onnx.load(str(onnx_path)))
         result["onnx"] = str(onnx_path)
         result["onnx_max_abs_difference"] = _check_onnx(onnx_path, policy, example, names)
-    (out / "policy.json").write_text(json.dumps(result, indent=2))
+    write_json(out / "policy.json", result)
     return result
 
 

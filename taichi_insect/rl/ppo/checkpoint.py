@@ -8,13 +8,13 @@ the reward weights, every RNG state (torch, numpy, python), the environment snap
 
 from __future__ import annotations
 
-import os
 import random
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from taichi_insect.atomic import write_atomically
 from taichi_insect.errors import DataFileError
 
 FORMAT = "taichi_insect.ppo_checkpoint"
@@ -43,24 +43,15 @@ def set_rng_state(state: dict):
 
 
 def save(path, payload: dict):
-    """Write atomically: a temporary file beside `path`, fsync, then os.replace. A failed
+    """Write atomically (atomic.py: a temporary file beside `path`, fsync, os.replace). A failed
     write (disk full, no permission) removes the temporary file, leaves any previous
     checkpoint at `path` as it was, and raises DataFileError."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
-            torch.save({"format": FORMAT, "version": VERSION, **payload}, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        write_atomically(path, lambda fh: torch.save({"format": FORMAT, "version": VERSION, **payload}, fh),
+                         binary=True)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
         raise DataFileError(path, None, f"cannot write the checkpoint: {exc.strerror or exc}") from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def check_finite(data: dict, path) -> None:

@@ -11,6 +11,8 @@ import csv
 import math
 from pathlib import Path
 
+from taichi_insect.atomic import write_atomically
+
 
 class ScalarLogger:
     def __init__(self, run_dir, resume_iteration: int | None = None, resume_step: int | None = None):
@@ -22,10 +24,13 @@ class ScalarLogger:
             keep = [r for r in rows if int(float(r["iteration"])) <= resume_iteration]
             if rows:
                 self.fields = list(rows[0].keys())
-                with open(self.path, "w", newline="") as fh:
-                    w = csv.DictWriter(fh, self.fields)
+                fields = self.fields
+
+                def write(fh):  # atomic: a crash here must not lose the rows kept
+                    w = csv.DictWriter(fh, fields)
                     w.writeheader()
                     w.writerows(keep)
+                write_atomically(self.path, write)
         elif self.path.exists():
             self.path.unlink()
         try:

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from taichi_insect.atomic import write_json
 from taichi_insect.errors import DataFileError
 from taichi_insect.progress import progress_bar
 from taichi_insect.rl.eval.success import EpisodeTracker
@@ -149,7 +150,7 @@ class Trainer:
             distributed.broadcast_params(self.model, self.norm)  # every rank starts from rank 0's networks
             if distributed.is_main():
                 self.run_dir.mkdir(parents=True, exist_ok=True)
-                (self.run_dir / "config.json").write_text(json.dumps(self.config_dict(), indent=2))
+                write_json(self.run_dir / "config.json", self.config_dict())
             env.reset(seed=distributed.env_seed(self.env_settings.get("seed", ppo.seed), n))
             self.logger = ScalarLogger(self.run_dir) if distributed.is_main() else distributed.NullLogger()
         env.weights.copy_(self.reward_weights.weights().detach().to(env.weights.dtype))
@@ -189,9 +190,7 @@ class Trainer:
             return
         except (OSError, ValueError, UnicodeDecodeError):
             pass
-        tmp = path.with_name(".config.json.tmp")
-        tmp.write_text(json.dumps(self.config_dict(), indent=2))
-        os.replace(tmp, path)
+        write_json(path, self.config_dict())
         print(f"resume: {path} was missing or corrupt; rewritten from the checkpoint", file=sys.stderr)
 
     def state_payload(self) -> dict:

@@ -1,0 +1,56 @@
+"""Atomic file writes: a reader of a checkpoint, result, table or figure finds either the whole
+previous file or the whole new one, never a part (an interrupted run, a full disk).
+
+The content goes to a temporary file beside the target (same folder, so the same file system),
+is flushed and fsynced, and is then renamed over the target with `os.replace`, which POSIX makes
+atomic. On any error the temporary file is removed and the target keeps its previous content.
+The temporary name carries the process id, so ranks of a distributed run never share one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Callable
+
+
+def temporary_path(path: Path) -> Path:
+    """The hidden temporary file beside `path` that `write_atomically` writes first."""
+    return path.with_name(f".{path.name}.tmp{os.getpid()}")
+
+
+def write_atomically(path, write: Callable, binary: bool = False) -> Path:
+    """Write `path` through `write(fh)`, fh an open file (bytes when `binary`, else UTF-8 text),
+    atomically as the module says; the parent folders are made. Returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_path(path)
+    try:
+        text_options = {} if binary else {"encoding": "utf-8", "newline": ""}
+        with open(tmp, "wb" if binary else "w", **text_options) as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text(path, text: str) -> Path:
+    return write_atomically(path, lambda fh: fh.write(text))
+
+
+def write_json(path, obj, **dumps_options) -> Path:
+    """`json.dumps(obj, **dumps_options)` written atomically (indent 2 unless given)."""
+    dumps_options.setdefault("indent", 2)
+    return write_text(path, json.dumps(obj, **dumps_options))
+
+
+def save_figure(fig, path, **savefig_options) -> Path:
+    """A matplotlib figure saved atomically; the format comes from the target's suffix."""
+    path = Path(path)
+    fmt = path.suffix.lstrip(".") or "png"
+    return write_atomically(path, lambda fh: fig.savefig(fh, format=fmt, **savefig_options), binary=True)
