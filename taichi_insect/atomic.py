@@ -16,8 +16,35 @@ from typing import Callable
 
 
 def temporary_path(path: Path) -> Path:
-    """The hidden temporary file beside `path` that `write_atomically` writes first."""
-    return path.with_name(f".{path.name}.tmp{os.getpid()}")
+    """The hidden temporary file beside `path` written first: `.<stem>.tmp<pid><suffix>`, the
+    suffix kept last for writers that choose the format by it (FFmpeg, OpenCV)."""
+    return path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+
+
+def _fsync_file(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def produce_atomically(path, produce: Callable, durable: bool = True) -> Path:
+    """For writers that take a file name (FFmpeg, ONNX, glTF): `produce(tmp)` writes the
+    temporary file, which is then fsynced (unless not `durable`) and renamed over `path`. On any
+    error the temporary file is removed and `path` keeps its previous content."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_path(path)
+    try:
+        produce(tmp)
+        if durable:
+            _fsync_file(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
 
 
 def write_atomically(path, write: Callable, binary: bool = False) -> Path:
@@ -54,3 +81,18 @@ def save_figure(fig, path, **savefig_options) -> Path:
     path = Path(path)
     fmt = path.suffix.lstrip(".") or "png"
     return write_atomically(path, lambda fh: fig.savefig(fh, format=fmt, **savefig_options), binary=True)
+
+
+def save_image(path, image, durable: bool = True) -> Path:
+    """An image array (H, W[, 3]) uint8, BGR as OpenCV keeps it, encoded by the target's suffix
+    (.png, .jpg) and written atomically; `durable` False skips the fsync (a video's frames)."""
+    import cv2
+
+    path = Path(path)
+    try:
+        ok, data = cv2.imencode(path.suffix or ".png", image)
+    except cv2.error:  # no encoder for the suffix
+        ok = False
+    if not ok:
+        raise ValueError(f"{path}: OpenCV cannot encode an image of shape {image.shape} as {path.suffix!r}")
+    return produce_atomically(path, lambda tmp: tmp.write_bytes(data.tobytes()), durable=durable)

@@ -238,6 +238,32 @@ def test_result_writers_keep_their_old_file_when_the_disk_fills(tmp_path, monkey
     assert [q.name for q in run.iterdir()] == ["scalars.csv"]
 
 
+def test_a_writer_that_takes_a_file_name_fails_without_touching_the_old_file(tmp_path):
+    from taichi_insect import atomic
+
+    path = tmp_path / "policy.onnx"
+    path.write_bytes(b"old")
+
+    def half(tmp):
+        assert tmp.suffix == ".onnx" and tmp.parent == tmp_path  # its format read from the name
+        tmp.write_bytes(b"half")
+        raise RuntimeError("exporter failed")
+
+    with pytest.raises(RuntimeError, match="exporter failed"):
+        atomic.produce_atomically(path, half)
+    assert path.read_bytes() == b"old" and [q.name for q in tmp_path.iterdir()] == ["policy.onnx"]
+    atomic.produce_atomically(path, lambda tmp: tmp.write_bytes(b"new"))
+    assert path.read_bytes() == b"new" and [q.name for q in tmp_path.iterdir()] == ["policy.onnx"]
+    image = np.zeros((4, 6, 3), np.uint8)
+    image[1, 2] = (10, 20, 30)
+    import cv2
+
+    back = cv2.imread(str(atomic.save_image(tmp_path / "frame.png", image, durable=False)))
+    assert np.array_equal(back, image)
+    with pytest.raises(ValueError, match="cannot encode"):
+        atomic.save_image(tmp_path / "frame.unknown", image)
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["frame.png", "policy.onnx"]
+
 def test_a_figure_is_saved_atomically_in_the_format_of_its_suffix(tmp_path):
     from taichi_insect import atomic
     from taichi_insect.render.plotting import _plt

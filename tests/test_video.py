@@ -32,6 +32,8 @@ def test_h264_video_decodes_back_with_every_frame(tmp_path):
         assert stream.codec_context.name == "h264" and (stream.width, stream.height) == (32, 18)
         decoded = [fr.to_ndarray(format="rgb24") for fr in c.decode(stream)]
     assert len(decoded) == len(frames)
+    assert [q.name for q in tmp_path.iterdir()] == ["v.mp4"]  # written beside, renamed at close
+
     def err(a, b):
         return np.abs(decoded[a][:17, :31].astype(float) - frames[b][..., ::-1]).mean()
 
@@ -49,3 +51,17 @@ def test_without_pyav_the_writer_falls_back_to_mp4v_and_says_so(tmp_path, monkey
     w.close()
     assert w.codec == "mp4v" and path.stat().st_size > 0
     assert "PyAV is not installed" in capsys.readouterr().err
+    assert [q.name for q in tmp_path.iterdir()] == ["v.mp4"]
+
+
+def test_a_video_is_not_at_its_path_until_it_is_closed(tmp_path):
+    pytest.importorskip("av", reason="PyAV not installed (pip install -e .)")
+    path = tmp_path / "v.mp4"
+    path.write_bytes(b"the previous video")
+    w = VideoWriter(path, 25.0, 32, 18)
+    for f in _frames(3, 32, 18):
+        w.write(f)
+    assert path.read_bytes() == b"the previous video"  # a reader meanwhile finds the old file whole
+    w.close()
+    w.close()  # a second close does nothing
+    assert path.read_bytes()[4:8] == b"ftyp" and [q.name for q in tmp_path.iterdir()] == ["v.mp4"]

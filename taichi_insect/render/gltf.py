@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from taichi_insect.atomic import produce_atomically
 from taichi_insect.kernels import sdf_layout as S
 from taichi_insect.render.poses import InsectShapes, Trajectory
 
@@ -205,7 +206,7 @@ class _Builder:
     def finish(self, path):
         self.doc.buffers[0].byteLength = len(self.blob)
         self.doc.set_binary_blob(bytes(self.blob))
-        self.doc.save_binary(str(path))
+        produce_atomically(path, lambda tmp: self.doc.save_binary(str(tmp)))
 
 
 def write_glb(path, shapes: InsectShapes, traj: Trajectory, scene=None, name: str = "flight") -> dict:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from taichi_insect.atomic import save_image
 from taichi_insect.kernels import sdf_layout as L
 from taichi_insect.progress import progress_bar
 from taichi_insect.scenes.camera import SceneArrays
@@ -293,7 +294,6 @@ def depth_mosaic(depth, path, columns: int | None = None, pixel_scale: int = 3, 
 
     Returns {"png": path, "tiles": n, "grid": [rows, columns]}.
     """
-    import cv2
 
     d = torch.as_tensor(depth).detach().cpu().float().numpy()[:max_tiles, 0]
     n, h, w = d.shape
@@ -307,9 +307,7 @@ def depth_mosaic(depth, path, columns: int | None = None, pixel_scale: int = 3, 
         r, c = divmod(k, cols)
         y, x = gap + r * (h * pixel_scale + gap), gap + c * (w * pixel_scale + gap)
         big[y:y + tile.shape[0], x:x + tile.shape[1]] = tile
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), big)
+    path = save_image(path, big)
     return {"png": str(path), "tiles": n, "grid": [rows, cols]}
 
 
@@ -323,7 +321,6 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     (insect 0), overview, swarm (one fixed view of the whole flight) or swarm_follow (a camera
     that follows the swarm); trail_s: trails of the last seconds only (None: the whole
     flight); goals: draw the scene's goal spheres. Returns the written paths."""
-    import cv2
 
     from taichi_insect.render.video import VideoWriter
     from taichi_insect.scenes.camera import DepthCamera
@@ -355,7 +352,7 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
         writer.write(frame.image)
         if write_frames:
             path = out / "frames" / f"frame_{k:05d}.png"
-            cv2.imwrite(str(path), frame.image)
+            save_image(path, frame.image, durable=False)
             frames.append(str(path))
     writer.close()
     if bar is not None:

@@ -18,7 +18,11 @@ class VideoWriter:
     """
 
     def __init__(self, path, fps: float, width: int, height: int, crf: int = 20):
+        from taichi_insect.atomic import temporary_path
+
         self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = temporary_path(self.path)  # the frames go here; `close` renames it to `path`
         self.width, self.height = int(width), int(height)
         self.even = (self.width + self.width % 2, self.height + self.height % 2)
         self._av = self._cv = None
@@ -28,7 +32,7 @@ class VideoWriter:
             self._fallback(fps, "PyAV is not installed (pip install av)")
             return
         try:
-            self._av = av.open(str(self.path), mode="w")
+            self._av = av.open(str(self._tmp), mode="w", format="mp4")
             self._stream = self._av.add_stream("libx264", rate=round(float(fps)) or 1)
             self._stream.width, self._stream.height = self.even
             self._stream.pix_fmt = "yuv420p"
@@ -45,7 +49,7 @@ class VideoWriter:
 
         print(f"video: {why}; writing {self.path.name} as mp4v, which some players do not play",
               file=sys.stderr)
-        self._cv = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps),
+        self._cv = cv2.VideoWriter(str(self._tmp), cv2.VideoWriter_fourcc(*"mp4v"), float(fps),
                                    (self.width, self.height))
         self.codec = "mp4v"
 
@@ -61,10 +65,21 @@ class VideoWriter:
             self._av.mux(packet)
 
     def close(self):
-        if self._cv is not None:
-            self._cv.release()
-        elif self._av is not None:
-            for packet in self._stream.encode():
-                self._av.mux(packet)
-            self._av.close()
-        self._av = self._cv = None
+        """Finish the file and move it to `path` (atomically: a reader never finds a part)."""
+        import os
+
+        if self._cv is None and self._av is None:
+            return
+        try:
+            if self._cv is not None:
+                self._cv.release()
+            else:
+                for packet in self._stream.encode():
+                    self._av.mux(packet)
+                self._av.close()
+            os.replace(self._tmp, self.path)
+        except BaseException:
+            self._tmp.unlink(missing_ok=True)
+            raise
+        finally:
+            self._av = self._cv = None

@@ -19,7 +19,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from taichi_insect.atomic import write_json
+from taichi_insect.atomic import produce_atomically, write_json
 from taichi_insect.rl.ppo.policy import Policy, load_env
 
 
@@ -92,7 +92,7 @@ def export(path, out_dir) -> dict:
         program = _export_quietly(lambda: torch.export.export(policy, example, dynamic_shapes=dynamic))
     out.mkdir(parents=True, exist_ok=True)
     pt2_path = out / "policy.pt2"
-    torch.export.save(program, str(pt2_path))
+    produce_atomically(pt2_path, lambda tmp: torch.export.save(program, str(tmp)))
     result = {"torch_export": str(pt2_path), "inputs": {"state": list(space["state"].shape)},
               "action_dim": int(env.single_action_space.shape[0]), "task": data["task"],
               "iteration": int(data["iteration"]), "global_step": int(data["global_step"]),
@@ -112,7 +112,7 @@ def export(path, out_dir) -> dict:
             onnx_program = _export_quietly(lambda: torch.onnx.export(
                 policy, example, input_names=names, output_names=["action"], dynamic_shapes=dynamic,
                 dynamo=True))
-        _export_quietly(lambda: onnx_program.save(str(onnx_path)))
+        produce_atomically(onnx_path, lambda tmp: _export_quietly(lambda: onnx_program.save(str(tmp))))
         onnx.checker.check_model(onnx.load(str(onnx_path)))
         result["onnx"] = str(onnx_path)
         result["onnx_max_abs_difference"] = _check_onnx(onnx_path, policy, example, names)
