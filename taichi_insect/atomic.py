@@ -50,20 +50,12 @@ def produce_atomically(path, produce: Callable, durable: bool = True) -> Path:
 def write_atomically(path, write: Callable, binary: bool = False) -> Path:
     """Write `path` through `write(fh)`, fh an open file (bytes when `binary`, else UTF-8 text),
     atomically as the module says; the parent folders are made. Returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = temporary_path(path)
-    try:
-        text_options = {} if binary else {"encoding": "utf-8", "newline": ""}
+    text_options = {} if binary else {"encoding": "utf-8", "newline": ""}
+
+    def produce(tmp):
         with open(tmp, "wb" if binary else "w", **text_options) as fh:
             write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return produce_atomically(path, produce)
 
 
 def write_text(path, text: str) -> Path:
