@@ -82,6 +82,14 @@ def _read_bytes(path: Path, limit: int = None, kind: str = "TOML file") -> bytes
     return data
 
 
+def data_file_stems(folder, suffix: str = ".toml") -> list[str]:
+    """Sorted names, without `suffix`, of the files in `folder` (a Path or an importlib
+    resource) that end in it. Hidden files are left out: atomic.py writes a file as a hidden
+    temporary beside it first, with the same suffix."""
+    return sorted(p.name[:-len(suffix)] for p in folder.iterdir()
+                  if p.name.endswith(suffix) and not p.name.startswith("."))
+
+
 def read_text_file(path, limit: int = None, kind: str = "text file") -> str:
     """The UTF-8 text of a regular file of at most `limit` bytes (default
     MAX_DATA_FILE_BYTES): anything else (missing, a pipe or device, too big, not UTF-8)

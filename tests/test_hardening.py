@@ -264,6 +264,18 @@ def test_a_writer_that_takes_a_file_name_fails_without_touching_the_old_file(tmp
         atomic.save_image(tmp_path / "frame.unknown", image)
     assert sorted(q.name for q in tmp_path.iterdir()) == ["frame.png", "policy.onnx"]
 
+def test_listings_of_data_files_leave_out_a_write_under_way(tmp_path):
+    """The temporary of an atomic write keeps its target's suffix; the listings of species,
+    scenes, presets and policies must not offer it as a name."""
+    from taichi_insect import atomic
+    from taichi_insect.validation import data_file_stems
+
+    for name in ("morpho.toml", "notes.txt"):
+        (tmp_path / name).write_text("x")
+    atomic.temporary_path(tmp_path / "hoverfly.toml").write_text("half")
+    assert data_file_stems(tmp_path) == ["morpho"]
+    assert data_file_stems(tmp_path, ".txt") == ["notes"]
+
 def test_a_figure_is_saved_atomically_in_the_format_of_its_suffix(tmp_path):
     from taichi_insect import atomic
     from taichi_insect.render.plotting import _plt

@@ -28,7 +28,7 @@ import numpy as np
 from taichi_insect.errors import DataFileError
 from taichi_insect.physics import qsm as qsm_model
 from taichi_insect.physics.planform import BladeElements, Planform
-from taichi_insect.validation import Field, read_toml, validate
+from taichi_insect.validation import Field, data_file_stems, read_toml, validate
 
 GRAVITY_M_S2 = 9.80665
 MAX_HARMONICS = 8
@@ -357,7 +357,7 @@ class Species:
 
 def builtin_species_names() -> list[str]:
     root = importlib.resources.files("taichi_insect") / "data" / "species"
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+    return data_file_stems(root)
 
 
 def species_for_physics(name_or_path, physics: str):

@@ -30,7 +30,7 @@ import numpy as np
 from taichi_insect.errors import DataFileError
 from taichi_insect.kernels import sdf_layout as L
 from taichi_insect.scenes import generators, obstacles
-from taichi_insect.validation import Field, read_toml, validate
+from taichi_insect.validation import Field, data_file_stems, read_toml, validate
 
 _VEC = dict(lo=-1.0e4, hi=1.0e4, unit="m")
 
@@ -95,7 +95,7 @@ class Scene:
 
 def builtin_scene_names() -> list[str]:
     root = importlib.resources.files("taichi_insect") / "data" / "scenes"
-    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+    return data_file_stems(root)
 
 
 def _scene_path(name_or_path) -> Path:

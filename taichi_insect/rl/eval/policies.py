@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from taichi_insect.validation import data_file_stems
+
 POLICY_DIR = Path(__file__).resolve().parents[2] / "data" / "policies"
 
 
@@ -21,4 +23,4 @@ def demo_policy(species: str) -> Path | None:
 
 
 def available() -> list[str]:
-    return sorted(p.name for p in POLICY_DIR.glob("*.pt"))
+    return [f"{stem}.pt" for stem in data_file_stems(POLICY_DIR, ".pt")]

@@ -30,7 +30,7 @@ from taichi_insect.rl.ppo.networks import NetworkConfig
 from taichi_insect.rl.ppo.ppo_config import PPOConfig
 from taichi_insect.rl.ppo.reward_weights import WeightLearning
 from taichi_insect.rl.ppo.warm_start import WarmStart
-from taichi_insect.validation import read_text_file
+from taichi_insect.validation import data_file_stems, read_text_file
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -43,7 +43,7 @@ STAGE_KEYS = ("name", *SECTIONS, "warm_start")
 
 
 def available() -> list[str]:
-    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+    return data_file_stems(PRESET_DIR)
 
 
 def preset_path(name) -> Path:
