@@ -32,7 +32,7 @@ class VideoWriter:
             self._fallback(fps, "PyAV is not installed (pip install av)")
             return
         try:
-            self._av = av.open(str(self._tmp), mode="w", format="mp4")
+            self._av = av.open(str(self._tmp), mode="w")
             self._stream = self._av.add_stream("libx264", rate=round(float(fps)) or 1)
             self._stream.width, self._stream.height = self.even
             self._stream.pix_fmt = "yuv420p"
