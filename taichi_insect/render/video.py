@@ -66,20 +66,20 @@ class VideoWriter:
 
     def close(self):
         """Finish the file and move it to `path` (atomically: a reader never finds a part)."""
-        import os
+        from taichi_insect.atomic import produce_atomically
 
         if self._cv is None and self._av is None:
             return
-        try:
-            if self._cv is not None:
-                self._cv.release()
-            else:
-                for packet in self._stream.encode():
-                    self._av.mux(packet)
-                self._av.close()
-            os.replace(self._tmp, self.path)
-        except BaseException:
-            self._tmp.unlink(missing_ok=True)
-            raise
+        try:  # the frames are already in the temporary file: finishing it is all that is left
+            produce_atomically(self.path, self._finish)
         finally:
             self._av = self._cv = None
+
+    def _finish(self, tmp):
+        assert tmp == self._tmp, (tmp, self._tmp)  # the same temporary_path of the same process
+        if self._cv is not None:
+            self._cv.release()
+        else:
+            for packet in self._stream.encode():
+                self._av.mux(packet)
+            self._av.close()
