@@ -18,10 +18,6 @@ def _plt():
     return plt
 
 
-def atomic_savefig(fig, path):
-    save_figure(fig, path, dpi=110)
-
-
 def plot_wingbeat_fit(fits: dict, path, title=""):
     """Mean cycle with its SD band (dotted, shaded) and the Fourier fit (paper Fig 4)."""
     plt = _plt()
@@ -38,7 +34,7 @@ def plot_wingbeat_fit(fits: dict, path, title=""):
     axes[0][0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    atomic_savefig(fig, path)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -61,5 +57,5 @@ def plot_kinematics(traces: dict, path, title=""):
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    atomic_savefig(fig, path)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)

@@ -294,7 +294,6 @@ def depth_mosaic(depth, path, columns: int | None = None, pixel_scale: int = 3, 
 
     Returns {"png": path, "tiles": n, "grid": [rows, columns]}.
     """
-
     d = torch.as_tensor(depth).detach().cpu().float().numpy()[:max_tiles, 0]
     n, h, w = d.shape
     cols = columns or int(math.ceil(math.sqrt(n)))
@@ -321,7 +320,6 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     (insect 0), overview, swarm (one fixed view of the whole flight) or swarm_follow (a camera
     that follows the swarm); trail_s: trails of the last seconds only (None: the whole
     flight); goals: draw the scene's goal spheres. Returns the written paths."""
-
     from taichi_insect.render.video import VideoWriter
     from taichi_insect.scenes.camera import DepthCamera
 
