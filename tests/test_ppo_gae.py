@@ -126,3 +126,36 @@ def test_widened_state_keeps_the_warm_started_policy_acting_as_before():
         warm_start(dst, src.state_dict(), state_dims=(21, 20))
     with pytest.raises(ValueError, match="widen"):
         RunningNorm(20).load_widened(norm.state_dict())
+
+
+def test_channels_last_block_keeps_values_and_restores_the_standard_layout():
+    """convs_channels_last: inside, the conv weights are channels-last and give the gradients of
+    the standard layout up to float32 rounding; outside, the same Parameter objects are back in
+    the standard layout, so the forward pass of the rollout and eval is the one of before, bit
+    for bit."""
+    from taichi_insect.rl.ppo.networks import convs_channels_last
+
+    torch.manual_seed(3)
+    model = ActorCritic(7, 4, (32, 32), image_size=16, encoder_dim=8)
+    obs = {"state": torch.randn(256, 7), "depth": torch.rand(256, 1, 16, 16)}
+    params = [id(p) for p in model.parameters()]
+    before = model.action_mean(obs).detach().clone()
+
+    def grads():
+        model.zero_grad()
+        (model.action_mean(obs).square().sum() + model.get_value(obs).square().sum()).backward()
+        return [p.grad.detach().clone() for p in model.parameters() if p.grad is not None]
+
+    standard = grads()
+    convs = [m for m in model.modules() if isinstance(m, torch.nn.Conv2d)]
+    with convs_channels_last(model):
+        assert all(m.weight.is_contiguous(memory_format=torch.channels_last) for m in convs)
+        assert not convs[1].weight.is_contiguous()  # (the first's one input channel fits both)
+        inside = grads()
+    for g_std, g_cl in zip(standard, inside):
+        scale = g_std.abs().max().clamp(min=1e-12)
+        assert torch.allclose(g_cl, g_std, rtol=0.0, atol=1e-4 * float(scale))
+    assert [id(p) for p in model.parameters()] == params
+    assert all(m.weight.is_contiguous() for m in convs)
+    assert all(p.grad is None or p.grad.is_contiguous() for p in model.parameters())
+    assert torch.equal(model.action_mean(obs), before)

@@ -11,6 +11,7 @@ init (gain sqrt 2 hidden, 0.01 actor head, 1 critic head; biases 0) as in CleanR
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -163,6 +164,25 @@ class ActorCritic(nn.Module):
         if action is None:
             action = dist.sample()
         return action, dist.log_prob(action).sum(-1), dist.entropy().sum(-1), self.get_value(obs)
+
+
+@contextmanager
+def convs_channels_last(model: nn.Module):
+    """Within the block the model's conv weights (and their gradients) are stored channels-last,
+    then back in the standard layout: the same values, another memory order. oneDNN's conv
+    backward is much faster on channels-last weights on this CPU (measured: the depth encoder's
+    backward at 1,024 images of 32x32, 79 ms against 43 ms on 2 threads), but its results
+    differ from the standard layout's in the last bits (a forward pass by up to 1e-6). So the
+    PPO update runs inside the block, and the rollout, eval and export outside it keep the
+    standard layout's forward pass, bit for bit. Without a conv layer it does nothing."""
+    convs = [m for m in model.modules() if isinstance(m, nn.Conv2d)]
+    for m in convs:
+        m.to(memory_format=torch.channels_last)
+    try:
+        yield
+    finally:
+        for m in convs:
+            m.to(memory_format=torch.contiguous_format)
 
 
 def action_bound_loss(mean: torch.Tensor) -> torch.Tensor:

@@ -33,7 +33,7 @@ from taichi_insect.rl.ppo import distributed
 from taichi_insect.rl.ppo import warm_start as warm
 from taichi_insect.rl.ppo.gae import gae, next_values
 from taichi_insect.rl.ppo.logger import ScalarLogger
-from taichi_insect.rl.ppo.networks import NetworkConfig, action_bound_loss
+from taichi_insect.rl.ppo.networks import NetworkConfig, action_bound_loss, convs_channels_last
 from taichi_insect.rl.ppo.policy import Policy
 from taichi_insect.rl.ppo.ppo_config import PPOConfig
 from taichi_insect.rl.ppo.reward_weights import RewardWeights, WeightLearning
@@ -325,7 +325,8 @@ class Trainer:
         batch = {k: ro[k].reshape((B,) + ro[k].shape[2:]) for k in ("actions", "logprobs", "values")}
         batch["obs"] = {k: v.reshape((B,) + v.shape[2:]) for k, v in ro["obs"].items()}
         batch["advantages"], batch["returns"] = adv.reshape(B), returns.reshape(B)
-        return self.update_batch(batch)
+        with convs_channels_last(self.model):  # the update's conv passes only (networks.py)
+            return self.update_batch(batch)
 
     def minibatches(self, B: int) -> list[torch.Tensor]:
         """One epoch's minibatch indices into this rank's B samples: a permutation cut into slices.
