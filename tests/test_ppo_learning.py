@@ -93,3 +93,32 @@ def test_auto_threads_one_in_the_rollout_and_the_cores_in_the_update(tmp_path, m
         assert torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(before)
+
+
+def test_allocator_settings_apply_once_on_glibc_and_step_aside_for_the_users_own():
+    """allocator.keep_freed_memory (called by the Trainer) sets glibc's mmap and trim thresholds
+    on Linux; TAICHI_INSECT_MALLOC=default or the user's own MALLOC_* variables turn it off.
+    Each case runs in a fresh process, since the settings are process-wide."""
+    import os
+    import platform
+    import subprocess
+    import sys
+
+    import pytest
+
+    if not sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc":
+        pytest.skip("glibc's malloc settings: Linux with glibc only")
+    code = ("from taichi_insect.rl.ppo import allocator; "
+            "print(allocator.keep_freed_memory(), allocator.keep_freed_memory())")
+    from taichi_insect.rl.ppo.allocator import USER_SETTINGS
+
+    base = {k: v for k, v in os.environ.items() if k not in (*USER_SETTINGS, "TAICHI_INSECT_MALLOC")}
+
+    def run(extra):
+        out = subprocess.run([sys.executable, "-c", code], env={**base, **extra}, capture_output=True,
+                             text=True, check=True)
+        return out.stdout.split()
+
+    assert run({}) == ["True", "True"]
+    assert run({"TAICHI_INSECT_MALLOC": "default"}) == ["False", "False"]
+    assert run({"MALLOC_TRIM_THRESHOLD_": "1000000"}) == ["False", "False"]

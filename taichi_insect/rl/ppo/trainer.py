@@ -28,8 +28,8 @@ from taichi_insect.atomic import write_json
 from taichi_insect.errors import DataFileError
 from taichi_insect.progress import progress_bar
 from taichi_insect.rl.eval.success import EpisodeTracker
+from taichi_insect.rl.ppo import allocator, distributed
 from taichi_insect.rl.ppo import checkpoint as ckpt
-from taichi_insect.rl.ppo import distributed
 from taichi_insect.rl.ppo import warm_start as warm
 from taichi_insect.rl.ppo.gae import gae, next_values
 from taichi_insect.rl.ppo.logger import ScalarLogger
@@ -93,6 +93,7 @@ class Trainer:
     def __init__(self, run_dir, ppo: PPOConfig, env=None, network: NetworkConfig | None = None,
                  weights: WeightLearning | None = None, warm_start: WarmStart | None = None,
                  progress: bool = True, _resume_data: dict | None = None):
+        allocator.keep_freed_memory()  # no page faults for the update's reused tensors (allocator.py)
         self.run_dir = Path(run_dir)
         self.ppo = ppo
         self.network, self.weight_learning = network or NetworkConfig(), weights or WeightLearning()
