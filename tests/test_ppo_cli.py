@@ -88,6 +88,14 @@ def test_cli_reports_a_corrupt_checkpoint_by_name(tmp_path, capsys):
     assert "broken.pt" in err and "truncated or corrupt" in err
 
 
+def test_until_iteration_with_a_preset_is_refused_before_any_training(tmp_path, capsys):
+    """A preset's stages run to their end: --until-iteration there was ignored and is now an error."""
+    run = tmp_path / "p"
+    assert main(["train", "--preset", "hoverfly-goal", "--until-iteration", "1", "--run-dir", str(run)]) == 2
+    assert "--until-iteration" in capsys.readouterr().err
+    assert not run.exists()
+
+
 def test_bench_train_splits_an_iteration_into_its_parts(capsys, f32):
     """`bench train --quick`: the parts add up to the iteration (none negative) and the bare
     env runs faster than training on it."""

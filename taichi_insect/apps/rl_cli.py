@@ -114,6 +114,9 @@ def _train(args) -> int:
     if args.start_stage != 1 and not (args.preset or args.curriculum):
         raise ValueError("--start-stage picks a stage of a --preset (or --curriculum); a run from flags "
                          "has one stage")
+    if args.until_iteration is not None and (args.preset or args.curriculum):
+        raise ValueError("--until-iteration stops a run from flags or a --resume; a --preset or --curriculum "
+                         "runs each stage to its end (shorten one with --set stages.K.ppo.total_timesteps=N)")
     if args.preset:
         _, stages = presets.load(args.preset, args.set or ())
         label = Path(args.preset).stem
