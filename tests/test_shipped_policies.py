@@ -64,10 +64,11 @@ def test_shipped_hoverfly_avoid_policy_crosses_the_pillars(f32):
 
 def test_shipped_morpho_avoid_policy_crosses_the_pillars_to_its_target_point(f32):
     """Stage 1 with depth vision on physics v2 (30 s limit, the arrival ends the episode);
-    measured over 128 episodes (policies README): 96.9 % success, 3.1 % collisions (seed 4242),
-    98.4 % / 1.6 % (seed 31337), closest approach 8.3 cm (median) against the 9 cm reach radius,
-    8.50 Hz (its range's top; the v2 Morpho cannot hover). The policy before the `pillars_clear`
-    stage collided in 10.9 % / 9.4 %; the v1 policy, warm-started on v2, in 94-96 %."""
+    trained from scratch by `train --preset morpho-avoid`; measured over 128 episodes (policies
+    README): 95.3 % success, 4.7 % collisions (seed 4242), 90.6 % / 9.4 % (seed 31337), 91.4 % /
+    8.6 % (seed 5151), closest approach 8.3 cm (median) against the 9 cm reach radius, 8.50 Hz
+    (its range's top; the v2 Morpho cannot hover). The policy it replaced (stages 3-6 from the
+    goal policy) collided in 3.1 % / 1.6 %; the v1 policy, warm-started on v2, in 94-96 %."""
     res = evaluated("morpho_avoid_extended.pt")
     assert res["task"] == "avoid" and res["collision_rate"] <= 0.2, res
     assert res["success_rate"] >= 0.75, res
