@@ -210,7 +210,8 @@ def add_commands(subparsers):
     tr.add_argument("--curriculum", action="store_true",
                     help="run the beginner -> intermediate -> expert ladder")
     tr.add_argument("--levels", help="curriculum tasks, comma-separated (default goal,track,avoid)")
-    tr.add_argument("--until-iteration", type=int, help="stop after this iteration (the run stays resumable)")
+    tr.add_argument("--until-iteration", type=int,
+                    help="stop a run from flags or a --resume after this iteration (it stays resumable)")
     tr.add_argument("--no-progress", action="store_true")
     tr.add_argument("--json", action="store_true")
     tr.set_defaults(func=cmd_train)
