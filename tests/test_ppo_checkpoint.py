@@ -124,3 +124,35 @@ def test_warm_start_copies_the_policy_and_can_reset_its_exploration(tmp_path):
     for k, v in src.model.state_dict().items():
         if k != "actor_logstd":
             assert torch.equal(v, reset.model.state_dict()[k]), k
+
+
+def test_vision_run_resumes_exactly_with_its_channels_last_update(tmp_path, monkeypatch, f32):
+    """A depth-image run: its update runs the conv passes on channels-last weights (and creates
+    Adam's conv state so), the checkpoints hold the standard layout; killed after the checkpoint
+    at iteration 2 and resumed, it ends where the uninterrupted run ends, bit for bit."""
+    ppo = PPOConfig(seed=5, total_timesteps=4 * 2 * 4, num_steps=4, save_every=2, num_minibatches=2,
+                    update_epochs=1)
+    env = {"task": "avoid", "species": ["hoverfly"], "num_envs": 2, "image_size": 8}
+    full = Trainer(tmp_path / "full", ppo, env, progress=False)
+    assert full.env.camera is not None
+    full.train()
+    killed = Trainer(tmp_path / "killed", ppo, env, progress=False)
+    real_update = Trainer.update
+
+    def dying_update(self, ro):
+        if self.iteration == 3:
+            raise KeyboardInterrupt
+        return real_update(self, ro)
+
+    monkeypatch.setattr(Trainer, "update", dying_update)
+    with pytest.raises(KeyboardInterrupt):
+        killed.train()
+    monkeypatch.setattr(Trainer, "update", real_update)
+    saved = torch.load(tmp_path / "killed" / "checkpoints" / "latest.pt", weights_only=True)
+    assert saved["iteration"] == 2
+    assert all(v.is_contiguous() for v in saved["model"].values())
+    resumed = Trainer.resume(tmp_path / "killed", progress=False)
+    resumed.train()
+    assert resumed.iteration == full.iteration == 4
+    for k, v in params(full).items():
+        assert torch.equal(v, params(resumed)[k]), k
