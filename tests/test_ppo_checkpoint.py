@@ -28,6 +28,22 @@ def params(trainer):
     return out
 
 
+def train_until_killed(run_dir, ppo, env, monkeypatch, dies_in: int) -> None:
+    """A run killed (KeyboardInterrupt) inside iteration `dies_in`, before its update."""
+    killed = Trainer(run_dir, ppo, env, progress=False)
+    real_update = Trainer.update
+
+    def dying_update(self, ro):
+        if self.iteration == dies_in:
+            raise KeyboardInterrupt
+        return real_update(self, ro)
+
+    monkeypatch.setattr(Trainer, "update", dying_update)
+    with pytest.raises(KeyboardInterrupt):
+        killed.train()
+    monkeypatch.setattr(Trainer, "update", real_update)
+
+
 def test_checkpoint_round_trip_loads_with_weights_only(tmp_path):
     tr = Trainer(tmp_path / "a", PPO, {"task": "altitude", **ENV}, progress=False)
     tr.train(until_iteration=2)
@@ -60,18 +76,7 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path, monkeypatch):
     full = Trainer(tmp_path / "full", PPO, {"task": "altitude", **ENV}, progress=False)
     full.train()
     # the killed run: dies inside iteration 5, after checkpoints at 2 and 4 and log rows 1-4
-    killed = Trainer(tmp_path / "killed", PPO, {"task": "altitude", **ENV}, progress=False)
-    real_update = Trainer.update
-
-    def dying_update(self, ro):
-        if self.iteration == 5:
-            raise KeyboardInterrupt
-        return real_update(self, ro)
-
-    monkeypatch.setattr(Trainer, "update", dying_update)
-    with pytest.raises(KeyboardInterrupt):
-        killed.train()
-    monkeypatch.setattr(Trainer, "update", real_update)
+    train_until_killed(tmp_path / "killed", PPO, {"task": "altitude", **ENV}, monkeypatch, dies_in=5)
     assert torch.load(tmp_path / "killed" / "checkpoints" / "latest.pt", weights_only=True)["iteration"] == 4
     resumed = Trainer.resume(tmp_path / "killed", progress=False)
     assert (resumed.iteration, resumed.global_step) == (4, 4 * 8 * 16)
@@ -136,18 +141,7 @@ def test_vision_run_resumes_exactly_with_its_channels_last_update(tmp_path, monk
     full = Trainer(tmp_path / "full", ppo, env, progress=False)
     assert full.env.camera is not None
     full.train()
-    killed = Trainer(tmp_path / "killed", ppo, env, progress=False)
-    real_update = Trainer.update
-
-    def dying_update(self, ro):
-        if self.iteration == 3:
-            raise KeyboardInterrupt
-        return real_update(self, ro)
-
-    monkeypatch.setattr(Trainer, "update", dying_update)
-    with pytest.raises(KeyboardInterrupt):
-        killed.train()
-    monkeypatch.setattr(Trainer, "update", real_update)
+    train_until_killed(tmp_path / "killed", ppo, env, monkeypatch, dies_in=3)
     saved = torch.load(tmp_path / "killed" / "checkpoints" / "latest.pt", weights_only=True)
     assert saved["iteration"] == 2
     assert all(v.is_contiguous() for v in saved["model"].values())
