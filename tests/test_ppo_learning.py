@@ -1,11 +1,18 @@
 """Learning smoke test: PPO on the 1-D point-mass altitude hold clearly beats random."""
 
+import os
+import platform
+import subprocess
+import sys
+
+import pytest
 import torch
 from point_mass import PointMassAltitudeEnv
 
 from taichi_insect.rl.env.tasks import get as task
 from taichi_insect.rl.eval.evaluate import evaluate
 from taichi_insect.rl.eval.success import EpisodeTracker
+from taichi_insect.rl.ppo.allocator import USER_SETTINGS
 from taichi_insect.rl.ppo.ppo_config import PPOConfig
 from taichi_insect.rl.ppo.reward_weights import WeightLearning
 from taichi_insect.rl.ppo.trainer import Trainer
@@ -99,19 +106,10 @@ def test_allocator_settings_apply_once_on_glibc_and_step_aside_for_the_users_own
     """allocator.keep_freed_memory (called by the Trainer) sets glibc's mmap and trim thresholds
     on Linux; TAICHI_INSECT_MALLOC=default or the user's own MALLOC_* variables turn it off.
     Each case runs in a fresh process, since the settings are process-wide."""
-    import os
-    import platform
-    import subprocess
-    import sys
-
-    import pytest
-
     if not sys.platform.startswith("linux") or platform.libc_ver()[0] != "glibc":
         pytest.skip("glibc's malloc settings: Linux with glibc only")
     code = ("from taichi_insect.rl.ppo import allocator; "
             "print(allocator.keep_freed_memory(), allocator.keep_freed_memory())")
-    from taichi_insect.rl.ppo.allocator import USER_SETTINGS
-
     base = {k: v for k, v in os.environ.items() if k not in (*USER_SETTINGS, "TAICHI_INSECT_MALLOC")}
 
     def run(extra):
