@@ -28,6 +28,12 @@ ARCH_ENV = "TAICHI_INSECT_ARCH"
 CUDA_MEMORY_ENV = "TAICHI_INSECT_CUDA_MEMORY_FRACTION"
 PRECISIONS = ("f32", "f64")
 ARCHS = ("auto", "cpu", "cuda", "vulkan")
+CPU_MIN_BLOCK = 512
+"""Taichi 1.7's CPU backend splits an outer range-for among its threads in blocks of at least
+this many iterations (the pass make_cpu_multithreaded_range_for, a constant there), so a loop
+over fewer than 2 x 512 insects runs on one thread. The physics kernels therefore loop over
+items x stride slots and skip all but every stride-th (`BackendConfig.loop_stride`): each
+thread then steps its share of the insects, each insect with the same arithmetic as before."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,14 @@ class BackendConfig:
     @property
     def torch_device(self) -> str:
         return "cuda" if self.arch == "cuda" else "cpu"
+
+    def loop_stride(self, items: int) -> int:
+        """Slots per item for a kernel whose outer loop runs over `items` (insects) and does one
+        item's work on every stride-th slot (see CPU_MIN_BLOCK): 1 off the CPU or when the items
+        alone fill every thread's block, else enough slots for each thread to get its share."""
+        if self.arch != "cpu" or self.threads <= 1 or items <= 0:
+            return 1
+        return max(1, -(-CPU_MIN_BLOCK * self.threads // items))
 
 
 _current: BackendConfig | None = None

@@ -207,6 +207,36 @@ def test_batch_independence(ti64):
     assert torch.equal(small.diag[0], big.diag[0])
 
 
+@pytest.mark.parametrize("dynamics", DYNAMICS)
+def test_strided_outer_loop_steps_every_insect_as_the_plain_loop(ti64, dynamics):
+    """The kernels' outer loop runs over insects x stride slots so that Taichi's CPU threads
+    share a small batch (backend.CPU_MIN_BLOCK); every insect must still be stepped once, with
+    the same arithmetic: bit for bit the plain loop's (stride 1), at an awkward batch size."""
+    ids = np.random.default_rng(2).integers(0, 2, 37)
+    strided, plain = (make(ti64, ["hoverfly", "morpho"], ids, dynamics=dynamics) for _ in range(2))
+    strided.loop_stride = 29  # 37 x 29 = 1073 slots: more than one block of 512, a ragged last one
+    plain.loop_stride = 1
+    for sim in (strided, plain):
+        stir(sim, seed=5)
+        for _ in range(2):
+            sim.advance()
+    assert torch.equal(strided.state, plain.state)
+    assert torch.equal(strided.diag, plain.diag)
+    assert torch.equal(strided.wingbeat, plain.wingbeat)
+
+
+def test_loop_stride_gives_every_thread_a_block():
+    from taichi_insect.backend import CPU_MIN_BLOCK, BackendConfig
+
+    cpu = BackendConfig("cpu", "f32", 2, 0, "")
+    for n in (1, 7, 64, 128, 500, 1023):
+        assert n * cpu.loop_stride(n) >= 2 * CPU_MIN_BLOCK  # the second thread gets a block
+        assert n * (cpu.loop_stride(n) - 1) < 2 * CPU_MIN_BLOCK  # and no more slots than that takes
+    assert cpu.loop_stride(1024) == 1 and cpu.loop_stride(5000) == 1
+    assert BackendConfig("cuda", "f32", 2, 0, "").loop_stride(64) == 1  # the GPU runs every slot
+    assert BackendConfig("cpu", "f32", 1, 0, "").loop_stride(64) == 1
+
+
 def test_torque_jacobian_matches_finite_differences():
     from taichi_insect.physics import kinematics as K
     from taichi_insect.physics import reference

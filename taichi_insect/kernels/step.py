@@ -129,7 +129,8 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
                  species_id: ti.types.ndarray(), free: ti.types.ndarray(),
                  body: ti.types.ndarray(), pair: ti.types.ndarray(), coeff: ti.types.ndarray(),
                  elem: ti.types.ndarray(), wind: ti.types.ndarray(), external: ti.types.ndarray(),
-                 variant: ti.i32, model: ti.i32, gravity: ti.f64, rich: ti.template()):
+                 variant: ti.i32, model: ti.i32, gravity: ti.f64, rich: ti.template(),
+                 stride: ti.i32):
     """Advance all insects by one control interval (species' STEPS substeps).
 
     state: (N, 13) position (world m), quaternion (w,x,y,z) body->world, velocity (world
@@ -139,8 +140,12 @@ def step_insects(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag: ti.typ
     layout. external: (N, 6) extra force (world, N) and torque (body, N m) held constant
     (perturbations, tests). variant: 0 fourier, 1 cosine kinematics. model: 0 qs,
     1 qs_am, 2 full, 3 qsm; rich: model == 3, the compile-time flag of kernels/aero.py.
+    stride: slots per insect of the outer loop (backend.BackendConfig.loop_stride; 1 on the GPU).
     """
-    for i in range(state.shape[0]):
+    for slot in range(state.shape[0] * stride):  # one insect per stride slots (backend.CPU_MIN_BLOCK)
+        if slot % stride != 0:
+            continue
+        i = slot // stride
         sid = species_id[i]
         dt = body[sid, L.DT]
         steps = ti.cast(body[sid, L.STEPS], ti.i32)

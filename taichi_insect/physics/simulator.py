@@ -91,6 +91,7 @@ class Simulator:
         self.gravity = float(gravity)
         n = len(ids)
         self.n = n
+        self.loop_stride = self.config.loop_stride(n)  # the kernels' slots per insect (backend)
         kw = dict(device=self.device, dtype=self.dtype)
         self.species_id = ids.to(self.device).contiguous()
         self.free = torch.ones(n, dtype=torch.int32, device=self.device)
@@ -104,11 +105,19 @@ class Simulator:
                         for k in ("body", "pair", "coeff", "elem")}
         self.control_period = torch.tensor([self.table.control_period(s) for s in range(len(self.species))],
                                            dtype=torch.float64, device=self.device)[self.species_id.long()]
+        self._baseline_command = self._baseline_commands()
+        self._baseline_command_np = tuple(t.cpu().numpy() for t in self._baseline_command)
         self.reset()
 
     # ------------------------------------------------------------------ set-up
     def trim_command(self):
-        """(N, 2) amplitude (rad) and (N, 2) frequency (Hz): each species' baseline."""
+        """(N, 2) amplitude (rad) and (N, 2) frequency (Hz): each species' baseline (new tensors)."""
+        amp, freq = self._baseline_command
+        return amp.clone(), freq.clone()
+
+    def _baseline_commands(self):
+        """The species' baseline amplitude and frequency per insect, (N, 2) each, built once
+        (each species' amplitude is a peak-to-peak search over its Fourier cycle)."""
         amp = torch.tensor([s.baseline_amplitude_rad for s in self.species], dtype=self.dtype)
         freq = torch.tensor([s.baseline_frequency_hz for s in self.species], dtype=self.dtype)
         sid = self.species_id.long().cpu()
@@ -143,7 +152,7 @@ class Simulator:
         st[:, L.PX:L.PZ + 1] = pick(position, np.zeros((len(sel), 3)))
         st[:, L.QW:L.QZ + 1] = quat
         st[:, L.VX:L.VZ + 1] = pick(velocity, np.zeros((len(sel), 3)))
-        amp0, freq0 = (t.cpu().numpy()[sel] for t in self.trim_command())
+        amp0, freq0 = (t[sel] for t in self._baseline_command_np)
         amp = pick(amplitude, amp0) * np.ones((len(sel), 2))
         freq = pick(frequency, freq0) * np.ones((len(sel), 2))
         wb = np.zeros((len(sel), 2, N_WB_STATE))
@@ -183,7 +192,7 @@ class Simulator:
         t = self.tables
         step_insects(self.state, self.wingbeat, self.diag, self.species_id, self.free,
                      t["body"], t["pair"], t["coeff"], t["elem"], self.wind, self.external,
-                     self.variant, self.model_id, self.gravity, self.model == "qsm")
+                     self.variant, self.model_id, self.gravity, self.model == "qsm", self.loop_stride)
         self.time += self.control_period
 
     def step(self, amplitude=None, frequency=None, stroke_offset=None):
