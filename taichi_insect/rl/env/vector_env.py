@@ -94,14 +94,19 @@ def euler_angles(q: torch.Tensor) -> torch.Tensor:
     return torch.stack([roll, pitch, yaw], -1)
 
 
-def rotate_into_body(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """R(q)^T v for (N, 4) quaternions and (N, 3) world vectors."""
+def rotation_matrices(q: torch.Tensor) -> torch.Tensor:
+    """(N, 3, 3) body->world rotation matrices R(q) of (N, 4) quaternions (w, x, y, z)."""
     w, x, y, z = q.unbind(-1)
-    r = torch.stack([
+    return torch.stack([
         torch.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
         torch.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
         torch.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
-    return torch.einsum("nji,nj->ni", r, v)
+
+
+def rotate_into_body(q: torch.Tensor, v: torch.Tensor, r: torch.Tensor | None = None) -> torch.Tensor:
+    """R(q)^T v for (N, 4) quaternions and (N, 3) world vectors; r: R(q) when already built
+    (rotation_matrices(q)), to rotate several vectors by one build."""
+    return torch.einsum("nji,nj->ni", rotation_matrices(q) if r is None else r, v)
 
 
 def check_seed(seed, num_envs: int = 1) -> int:
@@ -416,12 +421,13 @@ class InsectVectorEnv(FlightVectorEnv):
         """The observation of every insect; the depth camera renders only `render_mask` (N,)
         bool when given (the others' images are still current)."""
         q = self.sim.quaternion.double()
-        d = rotate_into_body(q, self._target() - self.sim.position.double())
+        r = rotation_matrices(q)
+        d = rotate_into_body(q, self._target() - self.sim.position.double(), r)
         cap = self.config.target_observation_max_m
         if cap > 0:
             d = d * torch.clamp(cap / d.norm(dim=-1, keepdim=True).clamp(min=1e-12), max=1.0)
-        parts = [d, euler_angles(q), rotate_into_body(q, self.sim.velocity.double()),
-                 rotate_into_body(q, self.accel)]
+        parts = [d, euler_angles(q), rotate_into_body(q, self.sim.velocity.double(), r),
+                 rotate_into_body(q, self.accel, r)]
         if not self.config.paper_state:
             wb = self.sim.wingbeat.double()
             cmd_a = 2 * (wb[..., AMP_CMD] - self.amp_lo) / self.amp_span - 1
@@ -435,7 +441,7 @@ class InsectVectorEnv(FlightVectorEnv):
         if self.config.observe_time:
             parts.append(self.time_left()[:, None])
         if self.config.observe_target_velocity:
-            parts.append(rotate_into_body(q, self.target_velocity()))
+            parts.append(rotate_into_body(q, self.target_velocity(), r))
         state = torch.cat(parts, -1)
         self.obs["state"].copy_(torch.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0))
         if self.camera is not None:
