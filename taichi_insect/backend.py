@@ -31,7 +31,7 @@ ARCHS = ("auto", "cpu", "cuda", "vulkan")
 CPU_MIN_BLOCK = 512
 """Taichi 1.7's CPU backend splits an outer range-for among its threads in blocks of at least
 this many iterations (the pass make_cpu_multithreaded_range_for, a constant there), so a loop
-over fewer than 2 x 512 insects runs on one thread. The physics kernels therefore loop over
+over up to 512 insects runs on one thread (and up to 1,023 unevenly). The physics kernels loop over
 items x stride slots and skip all but every stride-th (`BackendConfig.loop_stride`): each
 thread then steps its share of the insects, each insect with the same arithmetic as before."""
 

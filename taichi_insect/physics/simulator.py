@@ -105,24 +105,22 @@ class Simulator:
                         for k in ("body", "pair", "coeff", "elem")}
         self.control_period = torch.tensor([self.table.control_period(s) for s in range(len(self.species))],
                                            dtype=torch.float64, device=self.device)[self.species_id.long()]
-        self._baseline_command = self._baseline_commands()
-        self._baseline_command_np = tuple(t.cpu().numpy() for t in self._baseline_command)
+        self._baseline = self._baseline_commands()
         self.reset()
 
     # ------------------------------------------------------------------ set-up
     def trim_command(self):
         """(N, 2) amplitude (rad) and (N, 2) frequency (Hz): each species' baseline (new tensors)."""
-        amp, freq = self._baseline_command
-        return amp.clone(), freq.clone()
+        return tuple(torch.as_tensor(t, device=self.device).clone() for t in self._baseline)
 
     def _baseline_commands(self):
-        """The species' baseline amplitude and frequency per insect, (N, 2) each, built once
-        (each species' amplitude is a peak-to-peak search over its Fourier cycle)."""
+        """The species' baseline amplitude and frequency per insect, (N, 2) NumPy arrays in the
+        backend's precision, built once (each amplitude is a peak-to-peak search over a cycle)."""
         amp = torch.tensor([s.baseline_amplitude_rad for s in self.species], dtype=self.dtype)
         freq = torch.tensor([s.baseline_frequency_hz for s in self.species], dtype=self.dtype)
         sid = self.species_id.long().cpu()
-        return (amp[sid][:, None].expand(-1, 2).to(self.device),
-                freq[sid][:, None].expand(-1, 2).to(self.device))
+        return (amp[sid][:, None].expand(-1, 2).contiguous().numpy(),
+                freq[sid][:, None].expand(-1, 2).contiguous().numpy())
 
     def reset(self, mask=None, position=None, pitch=None, roll=None, yaw=None, velocity=None,
               phase=None, amplitude=None, frequency=None, tethered=None):
@@ -152,7 +150,7 @@ class Simulator:
         st[:, L.PX:L.PZ + 1] = pick(position, np.zeros((len(sel), 3)))
         st[:, L.QW:L.QZ + 1] = quat
         st[:, L.VX:L.VZ + 1] = pick(velocity, np.zeros((len(sel), 3)))
-        amp0, freq0 = (t[sel] for t in self._baseline_command_np)
+        amp0, freq0 = (t[sel] for t in self._baseline)
         amp = pick(amplitude, amp0) * np.ones((len(sel), 2))
         freq = pick(frequency, freq0) * np.ones((len(sel), 2))
         wb = np.zeros((len(sel), 2, N_WB_STATE))
