@@ -55,6 +55,12 @@ def test_stages_merge_over_the_top_level_and_set_reaches_the_right_tables(tmp_pa
     ('[env]\ntask = "goal"\n[ppo]\ngamma = 3\n', r"'stages\[1\].ppo'", r"gamma must lie in \[0.0, 1.0\]"),
     ('[env]\ntask = "hover"\n[env.rewards]\nreach = 1\n', r"'stages\[1\]'", "needs a task with one target"),
     ("not toml [\n", None, "not valid TOML"),
+    ('[env]\ntask = "goal"\n[[stages]]\nstop_at_timesteps = 0\n', r"'stages\[1\].stop_at_timesteps'",
+     r"integer in 1\.\.ppo\.total_timesteps"),
+    ('[env]\ntask = "goal"\n[ppo]\ntotal_timesteps = 100\n[[stages]]\nstop_at_timesteps = 101\n',
+     r"'stages\[1\].stop_at_timesteps'", r"1\.\.ppo\.total_timesteps \(100\); got 101"),
+    ('[env]\ntask = "goal"\n[[stages]]\nstop_at_timesteps = 1.5\n', r"'stages\[1\].stop_at_timesteps'",
+     "got 1.5"),
 ])
 def test_bad_presets_name_the_file_and_the_field(tmp_path, text, field, message):
     p = tmp_path / "bad.toml"
@@ -119,3 +125,34 @@ def test_start_stage_runs_the_later_stages_from_a_given_checkpoint(tmp_path, cap
         run_stages(tmp_path / "x", stages, progress=False, start_stage=2)
     with pytest.raises(ValueError, match=r"outside 1\.\.3"):
         run_stages(tmp_path / "x", stages, progress=False, init_from=str(source), start_stage=4)
+
+
+def test_a_stopped_stage_trains_as_the_first_part_of_its_whole_schedule(tmp_path):
+    """stop_at_timesteps ends a stage early in its schedule: the learning rate anneals over the
+    whole total_timesteps, and the stopped stage's checkpoint equals the whole run's at that
+    iteration; the next stage warm-starts from it, and a rerun skips the stopped stage."""
+    from taichi_insect.rl.ppo import checkpoint as ckpt
+    from taichi_insect.rl.ppo.curriculum import run_stages
+    from taichi_insect.rl.ppo.trainer import Trainer
+
+    p = tmp_path / "p.toml"
+    p.write_text('description = "t"\n[env]\ntask = "altitude"\nnum_envs = 4\n'
+                 '[ppo]\nseed = 1\ntotal_timesteps = 128\nnum_steps = 8\nsave_every = 1\n'
+                 '[[stages]]\nname = "a"\nstop_at_timesteps = 70\n[[stages]]\nname = "b"\n'
+                 'ppo = { seed = 2, total_timesteps = 32 }\n')
+    _, stages = presets.load(p)
+    assert stages[0].stop_iteration(32, 4) == 2 and stages[1].stop_iteration(32, 1) == 1
+    res = run_stages(tmp_path / "cur", stages, progress=False)
+    assert [s["iteration"] for s in res["stages"]] == [2, 1]
+    stopped = ckpt.load(tmp_path / "cur" / "1_a")
+    whole = Trainer(tmp_path / "whole", stages[0].ppo, stages[0].env, stages[0].network, stages[0].weights,
+                    stages[0].warm_start, progress=False)
+    whole.train(until_iteration=2)
+    at2 = ckpt.load(tmp_path / "whole")
+    assert stopped["iteration"] == at2["iteration"] == 2
+    assert all(torch.equal(stopped["model"][k], at2["model"][k]) for k in at2["model"])
+    log = (tmp_path / "cur" / "1_a" / "scalars.csv").read_text().splitlines()
+    lr = [float(r.split(",")[2]) for r in log[1:]]
+    assert lr == pytest.approx([3e-4, 3e-4 * 0.75])  # annealed over the 4 iterations of 128 steps
+    again = run_stages(tmp_path / "cur", stages, progress=False)
+    assert [s.get("skipped") for s in again["stages"]] == ["finished", "finished"]

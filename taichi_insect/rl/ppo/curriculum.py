@@ -32,11 +32,29 @@ class Stage:
     network: NetworkConfig = field(default_factory=NetworkConfig)
     weights: WeightLearning = field(default_factory=WeightLearning)
     warm_start: WarmStart = field(default_factory=WarmStart)
+    stop_at_timesteps: int | None = None
+    """End the stage after this many env steps (rounded down to whole iterations, at least one)
+    of its `ppo.total_timesteps` schedule, over which the learning rate still anneals; None: run
+    the schedule to its end. A stage stopped so trains exactly as the first part of the whole
+    schedule (the hoverfly-avoid preset's `avoid` stage; data/policies/README.md)."""
+
+    def __post_init__(self):
+        s = self.stop_at_timesteps
+        if s is not None and (isinstance(s, bool) or not isinstance(s, int)
+                              or not 0 < s <= self.ppo.total_timesteps):
+            raise ValueError(f"stop_at_timesteps must be an integer in 1..ppo.total_timesteps "
+                             f"({self.ppo.total_timesteps}); got {s!r}")
+
+    def stop_iteration(self, batch_size: int, num_iterations: int) -> int:
+        """The iteration the stage ends at, for a run of `num_iterations` of `batch_size` steps."""
+        if self.stop_at_timesteps is None:
+            return num_iterations
+        return min(num_iterations, max(1, self.stop_at_timesteps // batch_size))
 
     def to_dict(self) -> dict:
         return {"name": self.name, "env": dict(self.env), "ppo": self.ppo.to_dict(),
                 "network": dict(self.network.__dict__), "weight_learning": dict(self.weights.__dict__),
-                "warm_start": dict(self.warm_start.__dict__)}
+                "warm_start": dict(self.warm_start.__dict__), "stop_at_timesteps": self.stop_at_timesteps}
 
 
 def ladder(ppo: PPOConfig, env: dict | None = None, tasks=None) -> list[Stage]:
@@ -68,7 +86,7 @@ def run_stages(run_dir, stages, progress: bool = True, init_from=None, start_sta
         latest = stage_dir / "checkpoints" / "latest.pt"
         if latest.exists():
             trainer = Trainer.resume(stage_dir, progress=progress)
-            if trainer.iteration >= trainer.num_iterations:
+            if trainer.iteration >= stage.stop_iteration(trainer.batch_size, trainer.num_iterations):
                 out.append({"stage": stage.name, "task": stage.env.get("task"), "run_dir": str(stage_dir),
                             "skipped": "finished"})
                 prev = stage_dir
@@ -77,7 +95,7 @@ def run_stages(run_dir, stages, progress: bool = True, init_from=None, start_sta
             start = stage.warm_start if prev is None else stage.warm_start.replace(init_from=str(prev))
             trainer = Trainer(stage_dir, stage.ppo, stage.env, stage.network, stage.weights, start,
                               progress=progress)
-        res = trainer.train()
+        res = trainer.train(until_iteration=stage.stop_iteration(trainer.batch_size, trainer.num_iterations))
         out.append({"stage": stage.name, "task": stage.env.get("task"), **res})
         prev = stage_dir
     return {"stages": out, "final": str(ckpt.resolve(prev)) if prev else None}

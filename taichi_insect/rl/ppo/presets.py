@@ -7,7 +7,8 @@
     [weight_learning]  # reward_weights.WeightLearning fields
     [[stages]]         # one or more; each may hold name, env, ppo, network, weight_learning
                        # and warm_start (warm_start.WarmStart: log_std, critic_warmup_iterations)
-                       # tables that override the top-level ones for that stage
+                       # tables that override the top-level ones for that stage, and
+                       # stop_at_timesteps (end it early in its schedule; curriculum.Stage)
 
 A stage's settings are the top-level tables updated by its own (tables merge key by key, so
 `[stages.env.rewards]` changes single terms). Stage k > 1 warm-starts from stage k - 1.
@@ -39,7 +40,7 @@ else:  # pragma: no cover
 
 PRESET_DIR = Path(__file__).resolve().parents[2] / "data" / "presets"
 SECTIONS = ("env", "ppo", "network", "weight_learning")
-STAGE_KEYS = ("name", *SECTIONS, "warm_start")
+STAGE_KEYS = ("name", *SECTIONS, "warm_start", "stop_at_timesteps")
 
 
 def available() -> list[str]:
@@ -92,7 +93,7 @@ def apply_override(data: dict, item: str, path) -> None:
         parts = parts[2:]
     if parts[0] not in STAGE_KEYS + ("description",):
         raise ValueError(f"--set {key}: unknown section {parts[0]!r}; allowed: {', '.join(SECTIONS)}, "
-                         "warm_start (in a stage), stages.K.<section>")
+                         "warm_start and stop_at_timesteps (in a stage), stages.K.<section>")
     for p in parts[:-1]:
         node = node.setdefault(p, {})
         if not isinstance(node, dict):
@@ -161,9 +162,12 @@ def stages_of(data: dict, path, overrides=()) -> list[Stage]:
             weights = WeightLearning().replace(**merged["weight_learning"])
             where = f"stages[{k}].warm_start"
             warm = WarmStart().replace(**raw.get("warm_start", {}))
+            where = f"stages[{k}].stop_at_timesteps"
+            stage = Stage(str(raw.get("name", f"stage{k}")), env, ppo, network, weights, warm,
+                          raw.get("stop_at_timesteps"))
         except (ValueError, TypeError) as exc:
             raise DataFileError(path, where, str(exc)) from None
-        stages.append(Stage(str(raw.get("name", f"stage{k}")), env, ppo, network, weights, warm))
+        stages.append(stage)
     return stages
 
 
