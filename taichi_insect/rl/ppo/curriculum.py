@@ -43,7 +43,8 @@ class Stage:
         if s is not None and (isinstance(s, bool) or not isinstance(s, int)
                               or not 0 < s <= self.ppo.total_timesteps):
             raise ValueError(f"stop_at_timesteps must be an integer in 1..ppo.total_timesteps "
-                             f"({self.ppo.total_timesteps}); got {s!r}")
+                             f"({self.ppo.total_timesteps}); got {s!r} (a run that shrinks the schedule "
+                             f"sets it too: --set stages.K.stop_at_timesteps=N)")
 
     def stop_iteration(self, batch_size: int, num_iterations: int) -> int:
         """The iteration the stage ends at, for a run of `num_iterations` of `batch_size` steps."""
