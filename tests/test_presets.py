@@ -154,5 +154,13 @@ def test_a_stopped_stage_trains_as_the_first_part_of_its_whole_schedule(tmp_path
     log = (tmp_path / "cur" / "1_a" / "scalars.csv").read_text().splitlines()
     lr = [float(r.split(",")[2]) for r in log[1:]]
     assert lr == pytest.approx([3e-4, 3e-4 * 0.75])  # annealed over the 4 iterations of 128 steps
+    whole.train()  # the whole schedule: its first two iterations logged what the stopped stage did
+    full = (tmp_path / "whole" / "scalars.csv").read_text().splitlines()
+    sps = log[0].split(",").index("charts/SPS")
+
+    def without_sps(lines):
+        return [[v for j, v in enumerate(r.split(",")) if j != sps] for r in lines]
+
+    assert len(full) == 5 and without_sps(log[1:]) == without_sps(full[1:3])
     again = run_stages(tmp_path / "cur", stages, progress=False)
     assert [s.get("skipped") for s in again["stages"]] == ["finished", "finished"]

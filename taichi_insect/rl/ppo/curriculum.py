@@ -87,16 +87,17 @@ def run_stages(run_dir, stages, progress: bool = True, init_from=None, start_sta
         latest = stage_dir / "checkpoints" / "latest.pt"
         if latest.exists():
             trainer = Trainer.resume(stage_dir, progress=progress)
-            if trainer.iteration >= stage.stop_iteration(trainer.batch_size, trainer.num_iterations):
-                out.append({"stage": stage.name, "task": stage.env.get("task"), "run_dir": str(stage_dir),
-                            "skipped": "finished"})
-                prev = stage_dir
-                continue
         else:
             start = stage.warm_start if prev is None else stage.warm_start.replace(init_from=str(prev))
             trainer = Trainer(stage_dir, stage.ppo, stage.env, stage.network, stage.weights, start,
                               progress=progress)
-        res = trainer.train(until_iteration=stage.stop_iteration(trainer.batch_size, trainer.num_iterations))
+        stop = stage.stop_iteration(trainer.batch_size, trainer.num_iterations)
+        if trainer.iteration >= stop:
+            out.append({"stage": stage.name, "task": stage.env.get("task"), "run_dir": str(stage_dir),
+                        "skipped": "finished"})
+            prev = stage_dir
+            continue
+        res = trainer.train(until_iteration=stop)
         out.append({"stage": stage.name, "task": stage.env.get("task"), **res})
         prev = stage_dir
     return {"stages": out, "final": str(ckpt.resolve(prev)) if prev else None}
