@@ -164,3 +164,96 @@ def test_a_stopped_stage_trains_as_the_first_part_of_its_whole_schedule(tmp_path
     assert len(full) == 5 and without_sps(log[1:]) == without_sps(full[1:3])
     again = run_stages(tmp_path / "cur", stages, progress=False)
     assert [s.get("skipped") for s in again["stages"]] == ["finished", "finished"]
+
+
+SELECT_PRESET = ('description = "t"\n[env]\ntask = "altitude"\nnum_envs = 4\n'
+                 '[ppo]\nseed = 1\ntotal_timesteps = 96\nnum_steps = 8\n'
+                 '[[stages]]\nname = "a"\nselect = { every_iterations = 1, seed = 5, episodes = 8 }\n'
+                 '[[stages]]\nname = "b"\nppo = { seed = 2, total_timesteps = 32 }\n')
+
+
+def test_a_selecting_stage_hands_on_its_best_kept_checkpoint_on_the_selection_seed(tmp_path, monkeypatch):
+    """select keeps a checkpoint every N iterations, judges each and the last one on the
+    selection seed, and the best (success, then fewer collisions, then later) is the stage's
+    output: the next stage warm-starts from it. Keeping them changes no training result, a
+    killed selection judges only what it had not, and a finished one is not judged again."""
+    from taichi_insect.rl.eval.evaluate import evaluate
+    from taichi_insect.rl.ppo import checkpoint as ckpt
+    from taichi_insect.rl.ppo import selection
+    from taichi_insect.rl.ppo.curriculum import run_stages
+    from taichi_insect.rl.ppo.trainer import Trainer
+
+    p = tmp_path / "p.toml"
+    p.write_text(SELECT_PRESET)
+    _, stages = presets.load(p)
+    assert stages[0].select == selection.Selection(every_iterations=1, seed=5, episodes=8)
+    res = run_stages(tmp_path / "cur", stages, progress=False)
+    a = tmp_path / "cur" / "1_a"
+    kept = sorted(f.name for f in (a / "checkpoints").iterdir())
+    assert kept == ["iteration_000001.pt", "iteration_000002.pt", "iteration_000003.pt", "latest.pt",
+                    "selected.pt"]
+    record = json.loads((a / "selection.json").read_text())
+    assert [s["iteration"] for s in record["scores"]] == [1, 2, 3]
+    for s in record["scores"]:  # each score is that checkpoint's own evaluation on the seed
+        again = evaluate(a / "checkpoints" / s["checkpoint"], episodes=8, seed=5)
+        assert (s["success_rate"], s["collision_rate"]) == (again["success_rate"], again["collision_rate"])
+    top = max(s["success_rate"] for s in record["scores"])
+    chosen = record["selected"]
+    assert chosen["success_rate"] == top
+    assert chosen["iteration"] == max(s["iteration"] for s in record["scores"] if s["success_rate"] == top)
+    sel = ckpt.load(a / "checkpoints" / "selected.pt")
+    src = ckpt.load(a / "checkpoints" / chosen["checkpoint"])
+    assert sel["iteration"] == chosen["iteration"]
+    assert all(torch.equal(sel["model"][k], src["model"][k]) for k in src["model"])
+    assert res["stages"][0]["selected"] == str(a / "checkpoints" / "selected.pt")
+    assert ckpt.load(tmp_path / "cur" / "2_b")["warm_started_from"].endswith("selected.pt")
+    # the kept checkpoints change nothing: a run without them ends with the same networks
+    plain = Trainer(tmp_path / "plain", stages[0].ppo, stages[0].env, stages[0].network, stages[0].weights,
+                    stages[0].warm_start, progress=False)
+    plain.train()
+    ref = ckpt.load(tmp_path / "plain")["model"]
+    last = ckpt.load(a)["model"]
+    assert all(torch.equal(ref[k], last[k]) for k in ref)
+    # a killed selection resumes: only the checkpoints without a score are judged
+    judged = []
+    real = evaluate
+
+    def counting(path, **kw):
+        judged.append(path.name)
+        return real(path, **kw)
+    monkeypatch.setattr("taichi_insect.rl.eval.evaluate.evaluate", counting)
+    record["scores"], record["selected"] = record["scores"][:1], None
+    (a / "selection.json").write_text(json.dumps(record))
+    again = run_stages(tmp_path / "cur", stages, progress=False)
+    assert judged == ["iteration_000002.pt", "iteration_000003.pt"]
+    assert again["stages"][0]["skipped"] == "finished"
+    assert json.loads((a / "selection.json").read_text())["selected"] == chosen
+    judged.clear()
+    run_stages(tmp_path / "cur", stages, progress=False)
+    assert judged == []  # finished: nothing judged again
+
+
+def test_best_prefers_success_then_fewer_collisions_then_the_later_iteration():
+    from taichi_insect.rl.ppo.selection import best
+
+    def s(i, succ, coll):
+        return {"iteration": i, "success_rate": succ, "collision_rate": coll}
+    assert best([s(1, 0.5, 0.1), s(2, 0.9, 0.1), s(3, 0.8, 0.0)])["iteration"] == 2
+    assert best([s(1, 0.9, 0.05), s(2, 0.9, 0.1)])["iteration"] == 1
+    assert best([s(1, 0.9, 0.1), s(2, 0.9, 0.1)])["iteration"] == 2
+
+
+@pytest.mark.parametrize("select, message", [
+    ("{ every_iterations = 0, seed = 5 }", r"select\.every_iterations must be an integer >= 1; got 0"),
+    ("{ every_iterations = 2 }", r"select\.seed is missing"),
+    ("{ every_iterations = 2, seed = 5, episodes = 1.5 }", r"select\.episodes must be an integer >= 1"),
+    ("{ every_iterations = 2, seed = 5, metric = 'x' }", r"select\.metric is unknown; allowed"),
+    ("3", r"select must be a table"),
+])
+def test_bad_selections_name_the_file_and_the_field(tmp_path, select, message):
+    p = tmp_path / "bad.toml"
+    p.write_text(f'[env]\ntask = "goal"\n[[stages]]\nselect = {select}\n')
+    with pytest.raises(DataFileError, match=r"bad\.toml") as err:
+        presets.load(p)
+    assert "'stages[1].select'" in str(err.value) or "stages[1].select" in str(err.value)
+    assert err.match(message)

@@ -3,10 +3,11 @@ checkpoint (networks and normaliser; fresh optimiser, reward weights and counter
 
 A `Stage` is one run's whole configuration. `run_stages(run_dir, stages)` runs stage k in
 RUN_DIR/<k>_<name>/; rerunning it skips finished stages and resumes an unfinished one, so a
-killed curriculum continues where it stopped. Presets (presets.py) are curricula in data
-files; `ladder(...)` builds the paper's beginner -> intermediate -> expert one (goal, track,
-avoid; the avoid level's depth encoder is new, its trunk inputs start at zero so the
-warm-started policy first acts as before).
+killed curriculum continues where it stopped. A stage with `select` keeps checkpoints along
+the way and hands on the best of them on a selection seed (selection.py), not its last.
+Presets (presets.py) are curricula in data files; `ladder(...)` builds the paper's beginner ->
+intermediate -> expert one (goal, track, avoid; the avoid level's depth encoder is new, its
+trunk inputs start at zero so the warm-started policy first acts as before).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from taichi_insect.rl.ppo import checkpoint as ckpt
 from taichi_insect.rl.ppo.networks import NetworkConfig
 from taichi_insect.rl.ppo.ppo_config import PPOConfig
 from taichi_insect.rl.ppo.reward_weights import WeightLearning
+from taichi_insect.rl.ppo.selection import Selection, select_checkpoint, selected
 from taichi_insect.rl.ppo.warm_start import WarmStart
 
 
@@ -37,6 +39,9 @@ class Stage:
     of its `ppo.total_timesteps` schedule, over which the learning rate still anneals; None: run
     the schedule to its end. A stage stopped so trains exactly as the first part of the whole
     schedule (the hoverfly-avoid preset's `avoid` stage; data/policies/README.md)."""
+    select: Selection | None = None
+    """Keep checkpoints along the stage and make the best on a selection seed its output
+    (selection.py); None: the stage's output is its last checkpoint."""
 
     def __post_init__(self):
         s = self.stop_at_timesteps
@@ -55,7 +60,8 @@ class Stage:
     def to_dict(self) -> dict:
         return {"name": self.name, "env": dict(self.env), "ppo": self.ppo.to_dict(),
                 "network": dict(self.network.__dict__), "weight_learning": dict(self.weights.__dict__),
-                "warm_start": dict(self.warm_start.__dict__), "stop_at_timesteps": self.stop_at_timesteps}
+                "warm_start": dict(self.warm_start.__dict__), "stop_at_timesteps": self.stop_at_timesteps,
+                "select": None if self.select is None else dict(self.select.__dict__)}
 
 
 def ladder(ppo: PPOConfig, env: dict | None = None, tasks=None) -> list[Stage]:
@@ -93,11 +99,13 @@ def run_stages(run_dir, stages, progress: bool = True, init_from=None, start_sta
                               progress=progress)
         stop = stage.stop_iteration(trainer.batch_size, trainer.num_iterations)
         if trainer.iteration >= stop:
-            out.append({"stage": stage.name, "task": stage.env.get("task"), "run_dir": str(stage_dir),
-                        "skipped": "finished"})
-            prev = stage_dir
-            continue
-        res = trainer.train(until_iteration=stop)
-        out.append({"stage": stage.name, "task": stage.env.get("task"), **res})
+            res = {"run_dir": str(stage_dir), "skipped": "finished"}
+        else:
+            every = stage.select.every_iterations if stage.select else None
+            res = trainer.train(until_iteration=stop, snapshot_every=every)
         prev = stage_dir
+        if stage.select is not None:
+            prev = selected(stage_dir, stage.select) or select_checkpoint(stage_dir, stage.select, progress)
+            res["selected"] = str(prev)
+        out.append({"stage": stage.name, "task": stage.env.get("task"), **res})
     return {"stages": out, "final": str(ckpt.resolve(prev)) if prev else None}

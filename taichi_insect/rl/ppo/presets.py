@@ -9,6 +9,8 @@
                        # and warm_start (warm_start.WarmStart: log_std, critic_warmup_iterations)
                        # tables that override the top-level ones for that stage, and
                        # stop_at_timesteps (end it early in its schedule; curriculum.Stage)
+                       # and select (its output: the best of the checkpoints it keeps on a
+                       # selection seed; selection.Selection: every_iterations, seed, episodes)
 
 A stage's settings are the top-level tables updated by its own (tables merge key by key, so
 `[stages.env.rewards]` changes single terms). Stage k > 1 warm-starts from stage k - 1.
@@ -30,6 +32,7 @@ from taichi_insect.rl.ppo.curriculum import Stage
 from taichi_insect.rl.ppo.networks import NetworkConfig
 from taichi_insect.rl.ppo.ppo_config import PPOConfig
 from taichi_insect.rl.ppo.reward_weights import WeightLearning
+from taichi_insect.rl.ppo.selection import Selection
 from taichi_insect.rl.ppo.warm_start import WarmStart
 from taichi_insect.validation import data_file_stems, read_text_file
 
@@ -40,7 +43,7 @@ else:  # pragma: no cover
 
 PRESET_DIR = Path(__file__).resolve().parents[2] / "data" / "presets"
 SECTIONS = ("env", "ppo", "network", "weight_learning")
-STAGE_KEYS = ("name", *SECTIONS, "warm_start", "stop_at_timesteps")
+STAGE_KEYS = ("name", *SECTIONS, "warm_start", "stop_at_timesteps", "select")
 
 
 def available() -> list[str]:
@@ -93,7 +96,7 @@ def apply_override(data: dict, item: str, path) -> None:
         parts = parts[2:]
     if parts[0] not in STAGE_KEYS + ("description",):
         raise ValueError(f"--set {key}: unknown section {parts[0]!r}; allowed: {', '.join(SECTIONS)}, "
-                         "warm_start and stop_at_timesteps (in a stage), stages.K.<section>")
+                         "warm_start, stop_at_timesteps and select (in a stage), stages.K.<section>")
     for p in parts[:-1]:
         node = node.setdefault(p, {})
         if not isinstance(node, dict):
@@ -163,8 +166,11 @@ def stages_of(data: dict, path, overrides=()) -> list[Stage]:
             where = f"stages[{k}].warm_start"
             warm = WarmStart().replace(**raw.get("warm_start", {}))
             where = f"stages[{k}].stop_at_timesteps"
-            stage = Stage(str(raw.get("name", f"stage{k}")), env, ppo, network, weights, warm,
-                          raw.get("stop_at_timesteps"))
+            stop = raw.get("stop_at_timesteps")
+            where = f"stages[{k}].select"
+            select = None if raw.get("select") is None else Selection.from_dict(raw["select"])
+            where = f"stages[{k}].stop_at_timesteps"
+            stage = Stage(str(raw.get("name", f"stage{k}")), env, ppo, network, weights, warm, stop, select)
         except (ValueError, TypeError) as exc:
             raise DataFileError(path, where, str(exc)) from None
         stages.append(stage)

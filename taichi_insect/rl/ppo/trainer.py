@@ -83,6 +83,11 @@ def make_env(settings: dict):
     return make(settings["task"], **kw)
 
 
+def snapshot_name(iteration: int) -> str:
+    """The file name of the checkpoint kept at an iteration (Trainer.train's snapshot_every)."""
+    return f"iteration_{int(iteration):06d}.pt"
+
+
 class Trainer:
     """`Trainer(run_dir, ppo, env)` starts a run; `Trainer.resume(run_dir)` continues one.
 
@@ -447,7 +452,11 @@ class Trainer:
         return row
 
     # ------------------------------------------------------------------ the loop
-    def train(self, until_iteration: int | None = None) -> dict:
+    def train(self, until_iteration: int | None = None, snapshot_every: int | None = None) -> dict:
+        """Train to `until_iteration` (None: the schedule's end). snapshot_every: also keep the
+        checkpoint of every iteration that is a multiple of it, as checkpoints/iteration_NNNNNN.pt
+        (the candidates of a stage's checkpoint selection, selection.py); saving reads the
+        state and changes no result."""
         stop = min(self.num_iterations, until_iteration or self.num_iterations)
         bar = progress_bar(self.num_iterations, f"train {self.env.task.name}",
                            self.iteration) if self.progress \
@@ -472,8 +481,11 @@ class Trainer:
                        **self._episode_row(episodes, ro), **stats, **weights_before,
                        "weights/objective": objective}
                 self.logger.log(row)
-                if self.iteration % self.ppo.save_every == 0 or self.iteration == stop:
+                snapshot = bool(snapshot_every) and self.iteration % snapshot_every == 0
+                if self.iteration % self.ppo.save_every == 0 or self.iteration == stop or snapshot:
                     self.save()
+                if snapshot:
+                    self.save(snapshot_name(self.iteration))
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(SPS=f"{sps:.0f}", ret=f"{row['charts/episodic_return']:.2f}",
