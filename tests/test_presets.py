@@ -257,3 +257,46 @@ def test_bad_selections_name_the_file_and_the_field(tmp_path, select, message):
         presets.load(p)
     assert "'stages[1].select'" in str(err.value) or "stages[1].select" in str(err.value)
     assert err.match(message)
+
+
+def test_resuming_one_stage_of_a_preset_run_stops_and_selects_as_the_curriculum_does(tmp_path, capsys):
+    """`train --resume STAGE_DIR` on a preset's stage reads the stage.json its run wrote: a stopped
+    stage ends at its stop iteration, not its schedule's end, and a selecting stage keeps and
+    judges its checkpoints, ending with the checkpoints of the uninterrupted run."""
+    import shutil
+
+    from taichi_insect.apps.rl_cli import main
+    from taichi_insect.rl.ppo import checkpoint as ckpt
+    from taichi_insect.rl.ppo.curriculum import run_stages
+    from taichi_insect.rl.ppo.trainer import Trainer
+
+    p = tmp_path / "p.toml"
+    p.write_text('description = "t"\n[env]\ntask = "altitude"\nnum_envs = 4\n'
+                 '[ppo]\nseed = 1\ntotal_timesteps = 128\nnum_steps = 8\n'
+                 '[[stages]]\nname = "a"\nstop_at_timesteps = 70\n'
+                 'select = { every_iterations = 1, seed = 5, episodes = 8 }\n')
+    _, (stage,) = presets.load(p)
+    run_stages(tmp_path / "cur", [stage], progress=False)
+    a = tmp_path / "cur" / "1_a"
+    assert json.loads((a / "stage.json").read_text()) == {
+        "index": 1, "name": "a", "stop_iteration": 2,
+        "select": {"every_iterations": 1, "seed": 5, "episodes": 8}}
+    cut = tmp_path / "cut"  # the same stage, killed after its first iteration
+    Trainer(cut, stage.ppo, stage.env, stage.network, stage.weights, stage.warm_start,
+            progress=False).train(until_iteration=1, snapshot_every=1)
+    shutil.copy(a / "stage.json", cut / "stage.json")
+    assert main(["train", "--resume", str(cut), "--no-progress", "--json"]) == 0
+    capsys.readouterr()
+    names = sorted(f.name for f in (a / "checkpoints").iterdir())
+    assert sorted(f.name for f in (cut / "checkpoints").iterdir()) == names
+    for name in names:
+        x, y = ckpt.load(a / "checkpoints" / name), ckpt.load(cut / "checkpoints" / name)
+        assert x["iteration"] == y["iteration"] <= 2
+        assert all(torch.equal(x["model"][k], y["model"][k]) for k in x["model"])
+    ours, theirs = (json.loads((d / "selection.json").read_text()) for d in (cut, a))
+    assert [(s["iteration"], s["success_rate"]) for s in ours["scores"]] == \
+        [(s["iteration"], s["success_rate"]) for s in theirs["scores"]]
+    assert ours["selected"]["iteration"] == theirs["selected"]["iteration"]
+    (cut / "stage.json").write_text('{"index": 1}')
+    assert main(["train", "--resume", str(cut), "--no-progress"]) == 2
+    assert "stage.json: not a stage record" in capsys.readouterr().err

@@ -101,10 +101,15 @@ def cmd_train(args) -> int:
 
 def _train(args) -> int:
     from taichi_insect.rl.ppo import presets
-    from taichi_insect.rl.ppo.curriculum import run_stages
+    from taichi_insect.rl.ppo.curriculum import STAGE_RECORD, resume_stage, run_stages
     from taichi_insect.rl.ppo.trainer import Trainer
 
     progress = not args.no_progress
+    if args.resume and (Path(args.resume) / STAGE_RECORD).exists():  # one stage of a preset's run
+        res = resume_stage(args.resume, progress=progress, until_iteration=args.until_iteration)
+        _print(args, res, f"resumed stage {args.resume}: " + (res.get("skipped") or
+                          f"iteration {res['iteration']}, step {res['global_step']}"))
+        return 0
     if args.resume:
         trainer = Trainer.resume(args.resume, progress=progress)
         res = trainer.train(until_iteration=args.until_iteration)
@@ -202,7 +207,8 @@ def add_commands(subparsers):
                     "the same as --set env.KEY=VALUE")
     tr.add_argument("--fixed-weights", action="store_true", help="do not learn the Eq 12 reward weights")
     tr.add_argument("--run-dir", help="default runs/<task>_<species>_s<seed>")
-    tr.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
+    tr.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR exactly (a preset "
+                    "stage's folder: to that stage's stop, keeping and selecting its checkpoints)")
     tr.add_argument("--init-from", metavar="CHECKPOINT", help="warm start from a checkpoint or run dir")
     tr.add_argument("--start-stage", type=int, default=1, metavar="K",
                     help="run a preset's stages K.. only, stage K warm-started from --init-from (what "

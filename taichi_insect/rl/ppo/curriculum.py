@@ -4,7 +4,9 @@ checkpoint (networks and normaliser; fresh optimiser, reward weights and counter
 A `Stage` is one run's whole configuration. `run_stages(run_dir, stages)` runs stage k in
 RUN_DIR/<k>_<name>/; rerunning it skips finished stages and resumes an unfinished one, so a
 killed curriculum continues where it stopped. A stage with `select` keeps checkpoints along
-the way and hands on the best of them on a selection seed (selection.py), not its last.
+the way and hands on the best of them on a selection seed (selection.py), not its last. Each
+stage folder holds stage.json (its place in the curriculum, its stop iteration and selection),
+so `resume_stage` (`train --resume STAGE_DIR`) continues one stage as the curriculum would.
 Presets (presets.py) are curricula in data files; `ladder(...)` builds the paper's beginner ->
 intermediate -> expert one (goal, track, avoid; the avoid level's depth encoder is new, its
 trunk inputs start at zero so the warm-started policy first acts as before).
@@ -12,9 +14,11 @@ trunk inputs start at zero so the warm-started policy first acts as before).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import json
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from taichi_insect.atomic import write_json
 from taichi_insect.rl.env import tasks as task_registry
 from taichi_insect.rl.ppo import checkpoint as ckpt
 from taichi_insect.rl.ppo.networks import NetworkConfig
@@ -70,6 +74,48 @@ def ladder(ppo: PPOConfig, env: dict | None = None, tasks=None) -> list[Stage]:
     return [Stage(f"{task_registry.get(t).level}_{t}", {**(env or {}), "task": t}, ppo) for t in names]
 
 
+STAGE_RECORD = "stage.json"
+
+
+def _record_stage(stage_dir: Path, index: int, stage: Stage, stop: int) -> None:
+    """Write STAGE/stage.json: what `resume_stage` needs to continue the stage as run_stages does."""
+    record = {"index": index, "name": stage.name, "stop_iteration": stop,
+              "select": asdict(stage.select) if stage.select else None}
+    write_json(stage_dir / STAGE_RECORD, record)
+
+
+def _finish_stage(trainer, stage_dir: Path, stop: int, select: Selection | None, progress: bool,
+                  until_iteration: int | None = None) -> dict:
+    """Train the stage to its stop (or until_iteration, if sooner), then select if it reached it."""
+    if trainer.iteration >= stop:
+        res = {"run_dir": str(stage_dir), "skipped": "finished"}
+    else:
+        until = stop if until_iteration is None else min(stop, until_iteration)
+        res = trainer.train(until_iteration=until, snapshot_every=select.every_iterations if select else None)
+    if select is not None and trainer.iteration >= stop:
+        res["selected"] = str(selected(stage_dir, select) or select_checkpoint(stage_dir, select, progress))
+    return res
+
+
+def resume_stage(stage_dir, progress: bool = True, until_iteration: int | None = None) -> dict:
+    """Continue one stage of a curriculum run (a folder with stage.json) to its stop iteration,
+    keeping its checkpoints and selecting as the curriculum would; until_iteration stops it sooner."""
+    from taichi_insect.rl.ppo.trainer import Trainer
+
+    stage_dir = Path(stage_dir)
+    path = stage_dir / STAGE_RECORD
+    try:
+        record = json.loads(path.read_text())
+        stop = record["stop_iteration"]
+        select = Selection.from_dict(record["select"]) if record["select"] is not None else None
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise ValueError(f"{path}: not a stage record written by a curriculum run ({e})") from e
+    if isinstance(stop, bool) or not isinstance(stop, int) or stop < 1:
+        raise ValueError(f"{path}: stop_iteration must be an integer >= 1; got {stop!r}")
+    trainer = Trainer.resume(stage_dir, progress=progress)
+    return _finish_stage(trainer, stage_dir, stop, select, progress, until_iteration)
+
+
 def run_stages(run_dir, stages, progress: bool = True, init_from=None, start_stage: int = 1) -> dict:
     """Run every stage in order (see the module docstring); init_from warm-starts the first run.
 
@@ -98,14 +144,8 @@ def run_stages(run_dir, stages, progress: bool = True, init_from=None, start_sta
             trainer = Trainer(stage_dir, stage.ppo, stage.env, stage.network, stage.weights, start,
                               progress=progress)
         stop = stage.stop_iteration(trainer.batch_size, trainer.num_iterations)
-        if trainer.iteration >= stop:
-            res = {"run_dir": str(stage_dir), "skipped": "finished"}
-        else:
-            every = stage.select.every_iterations if stage.select else None
-            res = trainer.train(until_iteration=stop, snapshot_every=every)
-        prev = stage_dir
-        if stage.select is not None:
-            prev = selected(stage_dir, stage.select) or select_checkpoint(stage_dir, stage.select, progress)
-            res["selected"] = str(prev)
+        _record_stage(stage_dir, k, stage, stop)
+        res = _finish_stage(trainer, stage_dir, stop, stage.select, progress)
+        prev = Path(res["selected"]) if "selected" in res else stage_dir
         out.append({"stage": stage.name, "task": stage.env.get("task"), **res})
     return {"stages": out, "final": str(ckpt.resolve(prev)) if prev else None}
