@@ -47,15 +47,16 @@ def test_shipped_goal_policy_reaches_goals_with_measured_kinematics(
 def test_shipped_policies_fly_without_spinning(name, species, f32):
     """Net heading turn rate per episode; measured 41-44 deg/s (hoverfly goal, the preset from
     scratch, 128 episodes; without the fine stage's hold_turn the preset gave 113 deg/s),
-    47 deg/s (hoverfly avoid on 16 substeps, 128), 49 deg/s (Morpho goal, 256) and 24 deg/s (Morpho avoid,
+    19-21 deg/s (hoverfly avoid from its preset, 128), 49 deg/s (Morpho goal, 256) and 24 deg/s (Morpho avoid,
     128). The Morpho goal policy shipped before the mid-beat latches turned 261 deg/s."""
     motion = evaluated(name)["body_motion"][species]
     assert motion["heading_turn_rate_mean_deg_s"] < 150.0, (name, motion)
 
 
 def test_shipped_hoverfly_avoid_policy_crosses_the_pillars(f32):
-    """Stage 1 with depth vision on physics v2 (15 s limit); measured over 128 episodes (policies
-    README): 94.5 % success, 5.5 % collisions (seed 4242), 93.8 % / 6.3 % (seed 31337)."""
+    """Stage 1 with depth vision on physics v2 (15 s limit); trained from scratch by `train --preset
+    hoverfly-avoid`; measured over 128 episodes (policies README): 92.2 % success, 7.8 % collisions
+    (seed 4242), 91.4 % / 8.6 % (seed 31337), 90.4 % / 9.6 % pooled over four eval seeds."""
     res = evaluated("hoverfly_avoid_extended.pt")
     assert res["task"] == "avoid"
     assert res["success_rate"] >= 0.6 and res["collision_rate"] <= 0.3, res
