@@ -165,7 +165,6 @@ def stages_of(data: dict, path, overrides=()) -> list[Stage]:
             weights = WeightLearning().replace(**merged["weight_learning"])
             where = f"stages[{k}].warm_start"
             warm = WarmStart().replace(**raw.get("warm_start", {}))
-            where = f"stages[{k}].stop_at_timesteps"
             stop = raw.get("stop_at_timesteps")
             where = f"stages[{k}].select"
             select = None if raw.get("select") is None else Selection.from_dict(raw["select"])
