@@ -246,10 +246,12 @@ class Trainer:
         self.iteration, self.global_step = int(data["iteration"]), int(data["global_step"])
         self.warm_started_from = data.get("warm_started_from")
 
-    def save(self, name="latest.pt"):
+    def save(self, *names):
+        """Write the run's state to checkpoints/NAME for each name (default latest.pt), gathered once."""
         payload = self.state_payload()  # every rank takes part (its shard is gathered)
         if distributed.is_main():
-            ckpt.save(self.run_dir / "checkpoints" / name, payload)
+            for name in names or ("latest.pt",):
+                ckpt.save(self.run_dir / "checkpoints" / name, payload)
         distributed.barrier("the checkpoint's write")  # on disk before any rank goes on (a next stage)
 
     @classmethod
@@ -482,10 +484,10 @@ class Trainer:
                        "weights/objective": objective}
                 self.logger.log(row)
                 snapshot = bool(snapshot_every) and self.iteration % snapshot_every == 0
-                if self.iteration % self.ppo.save_every == 0 or self.iteration == stop or snapshot:
-                    self.save()
                 if snapshot:
-                    self.save(snapshot_name(self.iteration))
+                    self.save("latest.pt", snapshot_name(self.iteration))
+                elif self.iteration % self.ppo.save_every == 0 or self.iteration == stop:
+                    self.save()
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(SPS=f"{sps:.0f}", ret=f"{row['charts/episodic_return']:.2f}",
