@@ -9,7 +9,6 @@ The temporary name carries the process id, so ranks of a distributed run never s
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Callable
@@ -63,9 +62,12 @@ def write_text(path, text: str) -> Path:
 
 
 def write_json(path, obj, **dumps_options) -> Path:
-    """`json.dumps(obj, **dumps_options)` written atomically (indent 2 unless given)."""
+    """`obj` as strict JSON (`jsonio.dumps`: NaN and inf as null, never bare NaN), written
+    atomically (indent 2 unless given), with a final newline."""
+    from taichi_insect import jsonio
+
     dumps_options.setdefault("indent", 2)
-    return write_text(path, json.dumps(obj, **dumps_options))
+    return write_text(path, jsonio.dumps(obj, **dumps_options) + "\n")
 
 
 def save_figure(fig, path, **savefig_options) -> Path:

@@ -3,7 +3,9 @@
 `init()` picks the backend (CUDA when available, else CPU; overridable by the
 `TAICHI_INSECT_ARCH` environment variable or an explicit `arch=` argument), the default
 float precision, CPU thread count, seed and offline-cache location, and turns off
-Taichi's network version check. Calling it again with the same settings does nothing;
+Taichi's network version check. When the offline cache holds no kernel yet (a machine's first
+run), it prints one line to stderr saying that the kernels compile now and for about how long.
+Calling it again with the same settings does nothing;
 calling it with different settings re-initialises Taichi (kernels recompile, existing
 Taichi fields become invalid, torch tensors are unaffected). Nothing here runs at import.
 
@@ -104,6 +106,46 @@ def default_cache_dir() -> str:
     return str(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "taichi_insect")
 
 
+FIRST_COMPILE_MIN = (2, 4)
+"""Minutes a machine's first run spends compiling Taichi kernels on a 2-core CPU: a first `trim`
+took 222 s against 29 s once its kernels were cached, a first training run compiles a similar
+set (the step, the camera, the state copies)."""
+_notice_shown = False
+
+
+def cache_is_empty(cache_dir) -> bool:
+    """True when the offline cache folder holds no compiled kernel yet (Taichi writes one
+    `<key>.tic` file per kernel beside a `ticache.tcb` index, in the folder or, for some
+    backends, a subfolder of it): the next kernel launches compile from scratch."""
+    d = Path(cache_dir)
+    if not d.is_dir():
+        return True
+    return not any(True for pattern in ("*.tic", "*/*.tic") for _ in d.glob(pattern))
+
+
+def first_compile_notice(cache_dir, arch: str) -> str | None:
+    """The one-line notice `init` prints (stderr) before a machine's first kernel compile, or
+    None when the cache already holds kernels."""
+    if not cache_is_empty(cache_dir):
+        return None
+    lo, hi = FIRST_COMPILE_MIN
+    cores = os.cpu_count() or 1
+    where = "on this 2-core CPU" if cores <= 2 else f"on a 2-core CPU, less on this {cores}-core machine"
+    return (f"taichi-insect: first run on this machine: compiling Taichi kernels ({arch}) into {cache_dir} "
+            f"(about {lo}-{hi} min {where}; later runs reuse them)")
+
+
+def _announce_first_compile(cache_dir, arch: str) -> None:
+    """Print first_compile_notice once per process (local rank 0 only under torchrun)."""
+    global _notice_shown
+    if _notice_shown or os.environ.get("LOCAL_RANK", "0") not in ("", "0"):
+        return
+    _notice_shown = True
+    notice = first_compile_notice(cache_dir, arch)
+    if notice:
+        print(notice, file=sys.stderr, flush=True)
+
+
 def init(arch: str | None = None, precision: str = "f32", threads: int | None = None,
          seed: int = 0, offline_cache_dir: str | None = None) -> BackendConfig:
     """Initialise Taichi once; return the configuration in force."""
@@ -139,6 +181,7 @@ def init(arch: str | None = None, precision: str = "f32", threads: int | None = 
         kwargs["cpu_max_num_threads"] = threads
     if arch == "cuda" and os.environ.get(CUDA_MEMORY_ENV):
         kwargs["device_memory_fraction"] = float(os.environ[CUDA_MEMORY_ENV])
+    _announce_first_compile(cache, arch)
     with _stdout_to_stderr():
         ti.init(**kwargs)
     _current = wanted

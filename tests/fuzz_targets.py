@@ -338,3 +338,104 @@ def checkpoint(kind, content, good_payload: dict, tmp: Path) -> str:
     for p in list(model.parameters()) + list(norm.buffers()):
         assert torch.isfinite(p).all(), "a policy with non-finite parameters was accepted"
     return _record("checkpoint", "valid")
+
+
+# --------------------------------------------------------------------------- presets and --set
+PRESET_FILES = sorted((ROOT / "presets").glob("*.toml"))
+SET_KEYS = ("env", "ppo", "network", "weight_learning", "warm_start", "select", "name", "stop_at_timesteps",
+            "description", "env.rewards", "env.rewards.alive", "env.num_envs", "env.species", "env.task",
+            "env.episode_seconds", "env.episode_seconds.hoverfly", "env.control_wingbeats", "ppo.seed",
+            "ppo.total_timesteps", "ppo.num_minibatches", "ppo.learning_rate", "ppo.lr_schedule",
+            "network.hidden", "network.conv_channels", "warm_start.log_std", "select.seed", "stages",
+            "stages.1", "stages.*", "bogus")
+
+
+@st.composite
+def preset_inputs(draw):
+    """A built-in preset, mutated structurally or byte-wise (with a 2,000-deep array now and then)."""
+    if draw(st.integers(0, 19)) == 0:
+        return ("x = " + "[" * 2000 + "]" * 2000 + "\n").encode(), None
+    return _file_input(draw, PRESET_FILES)
+
+
+@st.composite
+def set_inputs(draw):
+    """(preset name, [KEY=VALUE, ...]): 1-3 command-line items, keys from the presets' own
+    vocabulary with stage prefixes and odd parts, values any JSON or bare text."""
+    items = []
+    for _ in range(draw(st.integers(1, 3))):
+        if draw(st.booleans()):  # a real setting near its default: what a user types
+            key, default = draw(st.sampled_from(_real_settings()))
+            scale = draw(st.sampled_from([1, 1, 2, 0.5, 0, -1, 10, 1e6]))
+            value = default * scale if isinstance(default, (int, float)) and not isinstance(default, bool) \
+                else default
+            prefix = draw(st.sampled_from(["", "stages.1.", "stages.*."]))
+            items.append(f"{prefix}{key}={json.dumps(value, allow_nan=True)}")
+            continue
+        key = draw(st.sampled_from(SET_KEYS))
+        prefix = draw(st.sampled_from(["", "", "stages.1.", "stages.2.", "stages.*.", "stages.0.",
+                                       "stages.x.", "stages.9."]))
+        suffix = draw(st.sampled_from(["", "", ".extra", ".", "..a"]))
+        if draw(st.booleans()):
+            value = json.dumps(draw(values), allow_nan=True)
+        else:
+            value = draw(st.text(max_size=10))
+        items.append(f"{prefix}{key}{suffix}" + ("" if draw(st.integers(0, 15)) == 0 else "=") + value)
+    return draw(st.sampled_from([p.stem for p in PRESET_FILES])), items
+
+
+def _real_settings() -> list:
+    """(dotted key, default) of every field of the stage's settings dataclasses."""
+    import dataclasses
+
+    from taichi_insect.rl.env.config import EnvConfig
+    from taichi_insect.rl.ppo.networks import NetworkConfig
+    from taichi_insect.rl.ppo.ppo_config import PPOConfig
+    from taichi_insect.rl.ppo.reward_weights import WeightLearning
+    from taichi_insect.rl.ppo.warm_start import WarmStart
+
+    out = []
+    for section, config in (("env", EnvConfig()), ("ppo", PPOConfig()), ("network", NetworkConfig()),
+                            ("weight_learning", WeightLearning()), ("warm_start", WarmStart())):
+        for f in dataclasses.fields(config):
+            v = getattr(config, f.name)
+            out.append((f"{section}.{f.name}", list(v) if isinstance(v, tuple) else v))
+    return out
+
+
+def _check_stages(stages, kind) -> str:
+    """A resolved preset is sane: each stage's folder stays inside the run dir, its settings
+    rebuild the same dataclasses, and its record is strict JSON."""
+    from taichi_insect.rl.recipes.presets import STAGE_NAME
+
+    for k, s in enumerate(stages, 1):
+        assert STAGE_NAME.fullmatch(s.name) and ".." not in s.name, f"stage name {s.name!r} accepted"
+        run = Path("/run_dir")
+        assert (run / f"{k}_{s.name}").parent == run
+        json.dumps(s.to_dict(), allow_nan=False)
+        json.dumps(s.sources, allow_nan=False)
+    return _record(kind, "valid")
+
+
+def preset_file(content: bytes, tmp: Path) -> str:
+    """Resolve a fuzzed preset file: sane stages, or a DataFileError / ValueError (exit 2)."""
+    from taichi_insect.rl.recipes import presets
+
+    path = tmp / "fuzzed_preset.toml"
+    path.write_bytes(content)
+    try:
+        _, stages = presets.load(path)
+    except ValueError:
+        return _record("preset file", "clean_error")
+    return _check_stages(stages, "preset file")
+
+
+def set_items(preset: str, items: list) -> str:
+    """A built-in preset with fuzzed `--set` items: sane stages, or a ValueError (exit 2)."""
+    from taichi_insect.rl.recipes import presets
+
+    try:
+        _, stages = presets.load(preset, items)
+    except ValueError:
+        return _record("--set items", "clean_error")
+    return _check_stages(stages, "--set items")

@@ -21,8 +21,8 @@ import torch
 from taichi_insect.rl import register
 from taichi_insect.rl.env import hashing
 from taichi_insect.rl.env.env_base import FlightVectorEnv
+from taichi_insect.rl.env.rewards import weighted_reward
 from taichi_insect.rl.env.tasks import HoldTask
-from taichi_insect.rl.ppo.reward_weights import weighted_reward
 
 DT, MAX_STEPS, G_M_S2 = 0.05, 60, 9.81
 TARGET_RANGE_M, CRASH_M, DELTA_M, BODY_LENGTH_M = 0.5, 1.5, 0.1, 0.1

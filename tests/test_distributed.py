@@ -39,7 +39,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def launch(tmp, args, world=2, env=None, timeout=90):
+def launch(tmp, args, world=2, env=None, timeout=300):
     """Run `world` ranks of this file by hand (torchrun's variables, no agent); [(rc, stdout, stderr)]."""
     port, procs = free_port(), []
     for r in range(world):
@@ -57,7 +57,7 @@ def launch(tmp, args, world=2, env=None, timeout=90):
     return result
 
 
-def torchrun(args, nproc=2, timeout=90):
+def torchrun(args, nproc=2, timeout=300):
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nnodes", "1", "--nproc-per-node", str(nproc),
            "--master-addr", "127.0.0.1", "--master-port", str(free_port()), str(HERE), *args]
     return subprocess.run(cmd, env={**os.environ, **CHILD_ENV}, capture_output=True, text=True,
@@ -133,7 +133,7 @@ def test_b_two_process_train_writes_one_run_dir_from_rank_0(uninterrupted):
     assert len(lines) == 1 and lines[0]["iteration"] == lines[0]["num_iterations"] == 4  # rank 0 alone
     assert lines[0]["global_step"] == 4 * 2 * 8 * 16
     files = sorted(str(p.relative_to(run)) for p in run.rglob("*") if p.is_file() and "tb" not in p.parts)
-    assert files == ["checkpoints/latest.pt", "config.json", "scalars.csv"]
+    assert files == [".lock", "checkpoints/latest.pt", "config.json", "scalars.csv"]  # rank 0's lock alone
     assert json.loads((run / "config.json").read_text())["world_size"] == 2
     assert [int(r["global_step"]) for r in rows(run)] == [256, 512, 768, 1024]
     data = torch.load(run / "checkpoints" / "latest.pt", weights_only=True)

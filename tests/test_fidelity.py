@@ -11,7 +11,7 @@ def test_identical_samples_score_zero_and_disjoint_supports_one():
     assert F.metric_error(x, x) == 0.0
     assert F.metric_error(x, x + 100.0) == pytest.approx(1.0)
     r = F.fidelity({"a": x, "b": x}, {"a": x, "b": x + 100.0})
-    assert r["E_kappa"] == pytest.approx({"a": 0.0, "b": 1.0}) and r["E"] == pytest.approx(0.5)
+    assert r["errors"] == pytest.approx({"a": 0.0, "b": 1.0}) and r["E"] == pytest.approx(0.5)
 
 
 def test_the_error_does_not_depend_on_sample_order_and_is_symmetric():
@@ -33,7 +33,7 @@ def test_freedman_diaconis_bin_count_on_known_data():
 def test_only_shared_metrics_are_compared():
     x = np.arange(10.0)
     r = F.fidelity({"speed": x, "rate": x}, {"speed": x})
-    assert list(r["E_kappa"]) == ["speed"]
+    assert list(r["errors"]) == ["speed"]
     with pytest.raises(ValueError, match="share no metric"):
         F.fidelity({"a": x}, {"b": x})
 
@@ -91,8 +91,8 @@ def test_the_scale_of_E_on_real_tracks(tracks):
     other, _, _ = F.compare("flydra", "mosquito", bootstrap_samples=20)
     assert halves["E"] > other["E"] + 0.2
     assert 0.8 < halves["E"] < 0.95 and 0.5 < other["E"] < 0.7
-    assert halves["flight_samples"]["real"] > 3000 and other["flight_samples"]["sim"] > 10000
-    assert set(halves["E_kappa"]) == set(F.METRICS)
+    assert halves["flight_samples"]["real"] > 3000 and other["flight_samples"]["candidate"] > 10000
+    assert set(halves["errors"]) == set(F.METRICS)
 
 
 def test_a_split_of_the_real_tracks_keeps_only_its_ids():
@@ -106,15 +106,16 @@ def test_a_split_of_the_real_tracks_keeps_only_its_ids():
     assert set(parts["train"]) | set(parts["test"]) == set(all_tracks.ids)
     assert not set(parts["train"]) & set(parts["test"])
     res, _, _ = F.compare("flydra:test", "flydra", bootstrap_samples=5)
-    assert res["tracks"]["real"] == len(parts["test"]) and res["tracks"]["sim"] == len(set(all_tracks.ids))
+    assert res["tracks"]["real"] == len(parts["test"])
+    assert res["tracks"]["candidate"] == len(set(all_tracks.ids))
     with pytest.raises(ValueError, match="split 'dev' unknown"):
         F.compare("flydra:dev", "flydra", bootstrap_samples=5)
     # a split on the simulated side too: the same split scores 1 exactly (both sides take the
     # dataset's tracked volume), the training ids against the held-out ones near the halves
     same, _, _ = F.compare("flydra:test", "flydra:test", bootstrap_samples=3)
-    assert same["E"] == 1.0 and same["tracks"]["sim"] == len(parts["test"])
+    assert same["E"] == 1.0 and same["tracks"]["candidate"] == len(parts["test"])
     held, _, _ = F.compare("flydra:test", "flydra:train", bootstrap_samples=3)
-    assert held["tracks"]["sim"] == len(parts["train"]) and 0.8 < held["E"] < 0.95
+    assert held["tracks"]["candidate"] == len(parts["train"]) and 0.8 < held["E"] < 0.95
 
 
 def test_eval_writes_its_flights_as_tracks_that_fidelity_reads(tmp_path, capsys):
@@ -156,8 +157,8 @@ def test_ablation_scores_each_variant_and_the_real_reference_on_the_held_out_fli
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])  # after anything Taichi prints
     assert set(out["variants"]) == {"full", "qs"} and out["real"] == "flydra:test"
     for name, row in out["variants"].items():
-        assert 0.0 <= row["E"] <= 1.0 and set(row["E_kappa"]) == set(F.METRICS)
-        assert row["tracks"]["sim"] == 2 and (run / f"fidelity_{name}.png").stat().st_size > 0
+        assert 0.0 <= row["E"] <= 1.0 and set(row["errors"]) == set(F.METRICS)
+        assert row["tracks"]["candidate"] == 2 and (run / f"fidelity_{name}.png").stat().st_size > 0
     cfg = json.loads((run / "qs" / "1_track" / "config.json").read_text())
     assert cfg["env"]["model"] == "qs"
     ref = out["reference"]
@@ -175,3 +176,17 @@ def test_the_scale_report_writes_a_table_and_a_picture_per_comparison(tmp_path, 
     table = (tmp_path / "scale.md").read_text()
     for name, row in rows.items():
         assert (tmp_path / f"{name}.png").stat().st_size > 0 and f"{row['E']:.3f}" in table
+    # every candidate here is real: the sides are named by their data, not "sim"
+    assert rows["fly_vs_mosquito"]["sides"] == {"real": "flydra", "candidate": "mosquito"}
+    assert rows["train_vs_test"]["sides"] == {"real": "flydra:test", "candidate": "flydra:train"}
+    assert "err_speed_m_s" in table and "E_speed" not in table and "sim" not in table
+
+
+def test_tables_call_the_score_E_and_the_per_metric_errors_err():
+    """E is the score of Eq 18 (higher is better); a metric's discrepancy of Eq 19 (lower is
+    better) is err_<metric>, never E_<metric>."""
+    header, rule = F.table_header("candidate", ["speed_m_s"], "eval success")
+    assert "| E (Eq 18, higher is better) |" in header and "err_speed_m_s (Eq 19, lower is better)" in header
+    assert "E_speed" not in header and rule.count("---") == 5
+    row = F.table_row("x", 0.9, {"E_2.5": 0.8, "E_97.5": 0.95}, {"speed_m_s": 0.1}, ["speed_m_s"], "1.0")
+    assert row == "| x | 0.900 | 0.800-0.950 | 0.100 | 1.0 |"

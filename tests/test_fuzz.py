@@ -93,3 +93,15 @@ def test_fuzzed_checkpoints(good_checkpoint, tmp_path_factory, data):
     raw, payload = good_checkpoint
     kind, content = data.draw(ft.checkpoint_inputs(raw))
     ft.checkpoint(kind, content, payload, tmp_path_factory.mktemp("ck"))
+
+
+@given(ft.preset_inputs())
+def test_fuzzed_preset_files(tmp_path_factory, case):
+    content, _ = case
+    ft.preset_file(content, tmp_path_factory.mktemp("pr"))
+
+
+@given(ft.set_inputs())
+def test_fuzzed_set_items(case):
+    preset, items = case
+    ft.set_items(preset, items)

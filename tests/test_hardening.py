@@ -288,14 +288,6 @@ def test_a_figure_is_saved_atomically_in_the_format_of_its_suffix(tmp_path):
     assert b"<svg" in svg.read_bytes()[:400]
     assert sorted(q.name for q in tmp_path.iterdir()) == ["f.png", "f.svg"]
 
-def test_strict_json_turns_non_finite_numbers_into_null():
-    from taichi_insect.apps.cli import strict_json
-
-    out = json.dumps(strict_json({"a": float("nan"), "b": [1.0, float("inf")], "c": np.float32(2.5),
-                                  "d": torch.tensor([1.0, float("nan")]), "e": 3, "f": True}),
-                     allow_nan=False)
-    assert json.loads(out) == {"a": None, "b": [1.0, None], "c": 2.5, "d": [1.0, None], "e": 3, "f": True}
-
 
 # ---------------------------------------------------------------- long flights
 def test_phase_keeps_full_precision_over_two_million_wingbeats(ti64):

@@ -1,15 +1,19 @@
 """The package's layers import one way: apps -> rl -> render, aero_fit -> physics, scenes, analysis ->
-kernels, with the foundation modules (backend, errors, validation, progress, atomic) below all; the
-kernels import only taichi (and each other). Every import is read from the source, function-level
-ones included."""
+kernels, with the foundation modules (backend, errors, validation, progress, atomic, jsonio) below all; the
+kernels import only taichi (and each other). Inside rl/ the folders import one way too:
+recipes -> eval -> ppo -> env, with rl/__init__.py (the registry: make, register) at env's level.
+Every import is read from the source, function-level ones included."""
 
 import ast
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1] / "taichi_insect"
-RANK = {"kernels": 0, "backend": 0, "errors": 0, "validation": 0, "progress": 0, "atomic": 0,
+RANK = {"kernels": 0, "backend": 0, "errors": 0, "validation": 0, "progress": 0, "atomic": 0, "jsonio": 0,
         "physics": 1, "scenes": 1, "analysis": 1, "aero_fit": 2, "render": 2, "rl": 3, "apps": 4,
         "__init__": 4, "__main__": 4, "data": 0}
+RL_RANK = {"__init__": 0, "env": 0, "ppo": 1, "eval": 2, "recipes": 3}
 
 
 def layer(module: str) -> str:
@@ -17,12 +21,19 @@ def layer(module: str) -> str:
     return parts[1] if len(parts) > 1 else "__init__"
 
 
+def rl_layer(module: str) -> str:
+    """The folder of rl/ a module of taichi_insect.rl is in ("__init__" for rl/__init__.py and the
+    names it defines)."""
+    parts = module.split(".")
+    return parts[2] if len(parts) > 2 and (ROOT / "rl" / parts[2]).is_dir() else "__init__"
+
+
 def imports(path: Path):
     tree = ast.parse(path.read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            if node.module == "taichi_insect":
-                yield from (f"taichi_insect.{a.name}" for a in node.names)
+            if node.module in ("taichi_insect", "taichi_insect.rl"):
+                yield from (f"{node.module}.{a.name}" for a in node.names)
             elif node.module.startswith("taichi_insect."):
                 yield node.module
             elif node.module.split(".")[0] == "taichi" or node.module.startswith("taichi."):
@@ -32,19 +43,65 @@ def imports(path: Path):
                 yield a.name
 
 
+def violations(mod: str, imp: str) -> list:
+    """What is wrong with module `mod` importing `imp` (nothing: [])."""
+    own = layer(mod)
+    if imp.startswith("taichi_insect."):
+        other = layer(imp)
+        if own == "kernels" and other != "kernels":
+            return [f"{mod} imports {imp} (kernels import only taichi)"]
+        if RANK[other] > RANK[own]:
+            return [f"{mod} imports {imp} (layer {other} above {own})"]
+        if own == other == "rl":
+            own_rl, other_rl = rl_layer(mod), rl_layer(imp)
+            if RL_RANK[other_rl] > RL_RANK[own_rl]:
+                return [f"{mod} imports {imp} (rl/{other_rl} above rl/{own_rl})"]
+    elif own != "kernels" and imp == "taichi" and own not in ("backend",):
+        return [f"{mod} imports taichi (only the kernels and backend.py may)"]
+    return []
+
+
 def test_layers_import_one_way_and_kernels_import_only_taichi():
     bad = []
     for path in ROOT.rglob("*.py"):
         rel = path.relative_to(ROOT.parent).with_suffix("")
         mod = ".".join(rel.parts)
-        own = layer(mod)
         for imp in imports(path):
-            if imp.startswith("taichi_insect."):
-                other = layer(imp)
-                if own == "kernels" and other != "kernels":
-                    bad.append(f"{mod} imports {imp} (kernels import only taichi)")
-                elif RANK[other] > RANK[own]:
-                    bad.append(f"{mod} imports {imp} (layer {other} above {own})")
-            elif own != "kernels" and imp == "taichi" and own not in ("backend",):
-                bad.append(f"{mod} imports taichi (only the kernels and backend.py may)")
+            bad += violations(mod, imp)
     assert not bad, "\n".join(sorted(bad))
+
+
+def test_every_folder_of_rl_has_its_place_in_the_order():
+    folders = {p.parent.name for p in (ROOT / "rl").glob("*/__init__.py")}
+    assert folders == set(RL_RANK) - {"__init__"}
+
+
+@pytest.mark.parametrize("mod, imp", [
+    ("taichi_insect.rl.env.vector_env", "taichi_insect.rl.ppo.reward_weights"),
+    ("taichi_insect.rl.env.config", "taichi_insect.rl.recipes"),
+    ("taichi_insect.rl.ppo.trainer", "taichi_insect.rl.eval.runner"),
+    ("taichi_insect.rl.ppo.policy", "taichi_insect.rl.recipes.presets"),
+    ("taichi_insect.rl.eval.evaluate", "taichi_insect.rl.recipes.selection"),
+    ("taichi_insect.rl", "taichi_insect.rl.ppo.trainer"),
+])
+def test_an_import_against_the_order_inside_rl_fails(mod, imp):
+    assert violations(mod, imp)
+
+
+@pytest.mark.parametrize("mod, imp", [
+    ("taichi_insect.rl.recipes.curriculum", "taichi_insect.rl.ppo.trainer"),
+    ("taichi_insect.rl.recipes.selection", "taichi_insect.rl.eval.evaluate"),
+    ("taichi_insect.rl.eval.runner", "taichi_insect.rl.env.success"),
+    ("taichi_insect.rl.ppo.trainer", "taichi_insect.rl.make"),
+    ("taichi_insect.rl", "taichi_insect.rl.env.config"),
+    ("taichi_insect.apps.rl_cli", "taichi_insect.rl.recipes.presets"),
+])
+def test_an_import_along_the_order_inside_rl_passes(mod, imp):
+    assert not violations(mod, imp)
+
+
+def test_from_rl_import_reads_each_name(tmp_path):
+    src = tmp_path / "m.py"
+    src.write_text("def f():\n    from taichi_insect.rl import make, recipes\n")
+    assert list(imports(src)) == ["taichi_insect.rl.make", "taichi_insect.rl.recipes"]
+    assert violations("taichi_insect.rl.eval.swarm", "taichi_insect.rl.recipes")

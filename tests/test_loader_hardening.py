@@ -7,7 +7,6 @@ import math
 import os
 import re
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -546,17 +545,36 @@ def test_shipped_scenes_keep_their_obstacles(name):
     assert digest == SHIPPED_SCENE_SHA256[name]
 
 
-def test_twenty_thousand_obstacles_load_in_near_linear_time(tmp_path):
+def test_twenty_thousand_obstacles_load_in_near_linear_work(tmp_path, monkeypatch):
+    """Placement work grows linearly: each try compares a candidate with the centres of its 3 x 3
+    grid cells only, so the comparisons per obstacle stay bounded as the count grows (counted,
+    not timed: the time is `bench`'s, and this test's outcome must not depend on the machine's
+    load)."""
+    import math
+
+    from taichi_insect.scenes import generators
+
+    work = {"tries": 0, "compared": 0}
+    too_close = generators._too_close
+
+    def counting(cells, x, y, cell, spacing_sq):
+        i, j = math.floor(x / cell), math.floor(y / cell)
+        work["tries"] += 1
+        work["compared"] += sum(len(cells.get((i + di, j + dj), ())) for di in (-1, 0, 1)
+                                for dj in (-1, 0, 1))
+        return too_close(cells, x, y, cell, spacing_sq)
+
+    monkeypatch.setattr(generators, "_too_close", counting)
     text = PILLARS.replace("count = 30", "count = 20000")
     text = text.replace("min_spacing_m = 0.6", "min_spacing_m = 0.3")
     text = text.replace("region_min_m = [-2.5, -3.5]", "region_min_m = [-55.0, -55.0]")
     text = text.replace("region_max_m = [2.5, 3.5]", "region_max_m = [55.0, 55.0]")
     path = tmp_path / "many.toml"
     path.write_text(text)
-    start = time.perf_counter()
     s = load_scene(path)
-    assert time.perf_counter() - start < 20.0
     assert s.n_obstacles == 20000
+    # a quadratic placement would compare each try with all placed centres (about 10^4 each)
+    assert work["compared"] <= 20 * work["tries"] and work["tries"] <= 10 * 20000, work
     centres = s.params[:, :2]
     # spacing holds: sort by x and compare neighbours within one spacing in x
     order = np.argsort(centres[:, 0])

@@ -75,9 +75,15 @@ def test_curriculum_warm_starts_a_vision_level(tmp_path, capsys, f32):
     got = ort.InferenceSession(ex["onnx"]).run(None, {"state": state.numpy(), "depth": depth.numpy()})[0]
     torch.testing.assert_close(torch.from_numpy(got), out, atol=1e-5, rtol=1e-5)
     assert ex["onnx_max_abs_difference"] < 1e-5  # export's own check against the torch policy
-    again = run_json(capsys, ["train", "--curriculum", "--levels", "goal,avoid", "--run-dir", str(root),
-                              "--no-progress"])
+    args = ["train", "--curriculum", "--levels", "goal,avoid", "--num-envs", "2", "--num-steps", "4",
+            "--total-timesteps", "8", "--image-size", "16", "--run-dir", str(root), "--no-progress", "--set",
+            "network.hidden=[16,16]"]
+    again = run_json(capsys, args)
     assert all(x.get("skipped") == "finished" for x in again["stages"])
+    # the same run dir with other settings (the defaults' sizes) is refused, not skipped
+    assert main(["train", "--curriculum", "--levels", "goal,avoid", "--run-dir", str(root),
+                 "--no-progress"]) == 2
+    assert "env.num_envs: 2 -> 64" in capsys.readouterr().err
 
 
 def test_cli_reports_a_corrupt_checkpoint_by_name(tmp_path, capsys):

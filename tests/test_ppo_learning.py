@@ -9,9 +9,9 @@ import pytest
 import torch
 from point_mass import PointMassAltitudeEnv
 
+from taichi_insect.rl.env.success import EpisodeTracker
 from taichi_insect.rl.env.tasks import get as task
 from taichi_insect.rl.eval.evaluate import evaluate
-from taichi_insect.rl.eval.success import EpisodeTracker
 from taichi_insect.rl.ppo.allocator import USER_SETTINGS
 from taichi_insect.rl.ppo.ppo_config import PPOConfig
 from taichi_insect.rl.ppo.reward_weights import WeightLearning

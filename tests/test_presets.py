@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from taichi_insect.errors import DataFileError
-from taichi_insect.rl.ppo import presets
+from taichi_insect.rl.recipes import presets
 
 
 @pytest.mark.parametrize("name", presets.available())
@@ -40,8 +40,8 @@ def test_stages_merge_over_the_top_level_and_set_reaches_the_right_tables(tmp_pa
     assert (a.env["num_envs"], b.env["num_envs"]) == (8, 4)
     assert b.env["rewards"] == {"goal": 1.0, "alive": 1.0, "turn": 0.5}  # tables merge key by key
     assert (a.ppo.seed, b.ppo.seed, a.warm_start.log_std, b.warm_start.log_std) == (1, 2, None, -3.0)
-    _, (a, b) = presets.load(p, ["env.num_envs=16"])  # the top level: a stage's own table still wins
-    assert (a.env["num_envs"], b.env["num_envs"]) == (16, 4)
+    _, (a, b) = presets.load(p, ["env.num_envs=16"])  # a --set of the top level wins over the stage's own
+    assert (a.env["num_envs"], b.env["num_envs"]) == (16, 16)
     _, (a, b) = presets.load(p, ["stages.*.env.num_envs=2", "stages.2.ppo.learning_rate=1e-4"])
     assert (a.env["num_envs"], b.env["num_envs"]) == (2, 2)
     assert (a.ppo.learning_rate, b.ppo.learning_rate) == (3e-4, 1e-4)
@@ -88,7 +88,8 @@ def test_dry_run_prints_the_resolved_stages(capsys):
     out = json.loads(capsys.readouterr().out)
     assert [s["name"] for s in out["stages"]] == ["goal", "fine"]
     seeds = [s["ppo"]["seed"] for s in out["stages"]]
-    assert seeds == [5, 2]  # a stage's own table wins over --set of the top level
+    assert seeds == [5, 5]  # a --set of the top level applies to every stage, over the stage's own
+    assert [s["sources"]["ppo.seed"] for s in out["stages"]] == ["--set ppo.seed=5"] * 2
 
 
 def test_start_stage_runs_the_later_stages_from_a_given_checkpoint(tmp_path, capsys):
@@ -96,7 +97,7 @@ def test_start_stage_runs_the_later_stages_from_a_given_checkpoint(tmp_path, cap
     stages produce); it refuses K without --init-from and K outside the preset."""
     from taichi_insect.apps.rl_cli import main
     from taichi_insect.rl.ppo import checkpoint as ckpt
-    from taichi_insect.rl.ppo.curriculum import run_stages
+    from taichi_insect.rl.recipes.curriculum import run_stages
 
     p = tmp_path / "p.toml"
     p.write_text('description = "t"\n[env]\ntask = "altitude"\nnum_envs = 4\n'
@@ -132,8 +133,8 @@ def test_a_stopped_stage_trains_as_the_first_part_of_its_whole_schedule(tmp_path
     whole total_timesteps, and the stopped stage's checkpoint equals the whole run's at that
     iteration; the next stage warm-starts from it, and a rerun skips the stopped stage."""
     from taichi_insect.rl.ppo import checkpoint as ckpt
-    from taichi_insect.rl.ppo.curriculum import run_stages
     from taichi_insect.rl.ppo.trainer import Trainer
+    from taichi_insect.rl.recipes.curriculum import run_stages
 
     p = tmp_path / "p.toml"
     p.write_text('description = "t"\n[env]\ntask = "altitude"\nnum_envs = 4\n'
@@ -179,9 +180,9 @@ def test_a_selecting_stage_hands_on_its_best_kept_checkpoint_on_the_selection_se
     killed selection judges only what it had not, and a finished one is not judged again."""
     from taichi_insect.rl.eval.evaluate import evaluate
     from taichi_insect.rl.ppo import checkpoint as ckpt
-    from taichi_insect.rl.ppo import selection
-    from taichi_insect.rl.ppo.curriculum import run_stages
     from taichi_insect.rl.ppo.trainer import Trainer
+    from taichi_insect.rl.recipes import selection
+    from taichi_insect.rl.recipes.curriculum import run_stages
 
     p = tmp_path / "p.toml"
     p.write_text(SELECT_PRESET)
@@ -234,7 +235,7 @@ def test_a_selecting_stage_hands_on_its_best_kept_checkpoint_on_the_selection_se
 
 
 def test_best_prefers_success_then_fewer_collisions_then_the_later_iteration():
-    from taichi_insect.rl.ppo.selection import best
+    from taichi_insect.rl.recipes.selection import best
 
     def s(i, succ, coll):
         return {"iteration": i, "success_rate": succ, "collision_rate": coll}
@@ -267,8 +268,8 @@ def test_resuming_one_stage_of_a_preset_run_stops_and_selects_as_the_curriculum_
 
     from taichi_insect.apps.rl_cli import main
     from taichi_insect.rl.ppo import checkpoint as ckpt
-    from taichi_insect.rl.ppo.curriculum import run_stages
     from taichi_insect.rl.ppo.trainer import Trainer
+    from taichi_insect.rl.recipes.curriculum import run_stages, stage_settings
 
     p = tmp_path / "p.toml"
     p.write_text('description = "t"\n[env]\ntask = "altitude"\nnum_envs = 4\n'
@@ -278,8 +279,10 @@ def test_resuming_one_stage_of_a_preset_run_stops_and_selects_as_the_curriculum_
     _, (stage,) = presets.load(p)
     run_stages(tmp_path / "cur", [stage], progress=False)
     a = tmp_path / "cur" / "1_a"
-    assert json.loads((a / "stage.json").read_text()) == {
-        "index": 1, "name": "a", "stop_iteration": 2,
+    record = json.loads((a / "stage.json").read_text())
+    assert record["settings"] == stage_settings(stage)  # what a rerun compares
+    assert {k: v for k, v in record.items() if k != "settings"} == {
+        "index": 1, "of": 1, "name": "a", "stop_iteration": 2,
         "select": {"every_iterations": 1, "seed": 5, "episodes": 8}}
     cut = tmp_path / "cut"  # the same stage, killed after its first iteration
     Trainer(cut, stage.ppo, stage.env, stage.network, stage.weights, stage.warm_start,

@@ -184,8 +184,8 @@ def test_an_arrival_is_a_success_and_finish_needs_end_at_target():
     """The tracker reads an arrival as an episode that reached its limit: a success unless it
     collided, its record not terminated; without end_at_target the finish term is refused."""
     from taichi_insect.rl.env.config import EnvConfig
+    from taichi_insect.rl.env.success import EpisodeTracker
     from taichi_insect.rl.env.tasks import get as task
-    from taichi_insect.rl.eval.success import EpisodeTracker
 
     n = 3
     tr = EpisodeTracker(n, task("avoid"), torch.full((n,), 0.01), torch.tensor([10, 10, 10]),

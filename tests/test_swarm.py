@@ -44,9 +44,7 @@ def test_display_poses_freeze_an_insect_after_its_episode():
 
 
 def test_demo_end_to_end_at_a_tiny_size(tmp_path, capsys):
-    import json
-
-    from taichi_insect import backend
+    from taichi_insect import backend, jsonio
     from taichi_insect.apps.cli import main
 
     out = tmp_path / "demo"
@@ -56,9 +54,11 @@ def test_demo_end_to_end_at_a_tiny_size(tmp_path, capsys):
     finally:
         backend.ensure(precision="f64", arch="cpu")
     printed = capsys.readouterr().out
-    res = json.loads([line for line in printed.splitlines() if line.startswith("{")][-1])
-    metrics = json.loads((out / "metrics.json").read_text())
+    res = jsonio.loads_strict([line for line in printed.splitlines() if line.startswith("{")][-1])
+    metrics = jsonio.loads_strict((out / "metrics.json").read_text())  # strict JSON: no bare NaN
     assert set(metrics["species"]) == {"hoverfly", "morpho"}
+    # 0.2 s is too short to reach a goal: the time to goal was not measured (NaN), and reads as null
+    assert all(sp["time_to_goal_s"] is None for sp in metrics["species"].values())
     assert sum(s["insects"] for s in metrics["species"].values()) == 4
     for sp in metrics["species"].values():  # every insect's flight so far has a heading turn rate
         assert sp["body_motion"]["angular_speed_mean_rad_s"] > 0

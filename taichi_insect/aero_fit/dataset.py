@@ -114,11 +114,6 @@ class ForceCase:
         s = self.scale
         return s["rho_kg_m3"] * s["length_m"] ** 4 * s["frequency_hz"] ** 2
 
-    def moment_unit_Nm(self) -> float:
-        if self.scale is None:
-            return 1.0
-        return self.force_unit_N() * self.scale["length_m"]
-
 
 def window_weights(t: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Trapezoid time weights of the samples inside `mask` (zero elsewhere), (n,): each

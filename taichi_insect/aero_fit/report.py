@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from pathlib import Path
 
 import numpy as np
 
+from taichi_insect import jsonio
 from taichi_insect.aero_fit.dataset import ForceCase
 from taichi_insect.atomic import save_figure, write_atomically, write_text
 
@@ -25,26 +25,14 @@ def _fmt(x, p=3):
 
 
 def json_ready(value):
-    """A copy of `value` that strict JSON can hold: NaN and inf (undefined metrics, such as the R^2
-    of a constant component) become None (null), NumPy scalars and arrays plain numbers and lists,
-    tuples lists; anything else is converted with float()."""
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return json_ready(value.tolist())
-    if isinstance(value, np.generic):
-        return json_ready(value.item())
-    if value is None or isinstance(value, (bool, int, str)):
-        return value
-    f = float(value)
-    return f if math.isfinite(f) else None
+    """`jsonio.json_ready`: NaN and inf (undefined metrics, such as the R^2 of a constant
+    component) become None (null)."""
+    return jsonio.json_ready(value)
 
 
 def dumps_strict(value, **kwargs) -> str:
-    """json.dumps of `json_ready(value)` that refuses NaN and inf (always valid JSON)."""
-    return json.dumps(json_ready(value), allow_nan=False, **kwargs)
+    """`jsonio.dumps`: always strict JSON."""
+    return jsonio.dumps(value, **kwargs)
 
 
 def safe_file_stem(name, fallback="case", max_chars=100) -> str:

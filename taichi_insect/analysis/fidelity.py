@@ -1,10 +1,19 @@
 """Flight fidelity (seed paper Eqs 18-20) and the body metrics of flight tracks.
 
-Eqs 18-20: for each metric kappa that both samples have, scale the pooled real and simulated
-values to [0, 1] by their joint min and max, bin them with the Freedman-Diaconis bin count of
-the pooled sample, and compare the two normalised histograms:
-    E_kappa = 1/2 || P_real - P_sim ||_1   (0: the same distribution, 1: disjoint supports)
-    E = 1 - mean over kappa of E_kappa     (1: indistinguishable)
+The two sides: `real`, the real flights scored against, and the `candidate`, the flights scored
+(a policy's simulated flights, or, to give the metric its scale, other real flights: another
+split, two halves, another species). For each metric kappa that both sides have, the pooled
+values are scaled to [0, 1] by their joint min and max and binned with the Freedman-Diaconis bin
+count of the pooled sample; P_kappa,i = |S_kappa,i| / |S_kappa| is the fraction of a side's
+samples in bin i (Eq 20), and
+
+    err_kappa = E_kappa = 1/2 || P_real - P_candidate ||_1   (Eq 19, the paper's "discrepancy":
+                                     0 the same distribution, 1 disjoint supports; lower is better)
+    E = 1 - mean over kappa of err_kappa                     (Eq 18, the fidelity score:
+                                     1 indistinguishable; higher is better)
+
+In results, tables and figures, `E` is always the score of Eq 18 and `err_<metric>` (the key
+`errors`) the per-metric discrepancy of Eq 19.
 
 Tracks with positions only (the flydra fly tracks, the mosquito tracks in ../shared/data) give
 three body metrics, computed identically for real and simulated tracks: speed |v|,
@@ -24,8 +33,9 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_insect.atomic import save_figure, write_text
+from taichi_insect.atomic import save_figure, write_json, write_text
 from taichi_insect.errors import DataFileError
+from taichi_insect.progress import close, progress_bar
 
 SHARED = Path(__file__).resolve().parents[3] / "shared" / "data"
 DATASETS = {"flydra": SHARED / "flydra_tracks" / "data2smoothed.csv",
@@ -111,7 +121,26 @@ def load_tracks(name_or_path) -> Tracks:
                 tracks.append((piece_t, piece_p))
     if not tracks:
         raise DataFileError(path, None, "no track with 3 or more valid samples")
+    _check_resampled_size(path, tracks)
     return Tracks(Path(path).stem if str(name_or_path) not in DATASETS else str(name_or_path), ids, tracks)
+
+
+MAX_RESAMPLED_SAMPLES = 10**7
+"""The most samples a file's tracks may give on the RATE_HZ grid (about 28 h of flight; the real
+datasets give 3e4 and 1e5): a time column in the wrong unit would otherwise allocate without end."""
+
+
+def _check_resampled_size(path, tracks) -> None:
+    total, longest = 0.0, (0.0, 0)
+    for k, (t, _) in enumerate(tracks):
+        span = float(t[-1] - t[0])
+        total += span * RATE_HZ
+        longest = max(longest, (span, k))
+    if total > MAX_RESAMPLED_SAMPLES:
+        raise DataFileError(path, "time_s", f"the tracks span {total / RATE_HZ:.3g} s in all (track "
+                            f"{longest[1] + 1}: {longest[0]:.3g} s), {total:.3g} samples at {RATE_HZ:g} Hz; "
+                            f"allowed: at most {MAX_RESAMPLED_SAMPLES:.0e} samples (times are in seconds; "
+                            "is the time column in another unit?)")
 
 
 def gaussian_smooth(x: np.ndarray, sigma_samples: float) -> np.ndarray:
@@ -192,51 +221,61 @@ def freedman_diaconis_bins(x: np.ndarray) -> int:
     return max(1, int(math.ceil(span / (2.0 * iqr * len(x) ** (-1.0 / 3.0)))))
 
 
-def metric_error(real: np.ndarray, sim: np.ndarray) -> float:
-    """E_kappa of Eq 19 for one metric: pooled min-max scaling, Freedman-Diaconis bins of the
-    pooled sample, half the L1 distance of the two normalised histograms."""
-    real, sim = np.asarray(real, float), np.asarray(sim, float)
-    if len(real) == 0 or len(sim) == 0:
+def metric_error(real: np.ndarray, candidate: np.ndarray) -> float:
+    """err_kappa (E_kappa of Eq 19) for one metric: pooled min-max scaling, Freedman-Diaconis
+    bins of the pooled sample, half the L1 distance of the two histograms of Eq 20 (0 best, 1
+    worst)."""
+    real, candidate = np.asarray(real, float), np.asarray(candidate, float)
+    if len(real) == 0 or len(candidate) == 0:
         raise ValueError("fidelity: both samples need values")
-    pooled = np.concatenate([real, sim])
+    pooled = np.concatenate([real, candidate])
     lo, hi = pooled.min(), pooled.max()
     if hi == lo:
         return 0.0
     bins = freedman_diaconis_bins((pooled - lo) / (hi - lo))
     edges = np.linspace(0.0, 1.0, bins + 1)
     p_real = np.histogram((real - lo) / (hi - lo), edges)[0] / len(real)
-    p_sim = np.histogram((sim - lo) / (hi - lo), edges)[0] / len(sim)
-    return float(0.5 * np.abs(p_real - p_sim).sum())
+    p_candidate = np.histogram((candidate - lo) / (hi - lo), edges)[0] / len(candidate)
+    return float(0.5 * np.abs(p_real - p_candidate).sum())
 
 
-def fidelity(real: dict, sim: dict) -> dict:
-    """Eqs 18-20 over the metrics both {metric: values} have: E_kappa per metric and E."""
-    common = [m for m in real if m in sim and len(real[m]) and len(sim[m])]
+def fidelity(real: dict, candidate: dict) -> dict:
+    """Eqs 18-20 over the metrics both {metric: values} have: {"errors": {metric: err_kappa of
+    Eq 19}, "E": the score of Eq 18}."""
+    common = [m for m in real if m in candidate and len(real[m]) and len(candidate[m])]
     if not common:
         raise ValueError("fidelity: the two samples share no metric with values")
-    errors = {m: metric_error(real[m], sim[m]) for m in common}
-    return {"E_kappa": errors, "E": 1.0 - float(np.mean(list(errors.values())))}
+    errors = {m: metric_error(real[m], candidate[m]) for m in common}
+    return {"errors": errors, "E": 1.0 - float(np.mean(list(errors.values())))}
 
 
-def bootstrap(real_tracks: Tracks, sim_tracks: Tracks, real_ids, sim_ids, samples: int = 200,
-              seed: int = 0, volume=None, sim_volume=None) -> dict:
-    """Percentile interval (2.5, 97.5) of E over resamplings of whole tracks, with
-    replacement, on both sides (a seeded generator); volume / sim_volume: the tracked volumes
-    of flight_samples (None: each side's own extent)."""
+def bootstrap(real_tracks: Tracks, candidate_tracks: Tracks, real_ids, candidate_ids, samples: int = 200,
+              seed: int = 0, volume=None, candidate_volume=None,
+              progress: bool = False) -> dict:
+    """Percentile interval (2.5, 97.5) of the score E over resamplings of whole tracks, with
+    replacement, on both sides (a seeded generator); volume / candidate_volume: the tracked
+    volumes of flight_samples (None: each side's own extent); progress: a bar over the resamples."""
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise ValueError(f"bootstrap samples must be an integer >= 1; got {samples!r}")
     rng = np.random.default_rng(seed)
     per_real = {k: flight_samples(real_tracks, [k], volume) for k in sorted(set(real_ids))}
-    if sim_volume is None:  # one extent for every track of the side, as the point estimate takes
-        sim_volume = tracked_volume(sim_tracks)
-    per_sim = {k: flight_samples(sim_tracks, [k], sim_volume) for k in sorted(set(sim_ids))}
+    if candidate_volume is None:  # one extent for every track of the side, as the point estimate takes
+        candidate_volume = tracked_volume(candidate_tracks)
+    per_cand = {k: flight_samples(candidate_tracks, [k], candidate_volume)
+                for k in sorted(set(candidate_ids))}
     per_real = {k: v for k, v in per_real.items() if len(v["speed_m_s"])}
-    per_sim = {k: v for k, v in per_sim.items() if len(v["speed_m_s"])}
+    per_cand = {k: v for k, v in per_cand.items() if len(v["speed_m_s"])}
     values = []
+    bar = progress_bar(samples, "fidelity bootstrap", enabled=progress, unit="resample")
     for _ in range(samples):
         a = rng.choice(list(per_real), len(per_real))
-        b = rng.choice(list(per_sim), len(per_sim))
+        b = rng.choice(list(per_cand), len(per_cand))
         r = {m: np.concatenate([per_real[k][m] for k in a]) for m in METRICS}
-        s = {m: np.concatenate([per_sim[k][m] for k in b]) for m in METRICS}
+        s = {m: np.concatenate([per_cand[k][m] for k in b]) for m in METRICS}
         values.append(fidelity(r, s)["E"])
+        if bar is not None:
+            bar.update(1)
+    close(bar)
     lo, hi = np.percentile(values, [2.5, 97.5])
     return {"E_2.5": float(lo), "E_97.5": float(hi), "resamples": samples}
 
@@ -264,82 +303,106 @@ def _one_split(tracks: Tracks, split: str) -> Tracks:
     return Tracks(f"{tracks.name}:{split}", [k for k, _ in pairs], [tr for _, tr in pairs])
 
 
-def compare(real: str, sim: str | None = None, halves: bool = False, bootstrap_samples: int = 200,
-            seed: int = 0) -> dict:
-    """The fidelity report of `sim` tracks against `real` ones (dataset names, DATASET:SPLIT for
-    one split of its track ids as the track task splits them, or CSV paths);
+def compare(real: str, candidate: str | None = None, halves: bool = False, bootstrap_samples: int = 200,
+            seed: int = 0, progress: bool = False) -> dict:
+    """The fidelity report of the `candidate` tracks against the `real` ones (dataset names,
+    DATASET:SPLIT for one split of its track ids as the track task splits them, or CSV paths);
     halves=True compares two disjoint halves of the real tracks (the ceiling a perfect model
-    could reach on this data). `sim` may be another split of the real dataset (`flydra:train`
-    against `flydra:test`: real flights as a perfect model of them would fly, scored on the
-    same held-out flights as a simulation; both sides then share the tracked volume). Returns
-    the per-metric errors, E, its bootstrap interval, the sample sizes and the pooled samples
-    (for the figure)."""
+    could reach on this data). The candidate may be real too: another split of the real dataset
+    (`flydra:train` against `flydra:test`: real flights as a perfect model of them would fly,
+    scored on the same held-out flights as a simulation; both sides then share the tracked
+    volume) or another dataset. Returns (report, real samples, candidate samples): the report
+    holds the score E (Eq 18), the per-metric `errors` (Eq 19), E's bootstrap interval, the
+    sides' names (`sides`; `candidate_is_real` when the candidate is a real dataset or half of
+    one) and their sample and track counts; the samples are for the figure. progress: a bar over the
+    bootstrap's resamples."""
+    if isinstance(bootstrap_samples, bool) or not isinstance(bootstrap_samples, int) or bootstrap_samples < 1:
+        raise ValueError(f"--bootstrap must be an integer >= 1 (resamples of E); got {bootstrap_samples!r}")
     real, split = _dataset_and_split(real)
     real_tracks = load_tracks(real)
     volume = tracked_volume(real_tracks)
     if split is not None:  # one split of the track ids (the track task's): the held-out flights
         real_tracks = _one_split(real_tracks, split)
-    sim_volume = volume if halves else None
+    candidate_volume = volume if halves else None
     if halves:
         a, b = split_halves(real_tracks, seed)
-        sim_tracks, real_ids, sim_ids = real_tracks, a, b
-        label = f"{real_tracks.name} (half A) vs {real_tracks.name} (half B)"
+        candidate_tracks, real_ids, candidate_ids = real_tracks, a, b
+        sides = {"real": f"{real_tracks.name} (half A)", "candidate": f"{real_tracks.name} (half B)"}
+        candidate_is_real = True
     else:
-        if sim is None:
-            raise ValueError("fidelity: give --sim TRACKS or --halves")
-        sim, sim_split = _dataset_and_split(sim)
-        sim_tracks = load_tracks(sim)
-        if sim_split is not None:
-            sim_tracks = _one_split(sim_tracks, sim_split)
-            sim_volume = volume if sim == real else None
-        real_ids, sim_ids = sorted(set(real_tracks.ids)), sorted(set(sim_tracks.ids))
-        label = f"{real_tracks.name} vs {sim_tracks.name}"
+        if candidate is None:
+            raise ValueError("fidelity: give --candidate TRACKS or --halves")
+        candidate, candidate_split = _dataset_and_split(candidate)
+        candidate_is_real = str(candidate) in DATASETS
+        candidate_tracks = load_tracks(candidate)
+        if candidate_split is not None:
+            candidate_tracks = _one_split(candidate_tracks, candidate_split)
+            candidate_volume = volume if candidate == real else None
+        real_ids, candidate_ids = sorted(set(real_tracks.ids)), sorted(set(candidate_tracks.ids))
+        sides = {"real": real_tracks.name, "candidate": candidate_tracks.name}
     r = flight_samples(real_tracks, real_ids, volume)
-    s = flight_samples(sim_tracks, sim_ids, sim_volume)
+    s = flight_samples(candidate_tracks, candidate_ids, candidate_volume)
     result = fidelity(r, s)
-    result.update({"comparison": label, "metrics": list(result["E_kappa"]),
-                   "flight_samples": {"real": int(len(r["speed_m_s"])), "sim": int(len(s["speed_m_s"]))},
-                   "tracks": {"real": len(set(real_ids)), "sim": len(set(sim_ids))},
-                   "bootstrap": bootstrap(real_tracks, sim_tracks, real_ids, sim_ids, bootstrap_samples, seed,
-                                          volume, sim_volume),
+    result.update({"comparison": f"{sides['real']} vs {sides['candidate']}", "sides": sides,
+                   "candidate_is_real": candidate_is_real, "metrics": list(result["errors"]),
+                   "flight_samples": {"real": int(len(r["speed_m_s"])),
+                                      "candidate": int(len(s["speed_m_s"]))},
+                   "tracks": {"real": len(set(real_ids)), "candidate": len(set(candidate_ids))},
+                   "bootstrap": bootstrap(real_tracks, candidate_tracks, real_ids, candidate_ids,
+                                          bootstrap_samples, seed, volume, candidate_volume, progress),
+                   "definitions": {"E": "seed paper Eq 18: 1 - mean of the errors; higher is better",
+                                   "errors": "seed paper Eqs 19-20: half the L1 distance of the two sides' "
+                                             "histograms per metric; lower is better"},
                    "pipeline": {"rate_hz": RATE_HZ, "smooth_s": SMOOTH_S, "min_speed_m_s": MIN_SPEED_M_S,
                                 "min_segment_s": MIN_SEGMENT_S, "edge_m": EDGE_M,
                                 "turn_rate": "stand-in for |w|: the turning rate of the velocity direction"}})
     return result, r, s
 
 
-def write_figure(path, real: dict, sim: dict, result: dict):
-    """Fig 14-style picture: per metric, the real and simulated distributions on the pooled
-    min-max scale with the Freedman-Diaconis bins of Eq 19, and E_kappa."""
+def write_figure(path, real: dict, candidate: dict, result: dict):
+    """Fig 14-style picture: per metric, the real and the candidate distributions on the pooled
+    min-max scale with the Freedman-Diaconis bins of Eq 19, each side named (`result["sides"]`),
+    and the metric's error (Eq 19, lower is better); the title gives the score E (Eq 18)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    sides = result.get("sides", {"real": "real", "candidate": "candidate"})
     names = result["metrics"]
     fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.4), squeeze=False)
     for ax, m in zip(axes[0], names):
-        pooled = np.concatenate([real[m], sim[m]])
+        pooled = np.concatenate([real[m], candidate[m]])
         lo, hi = pooled.min(), pooled.max()
         bins = freedman_diaconis_bins((pooled - lo) / (hi - lo)) if hi > lo else 1
         edges = np.linspace(lo, hi, bins + 1)
-        ax.hist(real[m], edges, weights=np.full(len(real[m]), 1 / len(real[m])), alpha=0.55, label="real")
-        ax.hist(sim[m], edges, weights=np.full(len(sim[m]), 1 / len(sim[m])), alpha=0.55, label="sim")
-        ax.set_title(f"{m}: E = {result['E_kappa'][m]:.3f}")
+        ax.hist(real[m], edges, weights=np.full(len(real[m]), 1 / len(real[m])), alpha=0.55,
+                label=f"real: {sides['real']}")
+        ax.hist(candidate[m], edges, weights=np.full(len(candidate[m]), 1 / len(candidate[m])), alpha=0.55,
+                label=f"candidate: {sides['candidate']}")
+        ax.set_title(f"{m}: err = {result['errors'][m]:.3f} (Eq 19, lower is better)", fontsize=9)
         ax.set_xlabel(m)
     axes[0][0].set_ylabel("fraction of flight samples")
-    axes[0][0].legend()
-    fig.suptitle(f"{result['comparison']}: E = {result['E']:.3f}")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"{result['comparison']}: fidelity E = {result['E']:.3f} (Eq 18, higher is better)")
     fig.tight_layout()
     save_figure(fig, path, dpi=90)
     plt.close(fig)
 
 
-def table_row(label: str, e: float, interval: dict, e_kappa: dict, metrics, *extra) -> str:
-    """One markdown table row: label, E, its bootstrap interval (E_2.5-E_97.5), E_kappa per
-    metric, then any `extra` cells."""
+def table_header(first: str, metrics, *extra) -> list[str]:
+    """The two header lines of a fidelity table: `first`, E (Eq 18), its bootstrap interval,
+    err_<metric> (Eq 19) per metric, then the `extra` columns."""
+    cols = [first, "E (Eq 18, higher is better)", "bootstrap 2.5-97.5 %",
+            *(f"err_{m} (Eq 19, lower is better)" for m in metrics), *extra]
+    return ["| " + " | ".join(cols) + " |", "| " + " | ".join("---" for _ in cols) + " |"]
+
+
+def table_row(label: str, e: float, interval: dict, errors: dict, metrics, *extra) -> str:
+    """One markdown table row: label, the score E, its bootstrap interval (E_2.5-E_97.5), the
+    error of each metric, then any `extra` cells."""
     cells = [label, f"{e:.3f}", f"{interval['E_2.5']:.3f}-{interval['E_97.5']:.3f}"]
-    return "| " + " | ".join(cells + [f"{e_kappa[m]:.3f}" for m in metrics] + list(extra)) + " |"
+    return "| " + " | ".join(cells + [f"{errors[m]:.3f}" for m in metrics] + list(extra)) + " |"
 
 
 SCALE_COMPARISONS = (
@@ -349,28 +412,27 @@ SCALE_COMPARISONS = (
      "the real training flights against the held-out ones the track task is scored on"),
     ("fly_vs_mosquito", "flydra", "mosquito", False, "another species: what a wrong model scores"),
 )
-"""The scale of E on real data alone: (name, real, sim, halves, what it shows)."""
+"""The scale of E on real data alone, every candidate real: (name, real, candidate, halves, what it
+shows)."""
 
 
 def scale_report(out_dir, bootstrap_samples: int = 200, seed: int = 0) -> dict:
     """Write the scale of E on the real datasets (SCALE_COMPARISONS) under out_dir: one Fig
     14-style picture per comparison (<name>.png), scale.json and scale.md (the per-metric
-    table). Returns {name: {E, E_kappa, bootstrap, tracks, what}}; a DataFileError when the
+    table). Returns {name: {comparison, sides, E, errors, bootstrap, tracks, what}}; a DataFileError when the
     datasets (../shared) are absent."""
-    import json
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = {}
-    for name, real, sim, halves, what in SCALE_COMPARISONS:
-        result, r, s = compare(real, sim, halves=halves, bootstrap_samples=bootstrap_samples, seed=seed)
+    for name, real, candidate, halves, what in SCALE_COMPARISONS:
+        result, r, s = compare(real, candidate, halves=halves, bootstrap_samples=bootstrap_samples, seed=seed)
         write_figure(out / f"{name}.png", r, s, result)
-        rows[name] = {"comparison": result["comparison"], "E": result["E"], "E_kappa": result["E_kappa"],
-                      "bootstrap": result["bootstrap"], "tracks": result["tracks"], "what": what}
-    lines = ["| comparison | E | bootstrap 2.5-97.5 % | " + " | ".join(f"E_{m}" for m in METRICS) + " |",
-             "| --- | --- | --- | " + " | ".join("---" for _ in METRICS) + " |"]
-    lines += [table_row(f"{row['comparison']} ({row['what']})", row["E"], row["bootstrap"], row["E_kappa"],
+        rows[name] = {"comparison": result["comparison"], "sides": result["sides"], "E": result["E"],
+                      "errors": result["errors"], "bootstrap": result["bootstrap"],
+                      "tracks": result["tracks"], "what": what}
+    lines = table_header("real vs candidate (both real)", METRICS)
+    lines += [table_row(f"{row['comparison']} ({row['what']})", row["E"], row["bootstrap"], row["errors"],
                         METRICS) for row in rows.values()]
-    write_text(out / "scale.json", json.dumps(rows, indent=1, default=float))
+    write_json(out / "scale.json", rows, indent=1)
     write_text(out / "scale.md", "\n".join(lines) + "\n")
     return rows

@@ -12,6 +12,7 @@ import time
 import torch
 
 from taichi_insect import backend
+from taichi_insect.progress import track
 
 SIZES = (1, 64, 1024, 4096)
 GPU_SIZES = (1, 64, 1024, 4096, 16384, 65536)
@@ -31,7 +32,7 @@ def _rate(env, n, min_seconds, max_steps=200):
     return n * steps / (time.perf_counter() - t0)
 
 
-def run(sizes=SIZES, sync_envs=64, min_seconds=1.0, task="goal", image_size=32) -> dict:
+def run(sizes=SIZES, sync_envs=64, min_seconds=1.0, task="goal", image_size=32, progress=False) -> dict:
     import gymnasium as gym
     import numpy as np
 
@@ -40,7 +41,7 @@ def run(sizes=SIZES, sync_envs=64, min_seconds=1.0, task="goal", image_size=32) 
 
     cfg = backend.ensure(precision="f32")
     rows = []
-    for n in sizes:
+    for n in track(sizes, "bench env", enabled=progress, unit="size"):
         row = {"n": n}
         row["env_steps_per_s"] = _rate(make(task, num_envs=n), n, min_seconds)
         row["env_steps_per_s_camera"] = _rate(make(task, num_envs=n, vision=True, image_size=image_size),

@@ -18,6 +18,7 @@ import torch
 from taichi_insect import backend
 from taichi_insect.kernels import layout as L
 from taichi_insect.physics.simulator import Simulator
+from taichi_insect.progress import track
 
 SIZES = (1, 64, 1024, 4096, 16384, 65536)
 REFERENCE_MAX = 4096
@@ -83,7 +84,7 @@ def models(species=("hoverfly", "bumblebee"), n=4096, precision="f32") -> dict:
 
 
 def run(species="hoverfly", sizes=SIZES, reference_max=REFERENCE_MAX, precision="f32",
-        version_n=4096) -> dict:
+        version_n=4096, progress=False) -> dict:
     cfg = backend.ensure(precision=precision)
     t0 = time.perf_counter()
     warm = Simulator([species], [0])
@@ -91,7 +92,7 @@ def run(species="hoverfly", sizes=SIZES, reference_max=REFERENCE_MAX, precision=
     compile_s = time.perf_counter() - t0
     steps = warm.table.steps(0)
     rows = []
-    for n in sizes:
+    for n in track(sizes, "bench physics", enabled=progress, unit="size"):
         sim = Simulator([species], np.zeros(n, int))
         g = np.random.default_rng(0)
         sim.reset(phase=g.uniform(0, 1, n), velocity=g.normal(0, 0.1, (n, 3)))

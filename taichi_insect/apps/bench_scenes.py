@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from taichi_insect import backend
+from taichi_insect.progress import track
 
 
 def bench_scene(count: int, density_per_m2: float = 0.25, seed: int = 0):
@@ -78,13 +79,14 @@ def _rate(cam, pose, min_time_s: float, warm_up: bool = True) -> tuple[float, in
 
 
 def camera_bench(counts=(10, 100, 1000, 10000), insects=(64, 1024), resolution: int = 64,
-                 range_m: float = 5.0, min_time_s: float = 0.5, brute: bool = True, log=None) -> dict:
+                 range_m: float = 5.0, min_time_s: float = 0.5, brute: bool = True, log=None,
+                 progress: bool = False) -> dict:
     """Run the benchmark; return a JSON-able dict (rates in rays/s, ratios, targets)."""
     from taichi_insect.scenes.camera import DepthCamera, SceneArrays
 
     cfg = backend.ensure()
     rows = []
-    for count in counts:
+    for count in track(counts, "bench camera", enabled=progress, unit="scene"):
         scene = bench_scene(count)
         arrays = SceneArrays(scene)
         row = {"obstacles": count, "grid": arrays.grid.stats(), "accelerated_rays_per_s": {}}
@@ -123,7 +125,7 @@ def camera_bench(counts=(10, 100, 1000, 10000), insects=(64, 1024), resolution: 
 
 
 def render_bench(sizes=((640, 360), (1280, 720)), insects=(256, 4096), brute_max: int = 256,
-                 frames: int = 3, scene_name: str = "pillars", log=None) -> dict:
+                 frames: int = 3, scene_name: str = "pillars", log=None, progress: bool = False) -> dict:
     """Third-person renderer frames/s (the demo's overview view, Morpho and hoverfly shapes 6x
     enlarged, a straight-flight swarm), with the insects binned over screen tiles and, up to
     `brute_max` insects, testing every insect at every pixel, in the same run."""
@@ -135,7 +137,7 @@ def render_bench(sizes=((640, 360), (1280, 720)), insects=(256, 4096), brute_max
     cfg = backend.ensure()
     scene = load_scene(scene_name)
     rows = []
-    for n in insects:
+    for n in track(insects, "bench render", enabled=progress, unit="swarm"):
         parts = [straight_flight(scene, load_species(s), n // 2, 0.2, 25.0, seed=k)
                  for k, s in enumerate(("hoverfly", "morpho"))]
         shapes = InsectShapes.concat([p[0] for p in parts])

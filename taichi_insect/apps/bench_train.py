@@ -20,6 +20,8 @@ from collections import defaultdict
 
 import torch
 
+from taichi_insect.progress import track
+
 SIZES = (64, 1024)
 
 
@@ -103,7 +105,7 @@ def train_breakdown(num_envs: int, task: str = "goal", species=("hoverfly",), nu
 
 
 def world_size_rows(world_sizes, num_envs: int = 1024, task: str = "goal", species=("hoverfly",),
-                    num_steps: int = 64, iterations: int = 3, log=None) -> list:
+                    num_steps: int = 64, iterations: int = 3, log=None, progress: bool = False) -> list:
     """Training SPS of the `train` command with the same total envs over 1 or K processes
     (torchrun: num_envs / K per rank), each a fresh subprocess on this machine; the SPS is the
     run's last logged one (every rank's steps over rank 0's wall time, compiles excluded by
@@ -115,7 +117,7 @@ def world_size_rows(world_sizes, num_envs: int = 1024, task: str = "goal", speci
     import sys
 
     rows = []
-    for k in world_sizes:
+    for k in track(world_sizes, "bench train", enabled=progress, unit="run"):
         if num_envs % k:
             raise ValueError(f"bench train: {num_envs} envs do not split over {k} processes")
         with tempfile.TemporaryDirectory() as run:
@@ -149,12 +151,13 @@ def world_size_rows(world_sizes, num_envs: int = 1024, task: str = "goal", speci
     return rows
 
 
-def run(sizes=SIZES, task: str = "goal", num_steps: int = 64, iterations: int = 3, log=None) -> dict:
+def run(sizes=SIZES, task: str = "goal", num_steps: int = 64, iterations: int = 3, log=None,
+        progress: bool = False) -> dict:
     from taichi_insect import backend
 
     cfg = backend.ensure(precision="f32")
     rows = []
-    for n in sizes:
+    for n in track(sizes, "bench train", enabled=progress, unit="size"):
         row = train_breakdown(n, task, num_steps=num_steps, iterations=iterations)
         rows.append(row)
         if log:

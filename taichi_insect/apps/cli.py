@@ -8,41 +8,31 @@ one clear message naming the file, field and allowed range.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 from pathlib import Path
 
+from taichi_insect import jsonio
 from taichi_insect.atomic import write_json, write_text
 from taichi_insect.errors import DataFileError
-
-
-def strict_json(value):
-    """A copy of `value` that json.dumps can write as strict JSON: non-finite floats (NaN,
-    inf: "not measured", like a time to goal with no success) become null, numpy and torch
-    scalars and arrays plain numbers and lists."""
-    if isinstance(value, dict):
-        return {str(k): strict_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [strict_json(v) for v in value]
-    if hasattr(value, "tolist") and not isinstance(value, (str, bytes)):
-        return strict_json(value.tolist())
-    if isinstance(value, float) or (hasattr(value, "__float__") and not isinstance(value, (int, bool, str))):
-        f = float(value)
-        return f if math.isfinite(f) else None
-    return value
+from taichi_insect.progress import NO_PROGRESS_HELP, write
 
 
 def _emit(args, result: dict, text: str):
     if getattr(args, "json", False):
-        print(json.dumps(strict_json(result), indent=None, allow_nan=False))
+        print(jsonio.dumps(result))
     else:
         print(text)
 
 
+def _print_bench(args, result: dict):
+    """A benchmark's report: one line of JSON with --json, else indented (strict JSON both)."""
+    print(jsonio.dumps(result) if args.json else jsonio.dumps(result, indent=2))
+
+
 def _log(msg: str):
-    print(msg, file=sys.stderr, flush=True)
+    write(msg)  # stderr, below a progress bar that is showing
 
 
 # --------------------------------------------------------------------------- species
@@ -115,6 +105,19 @@ def cmd_wingbeat(args):
     return 0
 
 
+def cmd_plot(args):
+    from taichi_insect.render.plotting import plot_training_curves
+    from taichi_insect.rl.ppo.logger import read_run
+
+    run = Path(args.run_dir)
+    stages = read_run(run)
+    out = Path(args.out) if args.out else run / "training_curves.png"
+    result = plot_training_curves(stages, out, title=f"{run.name}: training curves")
+    result["run_dir"] = str(run)
+    _emit(args, result, result["png"])
+    return 0
+
+
 def cmd_demo(args):
     from taichi_insect.apps import demo
 
@@ -127,17 +130,19 @@ def cmd_demo(args):
 def cmd_fidelity(args):
     from taichi_insect.analysis import fidelity
 
-    result, real, sim = fidelity.compare(args.real, args.sim, halves=args.halves,
-                                         bootstrap_samples=args.bootstrap, seed=args.seed)
+    result, real, candidate = fidelity.compare(args.real, args.candidate, halves=args.halves,
+                                               bootstrap_samples=args.bootstrap, seed=args.seed,
+                                               progress=not args.no_progress)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    fidelity.write_figure(out / "fidelity.png", real, sim, result)
-    write_json(out / "fidelity.json", strict_json(result), indent=1, allow_nan=False)
+    fidelity.write_figure(out / "fidelity.png", real, candidate, result)
+    write_json(out / "fidelity.json", result, indent=1)
     result["files"] = [str(out / "fidelity.png"), str(out / "fidelity.json")]
-    rows = "\n".join(f"  E_{m:20s} {v:.3f}" for m, v in result["E_kappa"].items())
+    rows = "\n".join(f"  err_{m:20s} {v:.3f}" for m, v in result["errors"].items())
     b = result["bootstrap"]
-    _emit(args, result, f"{result['comparison']}: E = {result['E']:.3f} (bootstrap 95 %: "
-          f"{b['E_2.5']:.3f}-{b['E_97.5']:.3f}); flight samples {result['flight_samples']}\n{rows}")
+    _emit(args, result, f"{result['comparison']}: fidelity E = {result['E']:.3f} (Eq 18, higher is better; "
+          f"bootstrap 95 %: {b['E_2.5']:.3f}-{b['E_97.5']:.3f}); flight samples {result['flight_samples']}\n"
+          f"per-metric errors (Eq 19, lower is better):\n{rows}")
     return 0
 
 
@@ -185,9 +190,8 @@ def cmd_bench_physics(args):
     sizes = bench_physics.SIZES if not args.quick else (1, 64, 1024)
     result = bench_physics.run(args.species, sizes=sizes,
                                reference_max=1024 if args.quick else bench_physics.REFERENCE_MAX,
-                               version_n=256 if args.quick else 4096)
-    clean = strict_json(result)
-    print(json.dumps(clean, allow_nan=False) if args.json else json.dumps(clean, indent=2))
+                               version_n=256 if args.quick else 4096, progress=not args.no_progress)
+    _print_bench(args, result)
     return 0
 
 
@@ -198,9 +202,8 @@ def cmd_bench_render(args):
     backend.ensure(precision="f32")
     result = render_bench(sizes=((160, 90),) if args.quick else ((640, 360), (1280, 720)),
                           insects=(16,) if args.quick else (256, 4096), frames=1 if args.quick else 3,
-                          log=_log)
-    clean = strict_json(result)
-    print(json.dumps(clean, allow_nan=False) if args.json else json.dumps(clean, indent=2))
+                          log=_log, progress=not args.no_progress)
+    _print_bench(args, result)
     return 0
 
 
@@ -212,13 +215,13 @@ def cmd_bench_train(args):
         n = 8 if args.quick else 1024
         result = {"benchmark": "train_world_size", "cpu_cores": os.cpu_count(),
                   "rows": bench_train.world_size_rows(sizes, num_envs=n, num_steps=4 if args.quick else 64,
-                                                      iterations=2 if args.quick else 3, log=_log)}
+                                                      iterations=2 if args.quick else 3, log=_log,
+                                                      progress=not args.no_progress)}
     else:
         result = bench_train.run(sizes=(4,) if args.quick else bench_train.SIZES,
                                  num_steps=4 if args.quick else 64, iterations=1 if args.quick else 2,
-                                 log=_log)
-    clean = strict_json(result)
-    print(json.dumps(clean, allow_nan=False) if args.json else json.dumps(clean, indent=2))
+                                 log=_log, progress=not args.no_progress)
+    _print_bench(args, result)
     return 0
 
 
@@ -227,9 +230,8 @@ def cmd_bench_env(args):
 
     sizes = (1, 64) if args.quick else bench_env.GPU_SIZES if args.large else bench_env.SIZES
     result = bench_env.run(sizes=sizes, sync_envs=8 if args.quick else 64,
-                           min_seconds=0.3 if args.quick else 1.0)
-    clean = strict_json(result)
-    print(json.dumps(clean, allow_nan=False) if args.json else json.dumps(clean, indent=2))
+                           min_seconds=0.3 if args.quick else 1.0, progress=not args.no_progress)
+    _print_bench(args, result)
     return 0
 
 
@@ -268,12 +270,14 @@ def build_parser() -> argparse.ArgumentParser:
     fd = sub.add_parser("fidelity", help="flight fidelity (seed paper Eqs 18-20) of tracks against real "
                         "tracks")
     fd.add_argument("--real", default="flydra", help="flydra, mosquito (../shared/data) or a track CSV")
-    fd.add_argument("--sim", default=None, help="tracks to score: a dataset name or a track CSV "
-                    "(obj_id/track_id, time_s or frame, x_m, y_m, z_m)")
+    fd.add_argument("--candidate", "--sim", dest="candidate", default=None,
+                    help="the tracks to score (--sim is the old name): a policy's flights as a track CSV "
+                    "(obj_id/track_id, time_s or frame, x_m, y_m, z_m), or real ones (a dataset or split)")
     fd.add_argument("--halves", action="store_true", help="score two disjoint halves of the real tracks")
     fd.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples of whole tracks")
     fd.add_argument("--seed", type=int, default=0)
     fd.add_argument("--out", default="out/fidelity")
+    fd.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     fd.add_argument("--json", action="store_true")
     fd.set_defaults(func=cmd_fidelity)
 
@@ -306,6 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
     bp = bsub.add_parser("physics", help="insect-substeps/s, Taichi vs the NumPy reference")
     bp.add_argument("--species", default="hoverfly")
     bp.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
+    bp.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     bp.add_argument("--json", action="store_true")
     bp.set_defaults(func=cmd_bench_physics)
     bc = bsub.add_parser("camera", help="depth-camera rays/s vs obstacle count, grid vs brute force")
@@ -314,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     br = bsub.add_parser("render", help="third-person renderer frames/s, insects tiled vs tested at every "
                          "pixel")
     br.add_argument("--quick", action="store_true", help="one small size (smoke test)")
+    br.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     br.add_argument("--json", action="store_true")
     br.set_defaults(func=cmd_bench_render)
     bt = bsub.add_parser("train", help="a PPO iteration's time by part (physics, camera, policy, update, "
@@ -321,11 +327,13 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--quick", action="store_true", help="one tiny size (smoke test)")
     bt.add_argument("--world-size", help="comma-separated process counts (e.g. 1,2): the same total envs "
                     "(1,024) trained over that many processes with torchrun")
+    bt.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     bt.add_argument("--json", action="store_true")
     bt.set_defaults(func=cmd_bench_train)
     be = bsub.add_parser("env", help="environment steps/s: native vector env vs SyncVectorEnv")
     be.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     be.add_argument("--large", action="store_true", help="up to 65,536 insects (for a GPU)")
+    be.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench_env)
     scene_cli.add_commands(sub)
@@ -336,20 +344,47 @@ def build_parser() -> argparse.ArgumentParser:
 
     rl_cli.add_commands(sub)
 
+    pl = sub.add_parser("plot", help="training curves of a run or of every stage of a preset's run "
+                        "(episodic return, success, collisions, reward terms, SPS against the global step)")
+    pl.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (scalars.csv) or a preset's run "
+                    "(its stage folders <k>_<name>/scalars.csv)")
+    pl.add_argument("--out", metavar="PNG", help="default RUN_DIR/training_curves.png")
+    pl.add_argument("--json", action="store_true")
+    pl.set_defaults(func=cmd_plot)
+
     dm = sub.add_parser("demo", help="the main job on built-in defaults (what `make demo` runs)")
     dm.add_argument("--out", default="out/demo")
-    dm.add_argument("--insects", type=int, default=256, help="insects in the swarm, split over the species")
-    dm.add_argument("--seconds", type=float, default=10.0, help="seconds of flight")
+    from taichi_insect.apps.demo import DEMO_INSECTS, DEMO_SECONDS
+
+    dm.add_argument("--insects", type=int, default=DEMO_INSECTS, help="insects in the swarm, split over the "
+                    "species")
+    dm.add_argument("--seconds", type=float, default=DEMO_SECONDS, help="seconds of flight")
     dm.add_argument("--extras", action="store_true", help="also wingbeat plots, trim checks and fit-aero")
-    dm.add_argument("--no-progress", action="store_true")
+    dm.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     dm.add_argument("--json", action="store_true")
     dm.set_defaults(func=cmd_demo)
     return p
 
 
+def parse_args(parser: argparse.ArgumentParser, argv=None) -> argparse.Namespace:
+    """parse_args, except that an unknown option is reported with the usage of the (sub)command it
+    was given to, not the top level's."""
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        target = parser
+        while True:
+            subs = [a for a in target._actions if isinstance(a, argparse._SubParsersAction)]
+            name = getattr(args, subs[0].dest, None) if subs else None
+            if name not in (subs[0].choices if subs else {}):
+                break
+            target = subs[0].choices[name]
+        target.error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parse_args(parser, argv)
     try:
         return int(args.func(args) or 0)
     except DataFileError as exc:

@@ -3,7 +3,7 @@
 A swarm of both species (256 insects by default, half hoverflies, half Morphos) in the
 `pillars` obstacle scene, each species flown by its shipped policy (`avoid` when shipped,
 else `goal`; see taichi_insect/data/policies/README.md). Writes under OUT (default out/demo):
-- video.mp4 (H.264) and frames/frame_*.png (25 frames/s, real time, 10 s): a camera that
+- video.mp4 (H.264) and frames/frame_*.png (25 frames/s, real time, 16 s): a camera that
   follows the swarm, insects drawn 6x enlarged with their last 1.5 s of trail, the goal
   sphere outlined;
 - flight.npz and flight.glb: the flight as data and as an animated glTF 2.0 file;
@@ -25,12 +25,21 @@ from pathlib import Path
 
 from taichi_insect.atomic import write_json
 
-DEMO_SECONDS = 10.0
-"""Long enough for most insects to reach the goal: a hoverfly's crossing of `pillars` takes
-about 8 s, a Morpho's about 5.2 s (the shipped policies' evals)."""
+DEMO_SECONDS = 16.0
+"""Long enough for the shipped avoid policies' crossings of `pillars`: measured on the demo's
+own swarm (seed 0), the hoverflies reach the goal after 10.0-11.8 s and the Morphos after
+12.9-15.0 s, so the 10 s the demo flew before saw 12 of 128 and 0 of 128 arrive."""
+DEMO_INSECTS = 256
+DEMO_SCENE = "pillars"
+DEMO_SEED = 0
+FIGURES = Path(__file__).resolve().parents[1] / "data" / "demo_figures.json"
+"""The demo's figures as last measured (`tools/record_demo_figures.py` from a run's
+metrics.json), with the settings and the policies' sha256 they were measured with;
+tests/test_demo_figures.py fails when either changes without the figures being remeasured."""
 
 
-def run_swarm(out="out/demo", insects=256, seconds=DEMO_SECONDS, scene="pillars", seed=0, width=640,
+def run_swarm(out="out/demo", insects=DEMO_INSECTS, seconds=DEMO_SECONDS, scene=DEMO_SCENE, seed=DEMO_SEED,
+              width=640,
               height=360,
               insect_scale=6.0, fps=25.0, progress=True) -> dict:
     from taichi_insect.render.render import render_trajectory
@@ -61,12 +70,12 @@ def run_swarm(out="out/demo", insects=256, seconds=DEMO_SECONDS, scene="pillars"
                     "depth_mosaic": rendered["depth_mosaic"], "render_wall_s": time.perf_counter() - t1,
                     "total_wall_s": time.perf_counter() - t0,
                     "display_note": "poses between a species' control steps are interpolated for display"})
-    write_json(Path(out) / "metrics.json", metrics, default=float)
+    write_json(Path(out) / "metrics.json", metrics)
     return metrics
 
 
 
-def run(out="out/demo", insects=256, seconds=DEMO_SECONDS, extras=False, progress=True) -> dict:
+def run(out="out/demo", insects=DEMO_INSECTS, seconds=DEMO_SECONDS, extras=False, progress=True) -> dict:
     out = Path(out)
     log = lambda msg: print(f"demo: {msg}", file=sys.stderr, flush=True)  # noqa: E731
     log(f"swarm: {insects} insects (hoverfly + morpho) in the pillars scene for {seconds} s")
@@ -91,7 +100,7 @@ def run_extras(out, species=("hoverfly", "morpho")) -> dict:
     backend.ensure(precision="f64")
     for sp in species:
         res = plausibility.run(sp)
-        write_json(out / "trim" / f"{sp}.json", res, default=float)
+        write_json(out / "trim" / f"{sp}.json", res)
         keys = ("trim_frequency_hz", "trim_body_pitch_deg", "pitch_swing_deg", "power_W_kg", "glide_vz_m_s",
                 "climb_vz_m_s")
         summary["trim"][sp] = {k: res[k] for k in keys}
@@ -103,9 +112,9 @@ def run_extras(out, species=("hoverfly", "morpho")) -> dict:
     except Exception as exc:  # ../shared absent: the rest of the demo still runs
         summary["aero_fit"] = {"skipped": str(exc)}
     try:
-        summary["fidelity_scale"] = {name: {"E": v["E"], "E_kappa": v["E_kappa"]}
+        summary["fidelity_scale"] = {name: {"sides": v["sides"], "E": v["E"], "errors": v["errors"]}
                                      for name, v in fidelity.scale_report(out / "fidelity").items()}
     except DataFileError as exc:  # ../shared absent
         summary["fidelity_scale"] = {"skipped": str(exc)}
-    write_json(out / "extras.json", summary, default=float)
+    write_json(out / "extras.json", summary)
     return summary

@@ -1,4 +1,5 @@
-"""Scene commands for `taichi-insect`: `render`, `scene list|show`, `bench camera`.
+"""Scene commands for `taichi-insect`: `render` (open loop or `--policy`), `export-flight`,
+`scene list|show`, `bench camera`.
 
 `add_commands(subparsers)` registers them on the main parser; `run_camera_bench(args)`
 is the handler of the camera benchmark (wired as `taichi-insect bench camera`), and
@@ -9,19 +10,21 @@ one JSON object on stdout; progress and Taichi's banner go to stderr.
 from __future__ import annotations
 
 import contextlib
-import json
 import sys
+
+from taichi_insect import jsonio
+from taichi_insect.progress import NO_PROGRESS_HELP, write
 
 
 def _emit(args, result: dict, text: str):
     if getattr(args, "json", False):
-        print(json.dumps(result, default=float))
+        print(jsonio.dumps(result))
     else:
         print(text)
 
 
 def _log(msg: str):
-    print(msg, file=sys.stderr, flush=True)
+    write(msg)  # stderr, below a progress bar that is showing
 
 
 def _init(precision: str | None = None):
@@ -70,24 +73,65 @@ def run_render(args) -> int:
     if insect_frames > 10**6:
         raise ValueError(f"render: -n x --seconds x --fps = {insect_frames:.3g} insect-frames; allowed: "
                          "at most 10^6")
-    scene = load_scene(args.scene)
-    species = load_species(args.species)
+    if args.policy:
+        return _render_policy(args)
+    scene = load_scene(args.scene or "pillars")
+    species = load_species(args.species or "hoverfly")
+    motion = args.motion or "physics"
     _init()
-    _log(f"render: {args.n} {species.name} ({args.motion}) in {scene.name} for {args.seconds} s "
+    _log(f"render: {args.n} {species.name} ({motion}) in {scene.name} for {args.seconds} s "
          f"-> {args.out}/")
-    if args.motion == "physics":
+    if motion == "physics":
         from taichi_insect.render.flight import simulated_flight
 
         shapes, traj, flight = simulated_flight(scene, species, args.n, args.seconds, args.fps,
-                                                seed=args.seed)
+                                                seed=args.seed, progress=not args.no_progress)
     else:
         shapes, traj = straight_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
         flight = {"flight": "open-loop straight line at the species' mean speed (kinematic stand-in)"}
     result = render_trajectory(scene, shapes, traj, Path(args.out), width=args.width, height=args.height,
                                fps=args.fps, view=args.view, trails=not args.no_trails,
-                               insect_scale=args.insect_scale)
+                               insect_scale=args.insect_scale, progress=not args.no_progress)
     result.update({"scene": scene.name, "species": species.name, "n": args.n, "seconds": args.seconds,
                    **flight})
+    return _report_render(args, result)
+
+
+def _render_policy(args) -> int:
+    """`render --policy CKPT`: the insects flown by a trained policy in its own env, task and
+    scene (`fly_policy`, the demo's swarm flight), each one episode, then frozen where it ended."""
+    from pathlib import Path
+
+    from taichi_insect.physics.species import load_species
+    from taichi_insect.render.render import render_trajectory
+    from taichi_insect.rl.eval.swarm import fly_policy, swarm_trajectory
+    from taichi_insect.rl.ppo import checkpoint as ckpt
+
+    if args.motion == "kinematic":
+        raise ValueError("render: --motion kinematic draws straight lines; with --policy the policy flies "
+                         "the insects (leave --motion out)")
+    path = ckpt.resolve(args.policy)  # a missing file: DataFileError before Taichi starts
+    expected = load_species(args.species).name if args.species else None
+    _init()
+    _log(f"render: {args.n} insects flown by {path} for {args.seconds} s -> {args.out}/")
+    res = fly_policy(path, scene=args.scene, insects=args.n, seconds=args.seconds, seed=args.seed,
+                     species=expected, frame_period_s=1.0 / args.fps, progress=not args.no_progress)
+    flight = res["flights"][0]
+    shapes, traj = swarm_trajectory(res)
+    result = render_trajectory(flight.env.scene, shapes, traj, Path(args.out), width=args.width,
+                               height=args.height, fps=args.fps, view=args.view, trails=not args.no_trails,
+                               insect_scale=args.insect_scale, goals=True, progress=not args.no_progress)
+    result.update({"scene": flight.env.scene.name, "species": flight.name, "n": args.n,
+                   "seconds": args.seconds, "flight": "simulated, policy", "policy": str(path),
+                   "task": flight.task, "scene_from": "--scene" if args.scene else "policy",
+                   "outcome": jsonio.json_ready(res["metrics"]["species"][flight.name]),
+                   "display_note": "poses between control steps are interpolated for display"})
+    return _report_render(args, result)
+
+
+def _report_render(args, result: dict) -> int:
+    from pathlib import Path
+
     frames = result.pop("frames")
     result["frames_dir"] = str(Path(args.out) / "frames")
     result["first_frame"] = frames[0] if frames else None
@@ -95,22 +139,36 @@ def run_render(args) -> int:
     return 0
 
 
+QUICK_CAMERA_BENCH = {"insects": [4], "obstacles": [10, 100], "resolution": 16, "min_time": 0.05}
+"""`bench camera --quick` (a smoke test, as the other benchmarks' --quick): the settings it uses
+for every option not given on the command line."""
+
+
 def add_bench_arguments(p):
-    p.add_argument("--insects", type=int, nargs="+", default=[64, 1024])
-    p.add_argument("--obstacles", type=int, nargs="+", default=[10, 100, 1000, 10000])
-    p.add_argument("--resolution", type=int, default=64)
-    p.add_argument("--min-time", type=float, default=0.5, help="seconds timed per configuration")
+    """The camera benchmark's options; None marks "not given", filled by the full or the --quick
+    defaults in `run_camera_bench`."""
+    p.add_argument("--insects", type=int, nargs="+", help="insects per camera batch (default 64 1024)")
+    p.add_argument("--obstacles", type=int, nargs="+", help="obstacle counts (default 10 100 1000 10000)")
+    p.add_argument("--resolution", type=int, help="pixels per image side (default 64)")
+    p.add_argument("--min-time", type=float, help="seconds timed per configuration (default 0.5)")
     p.add_argument("--no-brute", action="store_true", help="skip the brute-force reference")
+    p.add_argument("--quick", action="store_true",
+                   help="small sizes (smoke test): 4 insects, 10 and 100 obstacles, 16 x 16 pixels")
+    p.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     p.add_argument("--json", action="store_true")
 
 
 def run_camera_bench(args) -> int:
     from taichi_insect.apps.bench_scenes import camera_bench
 
+    full = {"insects": [64, 1024], "obstacles": [10, 100, 1000, 10000], "resolution": 64, "min_time": 0.5}
+    defaults = QUICK_CAMERA_BENCH if args.quick else full
+    chosen = {k: getattr(args, k) if getattr(args, k) is not None else v for k, v in defaults.items()}
     _init("f32")
-    result = camera_bench(counts=tuple(args.obstacles), insects=tuple(args.insects),
-                          resolution=args.resolution,
-                          min_time_s=args.min_time, brute=not args.no_brute, log=_log)
+    result = camera_bench(counts=tuple(chosen["obstacles"]), insects=tuple(chosen["insects"]),
+                          resolution=chosen["resolution"],
+                          min_time_s=chosen["min_time"], brute=not args.no_brute, log=_log,
+                          progress=not args.no_progress)
     lines = []
     for r in result["rows"]:
         acc = ", ".join(f"N={n}: {v:.3g}" for n, v in r["accelerated_rays_per_s"].items())
@@ -169,9 +227,14 @@ def run_export_flight(args) -> int:
 def add_commands(subparsers) -> None:
     """Register `render` and `scene` on the main parser's subparsers (`bench camera` is
     registered by taichi_insect.apps.cli with `add_bench_arguments` and `run_camera_bench`)."""
-    rp = subparsers.add_parser("render", help="fly insects open-loop in a scene; write PNGs, MP4, mosaic")
-    rp.add_argument("--scene", default="pillars", help="built-in scene name or path to a TOML file")
-    rp.add_argument("--species", default="hoverfly", help="built-in species name or path")
+    rp = subparsers.add_parser("render", help="fly insects in a scene (open loop, or a trained --policy); "
+                               "write PNGs, MP4, mosaic")
+    rp.add_argument("--policy", metavar="CHECKPOINT", help="fly the insects under this trained policy "
+                    "(checkpoint file or run dir) in its own env, task and scene")
+    rp.add_argument("--scene", default=None, help="built-in scene name or path to a TOML file (default "
+                    "pillars; with --policy the policy's own, which this overrides)")
+    rp.add_argument("--species", default=None, help="built-in species name or path (default hoverfly; "
+                    "with --policy the policy's, and another is refused)")
     rp.add_argument("-n", type=int, default=4, help="number of insects")
     rp.add_argument("--seconds", type=float, default=1.0)
     rp.add_argument("--fps", type=float, default=30.0)
@@ -181,9 +244,11 @@ def add_commands(subparsers) -> None:
     rp.add_argument("--insect-scale", type=float, default=1.0, help="draw insects enlarged (1 = true size)")
     rp.add_argument("--no-trails", action="store_true")
     rp.add_argument("--seed", type=int, default=0)
-    rp.add_argument("--motion", choices=("physics", "kinematic"), default="physics",
-                    help="physics: the simulator flies them open-loop at trim; kinematic: straight lines")
+    rp.add_argument("--motion", choices=("physics", "kinematic"), default=None,
+                    help="physics (default): the simulator flies them open-loop at trim; kinematic: "
+                         "straight lines (not with --policy)")
     rp.add_argument("--out", default="out/render")
+    rp.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=run_render)
 

@@ -220,10 +220,6 @@ class Simulator:
         return self.diag[:, L.AX:L.AZ + 1]
 
     @property
-    def angular_acceleration(self):
-        return self.diag[:, L.DWX:L.DWZ + 1]
-
-    @property
     def mean_force(self):
         return self.diag[:, L.MFX:L.MFZ + 1]
 

@@ -111,7 +111,8 @@ SCHEMA = {
         "transition_fraction": Field("number", lo=0.01, hi=1.0, required=False, default=0.5),
         "transition_gamma": Field("number", lo=0.1, hi=100.0, required=False, default=10.0),
         "substeps_per_wingbeat": Field("int", lo=4, hi=8192, required=False, default=32),
-        "amplitude_scaled_angles": Field("strs", choices=ANGLES, required=False,
+        # at least one: an empty list would leave the amplitude action without effect
+        "amplitude_scaled_angles": Field("strs", choices=ANGLES, required=False, min_length=1,
                                          default=list(ANGLES)),
     },
     "aerodynamics": {

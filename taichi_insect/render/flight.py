@@ -15,6 +15,7 @@ import torch
 
 from taichi_insect.physics import frames, kinematics
 from taichi_insect.physics.simulator import Simulator
+from taichi_insect.progress import close, progress_bar
 from taichi_insect.render.poses import MAX_WINGS, InsectShapes, Trajectory
 
 
@@ -44,8 +45,9 @@ def wing_matrices(sim: Simulator, wingbeat=None) -> np.ndarray:
 
 
 def simulated_flight(scene, species, n: int, seconds: float, fps: float, seed: int = 0, policy=None,
-                     model: str = "full"):
-    """(InsectShapes, Trajectory, info) of n insects flown by the simulator in `scene`."""
+                     model: str = "full", progress: bool = False):
+    """(InsectShapes, Trajectory, info) of n insects flown by the simulator in `scene`;
+    progress: a bar over the frames flown (progress.py)."""
     from taichi_insect.physics.plausibility import trim_frequency
     from taichi_insect.scenes.collision import SceneCollider
 
@@ -66,6 +68,7 @@ def simulated_flight(scene, species, n: int, seconds: float, fps: float, seed: i
     wings = np.zeros((count, n, MAX_WINGS, 3, 3))
     contact = np.zeros((count, n), bool)
     stopped = np.zeros(n, bool)
+    bar = progress_bar(count, "fly", enabled=progress, unit="frame")
     for k in range(count):
         pos[k] = sim.position.detach().cpu().double().numpy()
         quat[k] = sim.quaternion.detach().cpu().double().numpy()
@@ -80,6 +83,9 @@ def simulated_flight(scene, species, n: int, seconds: float, fps: float, seed: i
         if policy is not None:
             sim.set_commands(*policy(sim, k))
         sim.advance()
+        if bar is not None:
+            bar.update(1)
+    close(bar)
     info = {"trim_frequency_hz": trim_f, "stopped": int(stopped.sum()),
             "flight": "simulated, open-loop at trim" if policy is None else "simulated, policy"}
     return shapes, Trajectory(np.arange(count) / fps, pos, quat, wings, contact), info

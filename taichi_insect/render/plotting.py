@@ -59,3 +59,76 @@ def plot_kinematics(traces: dict, path, title=""):
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
     plt.close(fig)
+
+
+TRAINING_PANELS = (
+    ("episodic return", ("charts/episodic_return",)),
+    ("success rate", ("charts/success_rate",)),
+    ("collision rate", ("charts/collision_rate",)),
+    ("reward terms (raw, mean per step)", "rewards/"),
+    ("reward terms (weighted, mean per step)", "rewards/weighted_"),
+    ("SPS (env steps/s)", ("charts/SPS",)),
+)
+"""The panels of `plot_training_curves`: a title and the scalars.csv columns drawn (a tuple of
+names, or a prefix: every column that starts with it, the raw-term panel without the weighted)."""
+
+
+def _panel_columns(spec, columns) -> list[str]:
+    if isinstance(spec, tuple):
+        return [c for c in spec if c in columns]
+    return [c for c in columns if c.startswith(spec) and not (spec == "rewards/" and
+                                                               c.startswith("rewards/weighted_"))]
+
+
+def plot_training_curves(stages, path, title: str = "") -> dict:
+    """Training curves of a run, one colour per stage, against the global step laid end to end
+    over the stages (each stage's steps after the last step of the one before; dashed lines at
+    the stage boundaries). stages: [(label, {column: [float, ...]})] as logger.read_run gives;
+    NaN values (iterations where no episode ended) are left out of a line. Writes the PNG
+    atomically; returns {"png", "stages": [{label, rows, first_step, last_step}], "panels"}."""
+    import numpy as np
+
+    plt = _plt()
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5), squeeze=False)
+    terms = {name: sorted({c for _, cols in stages for c in _panel_columns(spec, cols)})
+             for name, spec in TRAINING_PANELS if not isinstance(spec, tuple)}
+    offset, info, labelled = 0.0, [], set()
+    for k, (label, cols) in enumerate(stages):
+        x = offset + np.asarray(cols["global_step"], float)
+        info.append({"label": label, "rows": int(len(x)), "first_step": float(x[0]),
+                     "last_step": float(x[-1])})
+        for ax, (name, spec) in zip(axes.flat, TRAINING_PANELS):
+            for col in _panel_columns(spec, cols):
+                y = np.asarray(cols[col], float)
+                ok = np.isfinite(y)
+                if not ok.any():
+                    continue
+                if name in terms:  # a colour per term, a line style per stage
+                    j = terms[name].index(col)
+                    color, ls = f"C{j % 10}", ("-", "--", ":", "-.")[k % 4]
+                    key = col.split("/", 1)[1].removeprefix("weighted_")
+                    tag = None if (name, key) in labelled else key
+                    labelled.add((name, key))
+                else:  # a colour per stage
+                    color, ls, tag = f"C{k % 10}", "-", label if len(stages) > 1 else None
+                ax.plot(x[ok], y[ok], color=color, ls=ls, lw=1.3, label=tag,
+                        marker="." if ok.sum() < 20 else None)
+        if k + 1 < len(stages):
+            for ax in axes.flat:
+                ax.axvline(x[-1], color="0.6", ls="--", lw=0.8)
+        offset = float(x[-1])
+    for ax, (name, _) in zip(axes.flat, TRAINING_PANELS):
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("global step" + (" (stages end to end)" if len(stages) > 1 else ""))
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+        if not ax.lines:
+            ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes, color="0.5")
+    for ax in (axes[0][1], axes[0][2]):
+        ax.set_ylim(-0.03, 1.03)
+    fig.suptitle(title)
+    fig.tight_layout()
+    png = save_figure(fig, path, dpi=100)
+    plt.close(fig)
+    return {"png": str(png), "stages": info, "panels": [name for name, _ in TRAINING_PANELS]}

@@ -336,7 +336,7 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
         swarm_view(trajectory, width, height) if view == "swarm" else None
     following = swarm_follow_views(trajectory, width, height) if view == "swarm_follow" else None
     keep = trajectory.n_frames if trail_s is None else max(2, int(round(trail_s * fps)))
-    bar = progress_bar(trajectory.n_frames, "render") if progress else None
+    bar = progress_bar(trajectory.n_frames, "render", enabled=progress, unit="frame")
     for k in range(trajectory.n_frames):
         if bar is not None:
             bar.update(1)

@@ -75,6 +75,17 @@ class VideoWriter:
         finally:
             self._av = self._cv = None
 
+    def abort(self):
+        """Drop the frames written so far: `path` keeps its previous content (or stays absent)."""
+        try:
+            if self._cv is not None:
+                self._cv.release()
+            elif self._av is not None:
+                self._av.close()
+        finally:
+            self._av = self._cv = None
+            self._tmp.unlink(missing_ok=True)
+
     def _finish(self, tmp):
         assert tmp == self._tmp, (tmp, self._tmp)  # the same temporary_path of the same process
         if self._cv is not None:

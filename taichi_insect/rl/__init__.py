@@ -1,6 +1,8 @@
-"""Reinforcement learning: the vectorized flight environment, tasks, rewards, PPO, eval.
+"""Reinforcement learning: the vectorized flight environment, tasks and rewards (env/), PPO (ppo/),
+evaluation (eval/) and the training recipes that compose them (recipes/).
 
-Imports go one way: rl -> simulation (simulator, scenes) -> kernels.
+Imports go one way: rl -> simulation (simulator, scenes) -> kernels, and inside rl
+recipes -> eval -> ppo -> env, this registry (make, register) at env's level.
 """
 
 

@@ -105,11 +105,6 @@ class DepthCamera:
         self.near_depth = torch.ones((self.n, nearest), dtype=torch.float32, device=dev)
         self._all = torch.ones(self.n, dtype=torch.int32, device=dev)
 
-    @classmethod
-    def for_species(cls, scene, species, n_insects: int, **options) -> DepthCamera:
-        """Camera mounted on the head: +x half the species' body length (body frame)."""
-        return cls(scene, n_insects, mount_m=(species.body_length_m / 2, 0.0, 0.0), **options)
-
     def render_pose(self, pose: torch.Tensor, out: torch.Tensor | None = None,
                     mask: torch.Tensor | None = None) -> torch.Tensor:
         """Render from pose (N, >= 7) [px, py, pz, qw, qx, qy, qz, ...]; returns the depth.

@@ -31,10 +31,6 @@ class UniformGrid:
     cell_items: np.ndarray
 
     @property
-    def n_cells(self) -> int:
-        return int(np.prod(self.dims))
-
-    @property
     def meta(self) -> np.ndarray:
         """(6,) float: lo xyz, cell sides xyz (m), the kernels' `grid_f` argument."""
         return np.concatenate([self.lo, self.cell])

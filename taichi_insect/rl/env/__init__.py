@@ -1,1 +1,2 @@
-"""The vectorized flight environment: its contract, config, tasks, rewards, references."""
+"""The vectorized flight environment: its contract, config, tasks, rewards, episode bookkeeping,
+references."""

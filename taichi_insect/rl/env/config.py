@@ -1,21 +1,15 @@
-"""Environment configuration: a frozen dataclass, overridable from the CLI or a TOML file."""
+"""Environment configuration: a frozen dataclass, overridable from the CLI or a preset's
+`[env]` table (recipes/presets.py)."""
 
 from __future__ import annotations
 
 import dataclasses
-import sys
 from dataclasses import dataclass, field
 
 from taichi_insect.physics.kinematics import LATCHES_PER_WINGBEAT
+from taichi_insect.rl.env import tasks as task_registry
 from taichi_insect.rl.env.config_checks import check_field_types, checked_replace  # noqa: F401 (re-exported)
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
-from taichi_insect.rl.env import tasks as task_registry  # noqa: E402
-from taichi_insect.rl.env.rewards import PAPER_WEIGHTS, TERMS, term_names  # noqa: E402
+from taichi_insect.rl.env.rewards import PAPER_WEIGHTS, TERMS, term_names
 
 TASKS, LEVELS = task_registry.TASKS, task_registry.LEVELS
 
@@ -33,6 +27,8 @@ DEFAULT_EPISODE_S = {"hoverfly": 2.0, "morpho": 6.0, "bumblebee": 2.0, "drosophi
 PHYSICS_DYNAMICS = {"v1": "rigid", "v2": "coupled"}
 
 
+MAX_EPISODE_S = 3600.0
+"""The longest episode time limit (s): an hour of flight, over 10^5 control steps for every species."""
 MAX_NUM_ENVS = 2**18
 """The largest batch the env builds (about 2.3 GB of state and observation buffers)."""
 
@@ -175,10 +171,10 @@ class EnvConfig:
             "goal_radius_m": (0.0, None), "max_speed_m_s": (1e-6, None), "max_rate_rad_s": (1e-6, None),
             "approach_floor_body_lengths": (1e-3, None),
             "stroke_offset_range_deg": (0.0, 90.0), "seed": (0, 2**62)})
-        for key in ("control_wingbeats", "episode_seconds"):
+        for key, top in (("control_wingbeats", 1000.0), ("episode_seconds", MAX_EPISODE_S)):
             for name, value in getattr(self, key).items():
-                if not value > 0:
-                    raise ValueError(f"env setting {key}[{name!r}] must be > 0; got {value!r}")
+                if not 0 < value <= top:
+                    raise ValueError(f"env setting {key}[{name!r}] must lie in (0, {top:g}]; got {value!r}")
         for name, value in self.spawn_speed_m_s.items():  # finite numbers: check_field_types
             if not 0 <= value <= 10:
                 raise ValueError(f"env setting spawn_speed_m_s[{name!r}] must be a number in [0, 10] m/s; "
@@ -245,15 +241,6 @@ class EnvConfig:
 
     def replace(self, **overrides) -> EnvConfig:
         return checked_replace(self, "setting", overrides)
-
-    @classmethod
-    def from_toml(cls, path, **overrides) -> EnvConfig:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-        data = data.get("env", data)
-        if "species" in data:
-            data["species"] = tuple(data["species"])
-        return cls().replace(**{**data, **overrides})
 
     def to_dict(self) -> dict:
         return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v

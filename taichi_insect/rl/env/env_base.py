@@ -19,7 +19,8 @@ class FlightVectorEnv(VectorEnv):
     """Attributes every implementation sets: `num_envs`, `device`, `task` (tasks.Task),
     `single_observation_space` (Dict), `single_action_space` (Box in [-1, 1]), `obs` (the dict
     the last reset/step returned, stable storage), `reward_names`, `reward_signs` (K,),
-    `weights` (K,) float32 tensor (the weights its reward uses now; the trainer writes it),
+    `weights` (K,) float32 tensor (the weights its reward uses now; the trainer sets them with
+    `set_reward_weights`),
     `max_steps` (N,) int64 control steps per episode, `observes_time` (the state carries the
     time left: the limit then ends the task's return), `trim_action` ((N, A) or None: the
     hover command a fresh policy starts at), `sim` (the Simulator, or None for a stand-in
@@ -50,6 +51,12 @@ class FlightVectorEnv(VectorEnv):
         """(amplitude deg (N, 2), frequency Hz (N, 2)) that actions (N, A) in [-1, 1] command, or
         None for an env without wings."""
         return None
+
+    def set_reward_weights(self, w: torch.Tensor):
+        """Make the reward weigh its terms by w (K,) from the next step on (copied into `weights`
+        in its dtype and device; no gradient flows)."""
+        with torch.no_grad():
+            self.weights.copy_(w.to(self.weights.dtype))
 
     def get_state(self) -> dict:
         """A snapshot of everything that determines the env's future, for exact resume."""

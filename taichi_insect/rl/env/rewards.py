@@ -1,9 +1,10 @@
 """Reward terms as data: named term functions the environment computes inside `step`.
 
-The env's reward is sum_i sign_i w_i r_i over the terms its config names (`EnvConfig.rewards`,
-{name: w0}), with each raw term r_i (N,) >= 0 and its sign fixed here; `info["reward_terms"]`
-holds the raw terms (N, K) in `reward_names` order. The paper's Eq 12 is the case of its five
-terms. The learnable weights (reward_weights.py) act on whatever terms the config names.
+The env's reward is sum_i sign_i w_i r_i (`weighted_reward`) over the terms its config names
+(`EnvConfig.rewards`, {name: w0}), with each raw term r_i (N,) >= 0 and its sign fixed here;
+`info["reward_terms"]` holds the raw terms (N, K) in `reward_names` order. The paper's Eq 12
+is the case of its five terms. The learnable weights (reward_weights.py) act on whatever terms
+the config names.
 
 The paper's terms (Lu et al. Eqs 13-17):
 - goal (+, Eq 13, dimensionless, in (0, 1]): exp(-|d|^2 / (2 delta^2)), d the displacement
@@ -210,6 +211,12 @@ def compute_terms(names, quantities: StepQuantities) -> torch.Tensor:
 
 def signs_of(names) -> tuple:
     return tuple(TERMS[n].sign for n in names)
+
+
+def weighted_reward(terms: torch.Tensor, weights: torch.Tensor, signs) -> torch.Tensor:
+    """sum_i sign_i w_i r_i for raw terms (..., K), weights (K,) and signs (K,); returns (...)."""
+    signs = torch.as_tensor(signs, dtype=terms.dtype, device=terms.device)
+    return (terms * (signs * weights.to(terms.dtype).to(terms.device))).sum(-1)
 
 
 def clipped_of(names) -> tuple:

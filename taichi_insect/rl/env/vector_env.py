@@ -53,7 +53,6 @@ from taichi_insect.physics.species import species_for_physics
 from taichi_insect.rl.env import hashing, rewards, tasks
 from taichi_insect.rl.env.config import EnvConfig
 from taichi_insect.rl.env.env_base import FlightVectorEnv
-from taichi_insect.rl.ppo.reward_weights import weighted_reward
 
 STATE_DIM, PAPER_STATE_DIM = 19, 12
 _SIM_TENSORS = ("state", "wingbeat", "diag", "time", "free", "external")
@@ -413,6 +412,10 @@ class InsectVectorEnv(FlightVectorEnv):
         rows = torch.arange(self.num_envs, device=self.device)
         return (self.targets[rows, k + 1] - self.targets[rows, k]) / self.period.double()[:, None]
 
+    def target_m(self) -> torch.Tensor:
+        """(N, 3) float64 world m: each insect's current target (after any reset)."""
+        return self._target()
+
     def _target(self) -> torch.Tensor:
         k = torch.clamp(self.steps, max=self.t_max)
         return self.targets[torch.arange(self.num_envs, device=self.device), k]
@@ -518,11 +521,11 @@ class InsectVectorEnv(FlightVectorEnv):
         terms = torch.where(diverged[:, None], torch.zeros_like(terms), torch.nan_to_num(terms))
         self.terms.copy_(terms)
         clip = self.reward_clipped
-        total = weighted_reward(terms * clip, self.weights.double(), self.reward_signs)
+        total = rewards.weighted_reward(terms * clip, self.weights.double(), self.reward_signs)
         if self.config.reward_clip is not None:
             total = total.clamp(-self.config.reward_clip, self.config.reward_clip)
         if self.reward_paid_once:  # terms paid once (finish) are outside the per-step clip
-            total = total + weighted_reward(terms * ~clip, self.weights.double(), self.reward_signs)
+            total = total + rewards.weighted_reward(terms * ~clip, self.weights.double(), self.reward_signs)
         self.rewards.copy_(total)
 
     # ------------------------------------------------------------------ the contract's queries

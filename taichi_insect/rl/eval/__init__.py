@@ -1,1 +1,1 @@
-"""Evaluation: the policy runner, success, eval, the demo's swarm, export, ablations."""
+"""Evaluation: the policy runner, eval, the demo's swarm, export."""

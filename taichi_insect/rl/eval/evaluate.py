@@ -2,7 +2,7 @@
 
 K episodes = K sub-environments each flying its first episode from an aligned clock, with
 the deterministic policy (the Gaussian mean, clipped to [-1, 1]). Success as defined in
-success.py; `closest_approach_m` gives the percentiles of each episode's nearest distance to
+env/success.py; `closest_approach_m` gives the percentiles of each episode's nearest distance to
 its target (m), how near the failures came. Returns are reported under the policy's learned
 reward weights (the ones it was trained with at the checkpoint) and under the configured
 initial weights. Commanded amplitude (deg, both sides) and frequency (Hz) are averaged over
@@ -19,11 +19,12 @@ import numpy as np
 import torch
 
 from taichi_insect.atomic import write_text
+from taichi_insect.progress import close, progress_bar
+from taichi_insect.rl.env.rewards import weighted_reward
 from taichi_insect.rl.eval.body_motion import BodyMotion
 from taichi_insect.rl.eval.runner import run_first_episodes
 from taichi_insect.rl.ppo import checkpoint as ckpt
 from taichi_insect.rl.ppo.policy import Policy, load_env
-from taichi_insect.rl.ppo.reward_weights import weighted_reward
 
 
 def _mean_sd(x: torch.Tensor) -> tuple[float, float]:
@@ -37,19 +38,23 @@ def _quantiles(x: torch.Tensor) -> dict:
 
 
 def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = None,
-             stochastic: bool = False, tracks_out=None, **overrides) -> dict:
+             stochastic: bool = False, tracks_out=None, allow_species_mismatch: bool = False,
+             progress: bool = False, recorder=None, **overrides) -> dict:
     """Metrics of K episodes. stochastic: sample the policy's Gaussian (as in training and in
     the training curve's success rate) instead of taking its mean. tracks_out: a CSV path for
     the flights of the K episodes (obj_id, time_s, x_m, y_m, z_m at the control steps, world
-    frame), the input `fidelity --sim` reads."""
+    frame), the input `fidelity --candidate` reads. allow_species_mismatch: fly the policy on
+    species other than its own (checkpoint.check_species), with a warning, instead of refusing.
+    progress: a bar over the control steps flown. recorder: an episode_video.EpisodeRecorder that
+    copies the first episodes for a video (it reads the env only: the metrics do not change)."""
     t0 = time.perf_counter()
-    env, data = load_env(path, task, num_envs=int(episodes), seed=int(seed), **overrides)
+    env, data = load_env(path, task, allow_species_mismatch=allow_species_mismatch, num_envs=int(episodes),
+                         seed=int(seed), **overrides)
     policy = Policy.load(path, env, data)
     rw = policy.reward_weights
     n = env.num_envs
     if tuple(rw.names) == tuple(env.reward_names):
-        with torch.no_grad():
-            env.weights.copy_(rw.weights().to(env.weights.dtype))
+        env.set_reward_weights(rw.weights().detach())
     env.reset(seed=int(seed), options={"randomize_clocks": False})
     names = env.species_names()
     kinds = sorted(set(names))
@@ -57,8 +62,15 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
     cmd_amp, cmd_freq = {s: [] for s in kinds}, {s: [] for s in kinds}
     motion = BodyMotion(n)
     positions = []
+    steps = int(env.max_steps.max()) + 2
+    bar = progress_bar(steps, "eval", enabled=progress, unit="step")
 
     def on_step(k, action, flying):
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"episodes done {n - int(flying.sum())}/{n}", refresh=False)
+        if recorder is not None and bool(flying[:recorder.episodes].any()):  # until its episodes end
+            recorder.observe(env)
         if tracks_out is not None:
             positions.append(env.body_positions_m().detach().double().cpu().numpy().copy())
         commands = env.wing_commands(action)
@@ -71,8 +83,15 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
             cmd_freq[s].append(freq[sel].flatten())
         motion.observe(env.sim, flying)
 
-    run = run_first_episodes(env, policy, int(env.max_steps.max()) + 2, stochastic=stochastic, seed=seed,
-                             on_step=on_step)
+    try:
+        run = run_first_episodes(env, policy, steps, stochastic=stochastic, seed=seed, on_step=on_step)
+        if bar is not None:  # every first episode over: the bar ends full, at the steps flown
+            bar.total = bar.n
+            bar.set_postfix_str(f"episodes done {int(run.ended.sum())}/{n}")
+    finally:
+        close(bar)
+    if recorder is not None:
+        recorder.finish(env, run)
     ended = run.ended
     cat = {k: v[ended] for k, v in run.records.items()}
     if env.sim is not None:

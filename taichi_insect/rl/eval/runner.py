@@ -1,6 +1,6 @@
 """The episode runner shared by `eval` and the demo's swarm: a policy flies every sub-environment
 of a `FlightVectorEnv` for a number of control steps, and each sub-environment's FIRST episode
-is scored with its task's success rule (success.py, tasks.py).
+is scored with its task's success rule (env/success.py, env/tasks.py).
 
 `run_first_episodes(env, policy, steps, ...)` returns a `FirstEpisodes` record: per
 sub-environment, the step at which its first episode ended (-1: still flying at the end) and
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import torch
 
-from taichi_insect.rl.eval.success import EpisodeTracker
+from taichi_insect.rl.env.success import EpisodeTracker
 
 
 @dataclass

@@ -5,7 +5,9 @@ environment settings, with the scene, insect count and seed of the demo) in one 
 scene, and steps each at its own control interval while one clock runs the video frames.
 Each insect flies one episode: when it ends (time limit, collision, leaving the scene) the
 insect is frozen at its last pose instead of being re-spawned, and its outcome is scored
-with the same definitions as `eval` (success.py).
+with the same definitions as `eval` (env/success.py).
+
+`fly_policy` flies one checkpoint the same way in its own scene (what `render --policy` draws).
 
 Frames are taken every `frame_period_s` (default: the shortest control interval, the
 hoverfly's 21.5 ms). A species with a longer control interval (the shipped Morpho policies:
@@ -52,10 +54,16 @@ class SpeciesFlight:
 
 
 def _build(name, checkpoint, n, scene, seed):
-    env, data = load_env(checkpoint, num_envs=n, seed=seed, scene=scene)
-    if env.sim is None or env.species_names()[0] != name:
-        raise ValueError(f"{checkpoint}: a policy for {name} was expected, the checkpoint flies "
-                         f"{env.species_names()[0]}")
+    """The SpeciesFlight of a checkpoint; name None: whatever one species it flies; scene None:
+    the scene of the checkpoint's own env settings."""
+    env, data = load_env(checkpoint, num_envs=n, seed=seed, **({} if scene is None else {"scene": scene}))
+    flies = sorted(set(env.species_names())) if env.sim is not None else []
+    if len(flies) != 1:
+        raise ValueError(f"{checkpoint}: a policy flying one species was expected, the checkpoint flies "
+                         f"{', '.join(flies) or 'no insect (a stand-in env)'}")
+    name = flies[0] if name is None else name
+    if flies[0] != name:
+        raise ValueError(f"{checkpoint}: a policy for {name} was expected, the checkpoint flies {flies[0]}")
     policy = Policy.load(checkpoint, env, data)
     env.reset(seed=seed, options={"randomize_clocks": False})
     return SpeciesFlight(name, str(checkpoint), env.task.name, env, policy,
@@ -79,11 +87,27 @@ def fly_swarm(policies: dict, scene="pillars", insects: int = 256, seconds: floa
     per = [insects // len(names) + (1 if k < insects % len(names) else 0) for k in range(len(names))]
     flights = [_build(nm, policies[nm], n, scene, seed + 1000 * k)
                for k, (nm, n) in enumerate(zip(names, per))]
+    return _fly(flights, str(scene), insects, seconds, seed, frame_period_s, progress)
+
+
+def fly_policy(checkpoint, scene=None, insects: int = 4, seconds: float = 1.0, seed: int = 0,
+               species: str | None = None, frame_period_s: float | None = None,
+               progress: bool = True) -> dict:
+    """Fly `insects` insects of one checkpoint (file or run dir) in its own env and task, each
+    one episode, as `fly_swarm` does. scene None: the scene the checkpoint's env settings give
+    (a `goal` policy's `empty`, an `avoid` policy's stage scene); species: the species expected
+    (a ValueError when the checkpoint flies another). Returns `fly_swarm`'s record; its one
+    flight's env holds the scene flown (`result["flights"][0].env.scene`)."""
+    flight = _build(species, checkpoint, int(insects), scene, seed)
+    return _fly([flight], flight.env.scene.name, insects, seconds, seed, frame_period_s, progress)
+
+
+def _fly(flights, scene_name, insects, seconds, seed, frame_period_s, progress) -> dict:
     period = frame_period_s or min(f.period_s for f in flights)
     steps = {f.name: int(math.ceil(seconds / f.period_s)) + 1 for f in flights}
     frame_times = np.arange(int(math.floor(seconds / period)) + 1) * period
     t0 = time.perf_counter()
-    bar = progress_bar(sum(steps.values()), "swarm") if progress else None
+    bar = progress_bar(sum(steps.values()), "swarm", enabled=progress, unit="step")
     for f in flights:
         env = f.env
         n = env.num_envs
@@ -118,7 +142,7 @@ def fly_swarm(policies: dict, scene="pillars", insects: int = 256, seconds: floa
         f.outcome["body_motion"] = motion.summary(torch.ones(n, dtype=torch.bool))
     if bar is not None:
         bar.close()
-    metrics = {"scene": str(scene), "insects": int(insects), "seconds": float(seconds), "seed": int(seed),
+    metrics = {"scene": scene_name, "insects": int(insects), "seconds": float(seconds), "seed": int(seed),
                "frame_period_s": float(period), "frames": len(frame_times),
                "simulation_wall_s": time.perf_counter() - t0,
                "species": {f.name: f.outcome for f in flights}}

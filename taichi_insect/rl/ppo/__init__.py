@@ -1,1 +1,1 @@
-"""PPO: the trainer, its settings, networks, checkpoints, curricula, presets, scale-out."""
+"""PPO: the trainer, its settings, networks, checkpoints, scale-out."""

@@ -8,13 +8,17 @@ the reward weights, every RNG state (torch, numpy, python), the environment snap
 
 from __future__ import annotations
 
+import hashlib
+import os
 import random
+import re
+import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from taichi_insect.atomic import write_atomically
+from taichi_insect.atomic import temporary_path, write_atomically
 from taichi_insect.errors import DataFileError
 
 FORMAT = "taichi_insect.ppo_checkpoint"
@@ -47,11 +51,77 @@ def save(path, payload: dict):
     write (disk full, no permission) removes the temporary file, leaves any previous
     checkpoint at `path` as it was, and raises DataFileError."""
     path = Path(path)
+    remove_stale_temporaries(path)
     try:
         write_atomically(path, lambda fh: torch.save({"format": FORMAT, "version": VERSION, **payload}, fh),
                          binary=True)
     except OSError as exc:
         raise DataFileError(path, None, f"cannot write the checkpoint: {exc.strerror or exc}") from None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True  # someone else's process (or no way to tell): leave its file
+    return True
+
+
+def remove_stale_temporaries(path) -> list[Path]:
+    """Remove the temporary files of earlier writes of `path` (atomic.temporary_path:
+    `.<stem>.tmp<pid><suffix>`) whose process is gone: a run killed during a save leaves one,
+    which would otherwise stay forever. A live process's file (another rank's write) is kept."""
+    path = Path(path)
+    own = temporary_path(path).name
+    pattern = re.compile(re.escape(f".{path.stem}.tmp") + r"(\d+)" + re.escape(path.suffix) + "$")
+    removed = []
+    if not path.parent.is_dir():
+        return removed
+    for p in path.parent.iterdir():
+        m = pattern.match(p.name)
+        if m and p.name != own and not _alive(int(m.group(1))):
+            try:
+                p.unlink()
+                removed.append(p)
+            except OSError:
+                pass
+    return removed
+
+
+def species_fingerprint(env) -> dict:
+    """{species: sha256 of its file} of the species an env flies ({} for an env without a
+    simulator, such as the tests' point mass)."""
+    sim = getattr(env, "sim", None)
+    if sim is None:
+        return {}
+    return {sp.name: hashlib.sha256(Path(sp.path).read_bytes()).hexdigest() for sp in sim.species}
+
+
+def check_species(data: dict, fingerprint: dict, path, allow_mismatch: bool = False) -> None:
+    """Refuse to fly a checkpoint on species other than the ones it was trained on, or on species
+    files changed since (the checkpoint's `species_sha256` against the env's `fingerprint`):
+    DataFileError naming both, unless `allow_mismatch`, which warns on stderr instead. A
+    checkpoint without a fingerprint (older runs) or an env without species is not checked."""
+    recorded = data.get("species_sha256")
+    if not isinstance(recorded, dict) or not recorded or not fingerprint:
+        return
+    problems = []
+    for name, sha in fingerprint.items():
+        if name not in recorded:
+            problems.append(f"{name!r} (the policy was trained on {', '.join(map(repr, sorted(recorded)))})")
+        elif recorded[name] != sha:
+            problems.append(f"{name!r} whose species file changed since training (sha256 {sha[:12]}, "
+                            f"trained on {str(recorded[name])[:12]})")
+    if not problems:
+        return
+    text = f"the env flies {'; '.join(problems)}"
+    if allow_mismatch:
+        print(f"warning: {path}: {text}; flown anyway (--allow-species-mismatch)", file=sys.stderr)
+        return
+    raise DataFileError(path, "species_sha256", f"{text}. A policy flies the species it learnt on; `eval` "
+                        "and `train` take --allow-species-mismatch to fly it anyway")
 
 
 def check_finite(data: dict, path) -> None:
@@ -99,6 +169,13 @@ def load(path) -> dict:
                       ("global_step", int)):
         if not isinstance(data[key], kind) or isinstance(data[key], bool):
             raise DataFileError(p, key, f"expected {kind.__name__}, got {type(data[key]).__name__}")
+    if data["iteration"] < 0 or data["global_step"] < 0:
+        bad = "iteration" if data["iteration"] < 0 else "global_step"
+        raise DataFileError(p, bad, f"is {data[bad]}; allowed: an integer >= 0 (a corrupt or edited "
+                            "checkpoint)")
+    if data["global_step"] < data["iteration"]:
+        raise DataFileError(p, "global_step", f"is {data['global_step']}, fewer than its {data['iteration']} "
+                            "iterations (each takes at least one step); allowed: global_step >= iteration")
     # runs record their physics version; those written before versions existed were trained
     # on v1 (the rigid-body step and the species files of data/species/legacy/v1)
     data["env"].setdefault("physics", LEGACY_PHYSICS)

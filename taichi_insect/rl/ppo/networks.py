@@ -23,6 +23,11 @@ from taichi_insect.rl.env.config_checks import check_field_types, checked_replac
 SQRT2 = math.sqrt(2.0)
 
 
+MAX_WIDTH = 16384
+"""The widest layer a NetworkConfig takes (a 16384-wide square layer is 1 GiB of float32 weights)."""
+MAX_LAYERS = 16
+
+
 @dataclass(frozen=True)
 class NetworkConfig:
     """The actor-critic's architecture and the observation normaliser's clip."""
@@ -41,9 +46,11 @@ class NetworkConfig:
     def __post_init__(self):
         check_field_types(self, "network setting", {"encoder_dim": (1, 4096), "init_log_std": (-20.0, 5.0),
                                                     "obs_clip": (1e-6, None)})
-        if any(int(h) < 1 for h in self.hidden) or any(int(c) < 1 for c in self.conv_channels):
-            raise ValueError(f"network setting hidden and conv_channels must be positive integers; got "
-                             f"{self.hidden}, {self.conv_channels}")
+        if (not 1 <= len(self.hidden) <= MAX_LAYERS or any(not 1 <= int(h) <= MAX_WIDTH for h in self.hidden)
+                or any(not 1 <= int(c) <= MAX_WIDTH for c in self.conv_channels)):
+            raise ValueError(f"network setting hidden must be 1 to {MAX_LAYERS} widths and conv_channels "
+                             f"three, each an integer in [1, {MAX_WIDTH}]; got {self.hidden}, "
+                             f"{self.conv_channels}")
         if len(self.conv_channels) != 3:
             raise ValueError("network setting conv_channels must give the three conv layers' channels")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))

@@ -81,9 +81,10 @@ class Policy:
         return mean + std * torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
 
 
-def load_env(path, task=None, **overrides):
+def load_env(path, task=None, allow_species_mismatch: bool = False, **overrides):
     """(env, checkpoint) of a checkpoint's recorded env settings; settings the env refuses raise
-    DataFileError naming the checkpoint's env section."""
+    DataFileError naming the checkpoint's env section, and so do species other than the ones the
+    policy was trained on (checkpoint.check_species) unless allow_species_mismatch."""
     from taichi_insect.rl import make
 
     data = ckpt.load(path)
@@ -94,7 +95,9 @@ def load_env(path, task=None, **overrides):
     if not isinstance(task, str):
         raise DataFileError(ckpt.resolve(path), "task", f"expected a task name, got {task!r}")
     try:
-        return make(task, **env_kw), data
+        env = make(task, **env_kw)
     except (TypeError, ValueError, KeyError) as exc:
         first = (str(exc).splitlines() or [""])[0][:200]
         raise DataFileError(ckpt.resolve(path), "env", f"settings the env refuses: {first}") from None
+    ckpt.check_species(data, ckpt.species_fingerprint(env), ckpt.resolve(path), allow_species_mismatch)
+    return env, data

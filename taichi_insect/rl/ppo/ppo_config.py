@@ -10,6 +10,8 @@ from dataclasses import dataclass
 from taichi_insect.rl.env.config_checks import check_field_types, checked_replace
 
 LR_SCHEDULES = ("anneal", "constant", "adaptive_kl")
+MAX_TIMESTEPS = 10**12
+"""The longest run a PPOConfig takes: 1e12 env steps, decades at this trainer's rates."""
 
 
 @dataclass(frozen=True)
@@ -75,8 +77,9 @@ class PPOConfig:
 
     def __post_init__(self):
         check_field_types(self, "PPO setting", {
-            "seed": (0, 2**62), "total_timesteps": (1, None), "num_steps": (1, None), "gamma": (0.0, 1.0),
-            "gae_lambda": (0.0, 1.0), "num_minibatches": (1, None), "update_epochs": (1, None),
+            "seed": (0, 2**62), "total_timesteps": (1, MAX_TIMESTEPS), "num_steps": (1, 100_000),
+            "gamma": (0.0, 1.0), "gae_lambda": (0.0, 1.0), "num_minibatches": (1, None),
+            "update_epochs": (1, 10_000),
             "learning_rate": (1e-12, 1.0), "desired_kl": (0.0, None), "target_kl": (0.0, None),
             "clip_coef": (1e-9, 10.0), "ent_coef": (0.0, None), "vf_coef": (0.0, None),
             "max_grad_norm": (1e-9, None), "action_bound_coef": (0.0, None), "save_every": (1, None),

@@ -39,6 +39,7 @@ import torch
 from torch import nn
 
 from taichi_insect.rl.env.config_checks import check_field_types, checked_replace
+from taichi_insect.rl.env.rewards import weighted_reward
 
 
 @dataclass(frozen=True)
@@ -57,12 +58,6 @@ class WeightLearning:
 
     def replace(self, **overrides) -> WeightLearning:
         return checked_replace(self, "reward-weight setting", overrides)
-
-
-def weighted_reward(terms: torch.Tensor, weights: torch.Tensor, signs) -> torch.Tensor:
-    """sum_i sign_i w_i r_i for raw terms (..., K), weights (K,) and signs (K,); returns (...)."""
-    signs = torch.as_tensor(signs, dtype=terms.dtype, device=terms.device)
-    return (terms * (signs * weights.to(terms.dtype).to(terms.device))).sum(-1)
 
 
 class RewardWeights(nn.Module):

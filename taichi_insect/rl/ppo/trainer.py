@@ -5,7 +5,8 @@ One iteration = rollout (num_steps x num_envs, time-major buffers; the env's own
 bootstrap values -> GAE -> update_epochs x num_minibatches PPO steps -> reward-weight step
 -> log -> checkpoint every save_every iterations. The trainer knows no reward term: the env
 computes its named terms and their weighted total (rewards.py); the learnable weights
-(reward_weights.py) read the raw terms from info["reward_terms"] and write env.weights.
+(reward_weights.py) read the raw terms from info["reward_terms"] and set the env's weights
+(env.set_reward_weights).
 Run directory: config.json, scalars.csv, tb/ (TensorBoard), checkpoints/latest.pt.
 Under torchrun each rank runs this same loop on its own env shard; the hooks into distributed.py
 (parameters, normaliser, advantage statistics, gradients and reward weights kept in step) do nothing
@@ -19,6 +20,7 @@ import os
 import random
 import sys
 import time
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +29,8 @@ import torch
 from taichi_insect.atomic import write_json
 from taichi_insect.errors import DataFileError
 from taichi_insect.progress import progress_bar
-from taichi_insect.rl.eval.success import EpisodeTracker
-from taichi_insect.rl.ppo import allocator, distributed
+from taichi_insect.rl.env.success import EpisodeTracker
+from taichi_insect.rl.ppo import allocator, distributed, run_lock
 from taichi_insect.rl.ppo import checkpoint as ckpt
 from taichi_insect.rl.ppo import warm_start as warm
 from taichi_insect.rl.ppo.gae import gae, next_values
@@ -97,7 +99,8 @@ class Trainer:
 
     def __init__(self, run_dir, ppo: PPOConfig, env=None, network: NetworkConfig | None = None,
                  weights: WeightLearning | None = None, warm_start: WarmStart | None = None,
-                 progress: bool = True, _resume_data: dict | None = None):
+                 progress: bool = True, _resume_data: dict | None = None,
+                 allow_species_mismatch: bool = False):
         allocator.keep_freed_memory()  # no page faults for the update's reused tensors (allocator.py)
         self.run_dir = Path(run_dir)
         self.ppo = ppo
@@ -134,14 +137,24 @@ class Trainer:
         n, T = env.num_envs, ppo.num_steps
         self.local_batch_size = n * T  # this rank's rollout
         self.batch_size = self.local_batch_size * self.world_size  # every rank's
-        self.minibatch_size = max(1, self.local_batch_size // ppo.num_minibatches)  # per rank
+        if ppo.num_minibatches > self.local_batch_size:
+            raise ValueError(f"PPO setting num_minibatches ({ppo.num_minibatches}) is more than the "
+                             f"rollout's {self.local_batch_size} samples per process (num_steps {T} x {n} "
+                             "envs): a minibatch holds at least one; lower it or raise num_steps or "
+                             "env.num_envs")
+        self.minibatch_size = self.local_batch_size // ppo.num_minibatches  # per rank
         self.num_iterations = max(1, ppo.total_timesteps // self.batch_size)
         self.minibatch_generator = distributed.shared_generator(ppo.seed, self.device)  # None: torch's RNG
         self.tracker = EpisodeTracker(n, env.task, env.body_length_m(), env.max_steps, env.control_period_s(),
                                       len(env.reward_names))
         self.iteration, self.global_step = 0, 0
         self.warm_started_from = None
+        if distributed.is_main():  # before the first write into the run dir (run_lock.py)
+            lock = run_lock.acquire(self.run_dir)
+            weakref.finalize(self, run_lock.release, lock)
         if _resume_data is not None:
+            ckpt.check_species(_resume_data, self.species_fingerprint(), ckpt.resolve(self.run_dir),
+                               allow_species_mismatch)
             self._load_state(_resume_data)
             if distributed.is_main():
                 self._repair_config_json()
@@ -159,18 +172,13 @@ class Trainer:
                 write_json(self.run_dir / "config.json", self.config_dict())
             env.reset(seed=distributed.env_seed(self.env_settings.get("seed", ppo.seed), n))
             self.logger = ScalarLogger(self.run_dir) if distributed.is_main() else distributed.NullLogger()
-        env.weights.copy_(self.reward_weights.weights().detach().to(env.weights.dtype))
+        env.set_reward_weights(self.reward_weights.weights().detach())
 
     # ------------------------------------------------------------------ config and state
     def species_fingerprint(self) -> dict:
         """{species: sha256 of its file} of the species the env flies (none for an env without a
         simulator): with the physics version, what a shipped policy's tests check against main."""
-        import hashlib
-
-        if self.env.sim is None:
-            return {}
-        return {sp.name: hashlib.sha256(Path(sp.path).read_bytes()).hexdigest()
-                for sp in self.env.sim.species}
+        return ckpt.species_fingerprint(self.env)
 
     def settings(self) -> dict:
         """Every setting of the run, JSON-ready (the checkpoint's and config.json's)."""
@@ -255,7 +263,8 @@ class Trainer:
         distributed.barrier("the checkpoint's write")  # on disk before any rank goes on (a next stage)
 
     @classmethod
-    def resume(cls, run_dir, progress: bool = True, total_timesteps: int | None = None, env=None) -> Trainer:
+    def resume(cls, run_dir, progress: bool = True, total_timesteps: int | None = None, env=None,
+               allow_species_mismatch: bool = False) -> Trainer:
         data = ckpt.load(run_dir)
         distributed.init()
         saved, now = int(data.get("world_size", 1)), distributed.world_size()
@@ -276,7 +285,7 @@ class Trainer:
         settings = dict(data["env"])
         settings.setdefault("task", data.get("task"))
         return cls(run_dir, ppo, env if env is not None else settings, network, weights, warm_start,
-                   progress=progress, _resume_data=data)
+                   progress=progress, _resume_data=data, allow_species_mismatch=allow_species_mismatch)
 
     # ------------------------------------------------------------------ one iteration
     def rollout(self):
@@ -422,7 +431,7 @@ class Trainer:
         (-obj).backward()
         distributed.sync_grads(rw)  # the gradient of J over every rank's rollout
         self.weights_optimizer.step()
-        self.env.weights.copy_(rw.weights().detach().to(self.env.weights.dtype))
+        self.env.set_reward_weights(rw.weights().detach())
         return float(distributed.all_reduce_mean(obj.detach()))
 
     def _episode_row(self, episodes, ro) -> dict:
@@ -454,15 +463,16 @@ class Trainer:
         return row
 
     # ------------------------------------------------------------------ the loop
-    def train(self, until_iteration: int | None = None, snapshot_every: int | None = None) -> dict:
+    def train(self, until_iteration: int | None = None, snapshot_every: int | None = None,
+              label: str | None = None) -> dict:
         """Train to `until_iteration` (None: the schedule's end). snapshot_every: also keep the
         checkpoint of every iteration that is a multiple of it, as checkpoints/iteration_NNNNNN.pt
-        (the candidates of a stage's checkpoint selection, selection.py); saving reads the
-        state and changes no result."""
+        (the candidates of a stage's checkpoint selection, recipes/selection.py); saving reads the
+        state and changes no result. label: the progress bar's and log lines' name of the run
+        (a preset's "stage 2/3 fine"; default "train TASK")."""
         stop = min(self.num_iterations, until_iteration or self.num_iterations)
-        bar = progress_bar(self.num_iterations, f"train {self.env.task.name}",
-                           self.iteration) if self.progress \
-            else None
+        label = label or f"train {self.env.task.name}"
+        bar = progress_bar(self.num_iterations, label, self.iteration, enabled=self.progress, unit="iter")
         t0, step0, row = time.perf_counter(), self.global_step, {}
         try:
             while self.iteration < stop:
@@ -489,13 +499,14 @@ class Trainer:
                 elif self.iteration % self.ppo.save_every == 0 or self.iteration == stop:
                     self.save()
                 if bar is not None:
+                    bar.set_postfix_str(f"steps {self.global_step:,} SPS {sps:.0f} "
+                                        f"return {row['charts/episodic_return']:.2f} "
+                                        f"success {row['charts/success_rate']:.2f}", refresh=False)
                     bar.update(1)
-                    bar.set_postfix(SPS=f"{sps:.0f}", ret=f"{row['charts/episodic_return']:.2f}",
-                                    succ=f"{row['charts/success_rate']:.2f}")
                 elif self.progress:
-                    print(f"iter {self.iteration}/{self.num_iterations} step {self.global_step} "
-                          f"SPS {sps:.0f} "
-                          f"return {row['charts/episodic_return']:.3f}", file=sys.stderr)
+                    print(f"{label}: iter {self.iteration}/{self.num_iterations} step {self.global_step} "
+                          f"SPS {sps:.0f} return {row['charts/episodic_return']:.3f} "
+                          f"success {row['charts/success_rate']:.3f}", file=sys.stderr, flush=True)
         except distributed.RankFailure as exc:
             latest = self.run_dir / "checkpoints" / "latest.pt"
             raise distributed.RankFailure(f"{exc}. The last checkpoint ({latest}) is intact: continue with "

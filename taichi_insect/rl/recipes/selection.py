@@ -23,10 +23,11 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from taichi_insect.atomic import write_atomically, write_text
+from taichi_insect.atomic import write_atomically, write_json
 
 SELECTED = "selected.pt"
 SCORES = "selection.json"
@@ -80,8 +81,10 @@ def best(scores: list[dict]) -> dict:
     return max(scores, key=lambda s: (s["success_rate"], -s["collision_rate"], s["iteration"]))
 
 
-def select_checkpoint(stage_dir, selection: Selection, progress: bool = False) -> Path:
-    """Judge the stage's candidates and return the path of the copy of the best (module docstring)."""
+def select_checkpoint(stage_dir, selection: Selection, progress: bool = False,
+                      allow_species_mismatch: bool = False) -> Path:
+    """Judge the stage's candidates and return the path of the copy of the best (module docstring);
+    allow_species_mismatch as `evaluate` takes it (a run resumed on changed species files)."""
     from taichi_insect.rl.eval.evaluate import evaluate
 
     stage_dir = Path(stage_dir)
@@ -96,13 +99,14 @@ def select_checkpoint(stage_dir, selection: Selection, progress: bool = False) -
     scores = []
     for iteration, path in candidates(stage_dir):
         if iteration not in done:
-            res = evaluate(path, episodes=selection.episodes, seed=selection.seed)
+            res = evaluate(path, episodes=selection.episodes, seed=selection.seed,
+                           allow_species_mismatch=allow_species_mismatch)
             done[iteration] = {"iteration": iteration, "checkpoint": path.name,
                                "success_rate": res["success_rate"], "collision_rate": res["collision_rate"],
                                "time_to_goal_s": res["time_to_goal_s"]}
             if progress:
                 print(f"select {stage_dir.name}: iteration {iteration}: success {res['success_rate']:.3f}, "
-                      f"collisions {res['collision_rate']:.3f}", flush=True)
+                      f"collisions {res['collision_rate']:.3f}", file=sys.stderr, flush=True)
         scores.append(done[iteration])
         _write(record, settings, scores, None)
     chosen = best(scores)
@@ -127,5 +131,4 @@ def _copy(source: Path, fh):
 
 
 def _write(record: Path, settings: dict, scores: list, chosen: dict | None):
-    write_text(record, json.dumps({"settings": settings, "scores": scores, "selected": chosen},
-                                  indent=1) + "\n")
+    write_json(record, {"settings": settings, "scores": scores, "selected": chosen}, indent=1)
