@@ -54,6 +54,7 @@ TINY: dict[str, Tiny] = {
     "species": Tiny(),
     "scene": Tiny(),
     "trim": Tiny(),  # a few seconds as it stands
+    "trim --speeds": Tiny(("--speeds", "0,0.25", "--no-progress")),  # two speeds instead of thirteen
     "render": Tiny(("-n", "2", "--seconds", "0.05", "--fps", "20", "--width", "64", "--height", "36"),
                    output=("--out", "render")),
     "export-flight": Tiny(("-n", "2", "--seconds", "0.01", "--fps", "400"), output=("--out", "flight.glb")),
@@ -112,6 +113,8 @@ def subcommand(argv: list[str]) -> str:
         return "train --resume"
     if argv[0] == "eval" and any(a == "--video" or a.startswith("--video=") for a in argv):
         return "eval --video"
+    if argv[0] == "trim" and any(a == "--speeds" or a.startswith("--speeds=") for a in argv):
+        return "trim --speeds"
     return argv[0]
 
 

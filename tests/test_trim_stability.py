@@ -135,3 +135,82 @@ def test_stability_and_trim_commands_print_json(ti64, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["species"] == "hoverfly" and len(out["modes"]) >= 4
     assert all("shape" in m for m in out["modes"])
+
+
+def test_stroke_plane_inclination_closed_form():
+    """The stroke plane's angle to the horizontal: body level with eta0 = 0 flaps in a vertical
+    plane (90 deg); a body pitched up 45 deg with eta0 = -45 deg strokes horizontally (0 deg);
+    body level with eta0 = -30 deg gives 60 deg."""
+    from types import SimpleNamespace
+
+    from taichi_insect.physics.trim import stroke_plane_inclination_deg
+
+    def species(eta0_deg):
+        return SimpleNamespace(wing_pairs=[SimpleNamespace(stroke_plane_rad=math.radians(eta0_deg))])
+
+    assert stroke_plane_inclination_deg(species(0.0), 0.0) == pytest.approx(90.0, abs=1e-9)
+    assert stroke_plane_inclination_deg(species(-45.0), math.radians(45.0)) == pytest.approx(0.0, abs=1e-6)
+    assert stroke_plane_inclination_deg(species(-30.0), 0.0) == pytest.approx(60.0, abs=1e-9)
+
+
+def test_an_unsolvable_trim_stays_in_bounds_and_says_why(ti64, capsys):
+    """The issue's cases: the Morpho at 1.5 m/s from its baseline used to end at 1.8e-11 Hz and
+    a 1635 deg stroke offset (or a NaN error); from the 2.25 m/s trim the 2.5 m/s one needs more
+    than twice the species' top frequency. Each now ends inside the bounds with its status, the
+    second naming the frequency's upper bound, and `trim` exits 3 with the reason."""
+    from taichi_insect.apps.cli import main
+    from taichi_insect.physics import trim
+
+    cold = trim.solve("morpho", 1.5)
+    lower, upper = (np.array(b) for b in zip(*cold["bounds"].values()))
+    values = np.array([cold[k] for k in trim.UNKNOWNS])
+    assert not cold["converged"] and cold["status"] in ("not_converged", "infeasible")
+    assert np.isfinite(values).all() and (values >= lower - 1e-9).all() and (values <= upper + 1e-9).all()
+    warm = trim.solve("morpho", 2.5, x0=[16.7, math.radians(-53.3), math.radians(-9.5)])
+    assert warm["status"] == "infeasible"
+    assert warm["limiting"]["variable"] == "frequency_hz" and warm["limiting"]["side"] == "upper"
+    assert warm["frequency_hz"] == pytest.approx(warm["bounds"]["frequency_hz"][1])
+    assert main(["trim", "morpho", "--speed", "1.5"]) == 3
+    assert "no trim of morpho at 1.5 m/s" in capsys.readouterr().err
+
+
+def test_speed_sweep_writes_the_power_curve_with_published_points(ti64, tmp_path, capsys):
+    """`trim --speeds`: every row a converged trim whose residual, evaluated again by
+    held_beat at the row's values, balances the insect; the hoverfly's published hover powers
+    (Mou, Liu & Sun 2011) sit at 0 m/s; the JSON is strict and the PNG is written."""
+    import json
+
+    from taichi_insect.apps.cli import main
+    from taichi_insect.physics import trim
+
+    argv = ["trim", "hoverfly", "--speeds", "0,0.5", "--out", str(tmp_path), "--json", "--no-progress"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["speed_m_s"] for r in out["rows"]] == [0.0, 0.5] and out["all_converged"]
+    for r in out["rows"]:
+        beat = trim.held_beat("hoverfly", r["frequency_hz"], [math.radians(r["stroke_offset_deg"])],
+                              [math.radians(r["body_pitch_deg"])], speed_m_s=r["speed_m_s"])
+        w = beat["weight_N"]
+        assert abs(beat["force_N"][0, 0]) < 1e-5 * w and abs(beat["force_N"][0, 2] / w - 1) < 1e-5
+    assert {p["storage"] for p in out["published"]} == {"perfect elastic storage", "no elastic storage"}
+    assert all(p["speed_m_s"] == [0.0, 0.0] and "Mou" in p["source"] for p in out["published"])
+    json.loads((tmp_path / "power_curve.json").read_text(), parse_constant=lambda c: pytest.fail(c))
+    assert (tmp_path / "power_curve.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("text, speeds", [("0:1:0.25", [0.0, 0.25, 0.5, 0.75, 1.0]),
+                                          ("0:0.3:0.25", [0.0, 0.25]), ("0.5", [0.5]),
+                                          ("0,2,1", [0.0, 2.0, 1.0])])
+def test_speeds_parse(text, speeds):
+    from taichi_insect.physics.power_curve import parse_speeds
+
+    assert parse_speeds(text) == speeds
+
+
+@pytest.mark.parametrize("text", ["", "0:1", "1:0:0.1", "0:1:0", "0:1:-1", "0:100:0.1", "-1", "nan",
+                                  "0:inf:1", "a:b:c", "0:3:0.001", "25"])
+def test_bad_speeds_name_the_allowed_forms(text):
+    from taichi_insect.physics.power_curve import parse_speeds
+
+    with pytest.raises(ValueError, match="START:STOP:STEP"):
+        parse_speeds(text)

@@ -148,7 +148,7 @@ def cmd_fidelity(args):
 
 def cmd_trim(args):
     from taichi_insect import backend
-    from taichi_insect.physics import plausibility
+    from taichi_insect.physics import plausibility, trim
 
     backend.ensure(precision="f64")
     species, model = args.species, args.model
@@ -156,10 +156,52 @@ def cmd_trim(args):
         from taichi_insect.aero_fit.transfer import with_qsm_of
 
         species, model = with_qsm_of(args.species, args.qsm_from), "qsm"
+    if args.speeds is not None:
+        return _trim_sweep(args, species, model)
+    tr = trim.solve(species, args.speed, model)
+    if tr["status"] != "converged":
+        _emit(args, {"trim": tr}, f"{tr['species']} at {args.speed:g} m/s: {_unsolved(tr)}")
+        print(f"error: no trim of {tr['species']} at {args.speed:g} m/s: {_unsolved(tr)}", file=sys.stderr)
+        return 3
     result = plausibility.run(species, model=model, kinematics=args.kinematics,
-                              speed_m_s=args.speed, dynamics=args.dynamics)
+                              speed_m_s=args.speed, dynamics=args.dynamics, trim_result=tr)
     text = "\n".join(f"{k:44s} {v}" for k, v in result.items() if k != "trim")
     _emit(args, result, text)
+    return 0
+
+
+def _unsolved(tr: dict) -> str:
+    """Why a trim did not converge: the bound it hit, or its status and residual."""
+    why = tr.get("limiting")
+    if why is not None:
+        return (f"infeasible: {why['variable']} hit its {why['side']} bound {why['bound']:.4g} "
+                f"(allowed {why['allowed'][0]:.4g} to {why['allowed'][1]:.4g})")
+    res = tr["residual"]
+    return (f"{tr['status'].replace('_', ' ')} after {tr['iterations']} Newton steps (residual Fx/W "
+            f"{res['Fx_over_W']:.3g}, Fz/W - 1 {res['Fz_over_W_minus_1']:.3g}, "
+            f"My/(W L) {res['My_over_W_L']:.3g})")
+
+
+def _trim_sweep(args, species, model) -> int:
+    """`trim SPECIES --speeds A:B:C`: the power curve as JSON and PNG under --out; exit 3 when
+    a speed has no trim (its row says why)."""
+    from taichi_insect.physics import power_curve
+    from taichi_insect.render.plotting import plot_power_curve
+
+    speeds = power_curve.parse_speeds(args.speeds)
+    result = power_curve.sweep(species, speeds, model=model, progress=not args.no_progress)
+    out = Path(args.out)
+    result["files"] = [str(out / "power_curve.json"), str(out / "power_curve.png")]
+    write_json(out / "power_curve.json", result)
+    plot_power_curve(result, out / "power_curve.png")
+    files = " and ".join(result["files"])
+    _emit(args, result, f"{power_curve.table_text(result)}\nwrote {files}")
+    if not result["all_converged"]:
+        bad = [r["speed_m_s"] for r in result["rows"] if r["status"] != "converged"]
+        listed = ", ".join(f"{v:g}" for v in bad)
+        print(f"error: no trim at {len(bad)} of {len(result['rows'])} speeds ({listed} m/s); "
+              "their rows say why", file=sys.stderr)
+        return 3
     return 0
 
 
@@ -285,6 +327,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "climb and glide checks of a species")
     tr.add_argument("species")
     tr.add_argument("--speed", type=float, default=0.0, help="forward flight speed (m/s); 0 = hover")
+    tr.add_argument("--speeds", default=None, metavar="A:B:STEP",
+                    help="a sweep instead: trims and power over these speeds (m/s; START:STOP:STEP or a "
+                         "comma-separated list), written to --out as power_curve.json and .png")
+    tr.add_argument("--out", default="out/power_curve", help="the sweep's folder")
+    tr.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     tr.add_argument("--model", choices=("full", "qs", "qs_am", "qsm"), default="full",
                     help="aerodynamic model: the paper's (full), its ablations, or qsm")
     tr.add_argument("--qsm-from", default=None, metavar="SPECIES",

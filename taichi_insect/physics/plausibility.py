@@ -120,13 +120,15 @@ def glide(species, seconds=1.0, model="full", dynamics="coupled"):
     return sim.velocity[0].double().numpy(), float(sim.time[0])
 
 
-def run(species, model="full", kinematics="fourier", speed_m_s=0.0, dynamics="coupled") -> dict:
-    """The `trim` report: the full trim (taichi_insect.physics.trim) with its power, then open-loop
-    flight released from it (pitch swing per wingbeat, wingbeats until the pitch leaves the
-    trim by 45 deg), a climb at 10 % above the trim frequency and a glide."""
+def run(species, model="full", kinematics="fourier", speed_m_s=0.0, dynamics="coupled",
+        trim_result: dict | None = None) -> dict:
+    """The `trim` report: the full trim (taichi_insect.physics.trim; trim_result when already
+    solved) with its power, then open-loop flight released from it (pitch swing per wingbeat,
+    wingbeats until the pitch leaves the trim by 45 deg), a climb at 10 % above the trim
+    frequency and a glide."""
     from taichi_insect.physics import trim
 
-    tr = trim.solve(species, speed_m_s, model)
+    tr = trim_result if trim_result is not None else trim.solve(species, speed_m_s, model)
     sim = Simulator([species], [0])
     sp = sim.species[0]
     f_trim = tr["frequency_hz"]

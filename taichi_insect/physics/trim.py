@@ -16,6 +16,13 @@ Sun 2011): aerodynamic power P_a (the aerodynamic moment about each hinge agains
 wing's rate), inertial power P_i (the rate of change of the wings' kinetic energy of
 flapping), their cycle mean with perfect elastic storage (mean P_a + P_i) and with none
 (the mean of the positive part of P_a + P_i), each per kg of the insect (W/kg).
+
+The unknowns are kept inside `bounds` (the domain where the answer is a flight of this
+insect: frequency 0.5 x the species' lowest to 2 x its highest, stroke-mean offset within
++-60 deg, body pitch within +-90 deg); a Newton step that leaves them is projected back. A
+trim that cannot be reached inside them ends with status "infeasible" and names the
+variable at its bound (`limiting`); one whose residual turns non-finite ends "diverged";
+neither is reported as a trim.
 """
 
 from __future__ import annotations
@@ -31,6 +38,9 @@ from taichi_insect.physics.simulator import GRAVITY, Simulator
 
 BEAT_SUBSTEPS = 256
 UNKNOWNS = ("frequency_hz", "stroke_offset_deg", "body_pitch_deg")
+OFFSET_BOUND_DEG, PITCH_BOUND_DEG = 60.0, 90.0
+FREQUENCY_BOUND_FACTORS = (0.5, 2.0)
+"""Trim frequencies are sought in [0.5 x the species' lowest, 2 x its highest] frequency."""
 
 
 _SIMULATORS: dict = {}
@@ -124,26 +134,65 @@ def _residual(species, x, speed, model, substeps, body_length):
     return out
 
 
+def bounds(sp) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) bounds of the unknowns (f Hz, o rad, theta rad) for a species (see the
+    module docstring)."""
+    lo, hi = sp.frequency_range_hz
+    off, pitch = math.radians(OFFSET_BOUND_DEG), math.radians(PITCH_BOUND_DEG)
+    return (np.array([FREQUENCY_BOUND_FACTORS[0] * lo, -off, -pitch]),
+            np.array([FREQUENCY_BOUND_FACTORS[1] * hi, off, pitch]))
+
+
+def limiting_bound(x, lower, upper) -> dict | None:
+    """The first unknown of x sitting on its bound: {variable, side, bound (in the variable's
+    unit), allowed [lo, hi]}, or None."""
+    scale = np.array([1.0, 180.0 / math.pi, 180.0 / math.pi])
+    for k, name in enumerate(UNKNOWNS):
+        for side, b in (("lower", lower[k]), ("upper", upper[k])):
+            if abs(x[k] - b) <= 1e-9 * max(1.0, abs(b)):
+                return {"variable": name, "side": side, "bound": float(b * scale[k]),
+                        "allowed": [float(lower[k] * scale[k]), float(upper[k] * scale[k])]}
+    return None
+
+
+def stroke_plane_inclination_deg(sp, pitch_rad: float) -> float:
+    """Angle (deg, 0-90) between the first wing pair's stroke plane and the horizontal with the
+    body at pitch theta: the stroke axis (the stroke plane's normal, frames.wing_matrix) against
+    the world vertical."""
+    axis_body = frames.stroke_plane_matrix(sp.wing_pairs[0].stroke_plane_rad, 0).T @ np.array([1.0, 0.0, 0.0])
+    axis_world = frames.quat_to_matrix(frames.quat_from_euler(0.0, pitch_rad, 0.0)) @ axis_body
+    return math.degrees(math.acos(min(1.0, abs(float(axis_world[2])))))
+
+
 def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6, max_iter=25,
           x0=None) -> dict:
     """Full trim: (f, o, theta) with cycle-mean Fx = 0, Fz = W and My = 0 at the speed V.
 
     Starts from the species' baseline frequency, no offset and its flight pitch (or x0);
-    damped Newton steps (halved until the residual falls), the frequency kept positive.
-    Returns the solution, its residuals (fractions of the weight; the moment over weight x
-    body length), the iterations, whether it converged, and the powers at the trim.
+    damped Newton steps (halved until the residual falls), the frequency kept positive and
+    every unknown inside `bounds`. Returns the solution, its residuals (fractions of the
+    weight; the moment over weight x body length), the iterations, whether it converged, its
+    status (converged, infeasible with the `limiting` bound, diverged or not_converged), the
+    stroke plane's inclination and the powers at the trim.
     """
     probe = Simulator([species], [0])
     sp = probe.species[0]
     length = sp.body_length_m
+    lower, upper = bounds(sp)
     x = np.array(x0 if x0 is not None else [sp.baseline_frequency_hz, 0.0, sp.body_pitch_rad], float)
+    x = np.clip(x, lower, upper)
     steps = np.array([1e-4 * x[0], 1e-4, 1e-4])
     r = _residual(species, x, speed_m_s, model, substeps, length)[0]
-    iterations, converged = 0, False
+    iterations, converged, diverged = 0, False, not np.isfinite(r).all()
     for iterations in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
+        if diverged:
+            break
         points = np.vstack([x] + [x + np.eye(3)[k] * steps[k] for k in range(3)])
         rs = _residual(species, points, speed_m_s, model, substeps, length)
         jac = (rs[1:] - rs[0]).T / steps
+        if not np.isfinite(jac).all():
+            diverged = True
+            break
         try:
             dx = np.linalg.solve(jac, -rs[0])
         except np.linalg.LinAlgError:
@@ -152,15 +201,22 @@ def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6
         while lam > 1e-3:
             trial = x + lam * dx
             trial[0] = max(trial[0], 0.2 * x[0])
+            trial = np.clip(trial, lower, upper)
             r_new = _residual(species, trial, speed_m_s, model, substeps, length)[0]
             if np.linalg.norm(r_new) < r0:
                 break
             lam *= 0.5
+        if not np.isfinite(r_new).all():
+            diverged = True
+            break
         x, r = trial, r_new
         steps[0] = 1e-4 * x[0]
         if np.abs(r).max() < tol:
             converged = True
             break
+    limiting = None if converged else limiting_bound(x, lower, upper)
+    status = ("converged" if converged else "diverged" if diverged
+              else "infeasible" if limiting is not None else "not_converged")
     beat = held_beat(species, x[0], [x[1]], [x[2]], speed_m_s, model, substeps)
     mass = sp.mass_kg
     p_a, p_i, p_pos = beat["power_W"][0]
@@ -176,6 +232,10 @@ def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6
         "cycle_mean_force_N": beat["force_N"][0].tolist(),
         "cycle_mean_moment_N_m": beat["moment_N_m"][0].tolist(),
         "weight_N": beat["weight_N"], "converged": converged, "iterations": iterations,
+        "status": status, "limiting": limiting,
+        "bounds": {name: [float(a * k), float(b * k)] for name, a, b, k in
+                   zip(UNKNOWNS, lower, upper, (1.0, 180.0 / math.pi, 180.0 / math.pi))},
+        "stroke_plane_deg": stroke_plane_inclination_deg(sp, float(x[2])),
         "power": {
             "aerodynamic_W_kg": float(p_a / mass),
             "inertial_mean_W_kg": float(p_i / mass),

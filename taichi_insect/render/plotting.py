@@ -132,3 +132,44 @@ def plot_training_curves(stages, path, title: str = "") -> dict:
     png = save_figure(fig, path, dpi=100)
     plt.close(fig)
     return {"png": str(png), "stages": info, "panels": [name for name, _ in TRAINING_PANELS]}
+
+
+def plot_power_curve(result: dict, path):
+    """Trim power over flight speed (physics/power_curve.py's sweep): the powers per kg of the
+    converged trims against the species file's published values (a band over the speeds they
+    stand for, or a bar at hover), and the trim frequency with the species' range."""
+    from taichi_insect.physics.power_curve import curve_arrays
+
+    plt = _plt()
+    c = curve_arrays(result)
+    fig, (ax, axf) = plt.subplots(2, 1, figsize=(6.4, 6.4), sharex=True)
+    for key, label, style in (("perfect_elastic_storage_W_kg", "total, perfect elastic storage", "C0-o"),
+                              ("zero_elastic_storage_W_kg", "total, no elastic storage", "C3-o"),
+                              ("aerodynamic_W_kg", "aerodynamic", "C2--")):
+        ax.plot(c["speed_m_s"], c[key], style, ms=3, label=label)
+    for point, colour in zip(result["published"], ("C0", "C3")):
+        (v0, v1), (p0, p1) = point["speed_m_s"], point["W_kg"]
+        label = f"published, {point['storage']}"
+        if v1 > v0 and p1 > p0:
+            ax.fill_between([v0, v1], [p0, p0], [p1, p1], color=colour, alpha=0.2, label=label)
+        elif v1 > v0:  # one published value over a speed range
+            ax.plot([v0, v1], [p0, p0], color=colour, lw=4, alpha=0.35, label=label)
+        else:
+            ax.errorbar([v0], [0.5 * (p0 + p1)], yerr=[[0.5 * (p1 - p0)]], fmt="s", color=colour, capsize=4,
+                        label=f"published, {point['storage']}")
+    failed = [r["speed_m_s"] for r in result["rows"] if r["status"] != "converged"]
+    for v in failed:
+        ax.axvline(v, color="0.6", lw=0.8, ls=":")
+    ax.set_ylabel("power (W/kg)")
+    ax.set_title(f"{result['species']} ({result['model']}): trim power over speed"
+                 + (f"\n(dotted: {len(failed)} speed(s) without a trim)" if failed else ""), fontsize=10)
+    ax.legend(fontsize=7)
+    lo, hi = result["frequency_range_hz"]
+    axf.axhspan(lo, hi, color="0.85", label="species' frequency range")
+    axf.plot(c["speed_m_s"], c["frequency_hz"], "k-o", ms=3, label="trim frequency")
+    axf.set_ylabel("frequency (Hz)")
+    axf.set_xlabel("flight speed (m/s)")
+    axf.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,145 @@
+"""Trim and power over flight speed: `taichi-insect trim SPECIES --speeds START:STOP:STEP`.
+
+Each speed is a full trim (trim.solve: frequency, stroke-mean offset and body pitch that give
+cycle-mean Fx = 0, Fz = W and My = 0 with the body held at that speed), started from the
+previous converged speed's solution (continuation along the curve; the first from the
+species' baseline). A speed whose trim does not converge is kept in the table with its status
+and, where one stopped it, the bound it hit (trim.limiting_bound); no power is reported for it.
+
+Powers are per kg of the insect (W/kg) as trim.solve computes them: the aerodynamic power, the
+inertial power's cycle mean, and the total with perfect and with no elastic storage. The
+published points drawn next to the curve are the species file's own, with their source:
+`statistics.power_perfect_storage_W_kg` and `..._zero_storage_W_kg` (for example Mou, Liu &
+Sun 2011 for the hovering hoverfly, Dudley 1991 for butterflies in forward flight), placed at
+the speed range the species file gives for them (hover: 0; otherwise its measured
+`speed_range_m_s`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+MAX_SPEEDS = 200
+"""The most speeds one sweep solves (each is up to 25 Newton steps of 4 wingbeats)."""
+MAX_SPEED_M_S = 20.0
+"""The fastest speed a sweep accepts (m/s); insects fly well below it."""
+ROW_KEYS = ("frequency_hz", "stroke_offset_deg", "body_pitch_deg", "stroke_plane_deg", "frequency_in_range")
+POWER_KEYS = ("aerodynamic_W_kg", "inertial_mean_W_kg", "perfect_elastic_storage_W_kg",
+              "zero_elastic_storage_W_kg")
+
+
+def parse_speeds(text: str) -> list[float]:
+    """Speeds (m/s) from "START:STOP:STEP" (STOP included when the steps land on it) or a
+    comma-separated list; a ValueError names the allowed forms and ranges."""
+    allowed = (f"give START:STOP:STEP (for example 0:3:0.25) or a comma-separated list, speeds in "
+               f"[0, {MAX_SPEED_M_S:g}] m/s, at most {MAX_SPEEDS} of them")
+    try:
+        if ":" in text:
+            parts = [float(p) for p in text.split(":")]
+            if len(parts) != 3:
+                raise ValueError
+            start, stop, step = parts
+            if not all(math.isfinite(p) for p in parts) or step <= 0 or stop < start:
+                raise ValueError
+            count = int(math.floor((stop - start) / step + 1e-9)) + 1
+            if count > MAX_SPEEDS:
+                raise ValueError
+            speeds = [start + k * step for k in range(count)]
+        else:
+            speeds = [float(p) for p in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--speeds {text!r}: {allowed}") from None
+    if not speeds or len(speeds) > MAX_SPEEDS or not all(0.0 <= v <= MAX_SPEED_M_S for v in speeds):
+        raise ValueError(f"--speeds {text!r}: {allowed}")
+    return [round(v, 12) for v in speeds]
+
+
+def published_points(sp) -> list[dict]:
+    """The species file's published powers (W/kg) with their source and the speeds (m/s) they
+    stand for: 0 when the sources measured hovering (either cites it), else the species'
+    measured speed range."""
+    from taichi_insect.validation import read_toml
+
+    stats = sp.statistics
+    sources = read_toml(sp.path).get("sources", {})
+    keys = [(k, label) for k, label in (("power_perfect_storage_W_kg", "perfect elastic storage"),
+                                        ("power_zero_storage_W_kg", "no elastic storage"))
+            if stats.get(k) is not None]
+    cited = {k: str(sources.get(f"statistics.{k}", "species file")) for k, _ in keys}
+    hover = any("hover" in text.lower() for text in cited.values())
+    span = [0.0, 0.0] if hover else [float(v) for v in stats["speed_range_m_s"]]
+    out = []
+    for key, label in keys:
+        source = cited[key]
+        out.append({"storage": label, "W_kg": [float(v) for v in stats[key]], "speed_m_s": span,
+                    "source": source})
+    return out
+
+
+def sweep(species, speeds, model: str = "full", progress: bool = True) -> dict:
+    """Trims at each speed (m/s, in the order given), continued from the last converged one; see the
+    module docstring. Returns {species, model, rows: [{speed_m_s, status, limiting, ...}],
+    published, minimum_power_speed_m_s (of the perfect-storage total over the converged rows,
+    None when none converged), all_converged}."""
+    from taichi_insect.physics import trim
+    from taichi_insect.physics.simulator import Simulator
+    from taichi_insect.progress import track
+
+    sp = Simulator([species], [0]).species[0]
+    rows, x0 = [], None
+    for v in track(speeds, f"trim {sp.name}", enabled=progress, unit="speed"):
+        res = trim.solve(species, speed_m_s=v, model=model, x0=x0)
+        row = {"speed_m_s": float(v), "status": res["status"], "limiting": res["limiting"],
+               "iterations": res["iterations"], "residual": res["residual"]}
+        row.update({k: res[k] for k in ROW_KEYS})
+        if res["converged"]:
+            row["power"] = {k: res["power"][k] for k in POWER_KEYS}
+            x0 = [res["frequency_hz"], math.radians(res["stroke_offset_deg"]),
+                  math.radians(res["body_pitch_deg"])]
+        rows.append(row)
+    solved = [r for r in rows if r["status"] == "converged"]
+    best = min(solved, key=lambda r: r["power"]["perfect_elastic_storage_W_kg"]) if solved else None
+    lo, hi = sp.frequency_range_hz
+    return {"species": sp.name, "model": model, "frequency_range_hz": [lo, hi], "rows": rows,
+            "published": published_points(sp),
+            "minimum_power_speed_m_s": None if best is None else best["speed_m_s"],
+            "all_converged": len(solved) == len(rows)}
+
+
+def table_text(result: dict) -> str:
+    """The sweep as a text table, one speed a line (unsolved ones with their bound)."""
+    lines = [f"{result['species']} ({result['model']}): trim and power over speed, frequency range "
+             f"{result['frequency_range_hz'][0]:g}-{result['frequency_range_hz'][1]:g} Hz",
+             f"{'V m/s':>6} {'status':>13} {'f Hz':>9} {'pitch':>7} {'offset':>7} {'plane':>6} "
+             f"{'P_aero':>7} {'P_perf':>7} {'P_zero':>7} (deg; W/kg)"]
+    for r in result["rows"]:
+        head = f"{r['speed_m_s']:6.2f} {r['status']:>13}"
+        if r["status"] != "converged":
+            why = r["limiting"]
+            note = (f"{why['variable']} at its {why['side']} bound {why['bound']:.4g}" if why
+                    else f"residual |Fx|/W {abs(r['residual']['Fx_over_W']):.2g}, "
+                         f"|Fz/W - 1| {abs(r['residual']['Fz_over_W_minus_1']):.2g}")
+            lines.append(f"{head}  ({note})")
+            continue
+        p = r["power"]
+        flag = "" if r["frequency_in_range"] else "  frequency outside the species' range"
+        lines.append(f"{head} {r['frequency_hz']:9.4g} {r['body_pitch_deg']:7.2f} "
+                     f"{r['stroke_offset_deg']:7.2f} {r['stroke_plane_deg']:6.1f} "
+                     f"{p['aerodynamic_W_kg']:7.2f} {p['perfect_elastic_storage_W_kg']:7.2f} "
+                     f"{p['zero_elastic_storage_W_kg']:7.2f}{flag}")
+    if result["minimum_power_speed_m_s"] is not None:
+        lines.append(f"least power (perfect storage) at {result['minimum_power_speed_m_s']:g} m/s")
+    return "\n".join(lines)
+
+
+def curve_arrays(result: dict) -> dict:
+    """(K,) arrays of the converged rows: speed m/s and each power W/kg, for plotting."""
+    solved = [r for r in result["rows"] if r["status"] == "converged"]
+    out = {"speed_m_s": np.array([r["speed_m_s"] for r in solved])}
+    for k in POWER_KEYS:
+        out[k] = np.array([r["power"][k] for r in solved])
+    out["frequency_hz"] = np.array([r["frequency_hz"] for r in solved])
+    out["body_pitch_deg"] = np.array([r["body_pitch_deg"] for r in solved])
+    return out
