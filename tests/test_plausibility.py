@@ -91,11 +91,3 @@ def test_morpho_climbs_above_its_free_flight_trim(morpho_report):
     r = morpho_report
     assert r["free_flight_trim"]["climbs_above_trim"]
     assert r["climb_relative_to_trim_m_s"] > 0.0
-
-
-@pytest.mark.xfail(strict=True, reason="measured: released from the held trim the Morpho sinks (0.40 m/s "
-                   "over "
-                   "3 wingbeats) and 10 % more frequency sinks at 0.29 m/s: the held trim ignores the body's "
-                   "heave and swing (docs/dynamics.md); its free-flight trim needs 10.7 Hz")
-def test_morpho_climbs_above_its_held_trim(morpho_report):
-    assert morpho_report["climb_vz_m_s"] > 0.0
