@@ -30,10 +30,11 @@ from taichi_insect.atomic import write_json
 from taichi_insect.errors import DataFileError
 from taichi_insect.progress import progress_bar
 from taichi_insect.rl.env.success import EpisodeTracker
-from taichi_insect.rl.ppo import allocator, distributed, run_lock
+from taichi_insect.rl.ppo import allocator, distributed, losses, run_lock
 from taichi_insect.rl.ppo import checkpoint as ckpt
 from taichi_insect.rl.ppo import warm_start as warm
 from taichi_insect.rl.ppo.gae import gae, next_values
+from taichi_insect.rl.ppo.learning_rate import learning_rate
 from taichi_insect.rl.ppo.logger import ScalarLogger
 from taichi_insect.rl.ppo.networks import NetworkConfig, action_bound_loss, convs_channels_last
 from taichi_insect.rl.ppo.policy import Policy
@@ -354,71 +355,73 @@ class Trainer:
 
     def update_batch(self, batch: dict) -> dict:
         """The PPO epochs on a flat batch (this rank's shard): "obs" {k: (B, ...)}, "actions" (B, A),
-        "logprobs", "advantages", "returns", "values" (B,). Returns the logged statistics."""
-        ppo, model = self.ppo, self.model
-        b_obs, b_act, b_logp = batch["obs"], batch["actions"], batch["logprobs"]
-        b_adv, b_ret, b_val = batch["advantages"], batch["returns"], batch["values"]
-        clipfracs, stats = [], {}
+        "logprobs", "advantages", "returns", "values" (B,). Returns the logged statistics (the last
+        global minibatch's losses, averaged over ranks)."""
+        ppo = self.ppo
         warmup = self.warm_start.critic_warmup_iterations
         critic_only = 0 < self.iteration <= warmup  # 1-based in train()
-        if warmup:
-            stats["charts/critic_only"] = float(critic_only)
+        clipfracs = []
         for _epoch in range(ppo.update_epochs):
-            for mb in self.minibatches(len(b_logp)):
-                mb_obs = {k: v[mb] for k, v in b_obs.items()}
-                mean = model.action_mean(mb_obs)  # one actor pass for the policy and the bound loss
-                _, newlogp, entropy, newvalue = model.get_action_and_value(mb_obs, b_act[mb], mean=mean)
-                logratio = newlogp - b_logp[mb]
-                ratio = logratio.exp()
-                with torch.no_grad():
-                    old_approx_kl = (-logratio).mean()
-                    approx_kl = ((ratio - 1) - logratio).mean()
-                    clipfracs.append(((ratio - 1.0).abs() > ppo.clip_coef).float().mean().item())
-                mb_adv = b_adv[mb]
-                if ppo.norm_adv and len(mb) > 1:
-                    mb_mean, mb_std = distributed.mean_std(mb_adv)  # of the global minibatch
-                    mb_adv = (mb_adv - mb_mean) / (mb_std + 1e-8)
-                pg_loss = torch.max(-mb_adv * ratio,
-                                    -mb_adv * torch.clamp(ratio, 1 - ppo.clip_coef, 1 + ppo.clip_coef)).mean()
-                if ppo.clip_vloss:
-                    v_unclipped = (newvalue - b_ret[mb]) ** 2
-                    v_clipped = b_val[mb] + torch.clamp(newvalue - b_val[mb], -ppo.clip_coef, ppo.clip_coef)
-                    v_loss = 0.5 * torch.max(v_unclipped, (v_clipped - b_ret[mb]) ** 2).mean()
-                else:
-                    v_loss = 0.5 * ((newvalue - b_ret[mb]) ** 2).mean()
-                ent = entropy.mean()
-                loss = pg_loss - ppo.ent_coef * ent + v_loss * ppo.vf_coef
-                if ppo.action_bound_coef:
-                    bound_loss = action_bound_loss(mean)
-                    loss = loss + ppo.action_bound_coef * bound_loss
-                if critic_only:  # the actor's parameters get no gradient, so Adam leaves them
-                    loss = v_loss * ppo.vf_coef
-                self.optimizer.zero_grad()
-                loss.backward()
-                distributed.sync_grads(model)  # the global minibatch's gradient on every rank
-                torch.nn.utils.clip_grad_norm_(model.parameters(), ppo.max_grad_norm)
-                self.optimizer.step()
-            approx_kl = distributed.all_reduce_mean(approx_kl)  # every rank stops and adapts alike
+            for mb in self.minibatches(len(batch["logprobs"])):
+                last = self.minibatch_step(batch, mb, critic_only)
+                clipfracs.append(last["clipfrac"])
+            approx_kl = distributed.all_reduce_mean(last["approx_kl"])  # every rank stops and adapts alike
             if ppo.target_kl is not None and approx_kl > ppo.target_kl:
                 break
-        var_y = distributed.var(b_ret)
-        explained = float("nan") if var_y == 0 else float(1 - distributed.var(b_ret - b_val) / var_y)
+        stats = {"charts/critic_only": float(critic_only)} if warmup else {}
         if ppo.action_bound_coef:
-            stats["losses/action_bound"] = bound_loss.item()
-        stats.update({"losses/value_loss": v_loss.item(), "losses/policy_loss": pg_loss.item(),
-                      "losses/entropy": ent.item(), "losses/old_approx_kl": old_approx_kl.item(),
+            stats["losses/action_bound"] = last["bound_loss"].item()
+        explained = losses.explained_variance(distributed.var(batch["returns"]),
+                                              distributed.var(batch["returns"] - batch["values"]))
+        stats.update({"losses/value_loss": last["v_loss"].item(),
+                      "losses/policy_loss": last["pg_loss"].item(), "losses/entropy": last["entropy"].item(),
+                      "losses/old_approx_kl": last["old_approx_kl"].item(),
                       "losses/approx_kl": approx_kl.item(), "losses/clipfrac": float(np.mean(clipfracs)),
                       "losses/explained_variance": explained,
-                      "charts/action_std": float(model.actor_logstd.detach().exp().mean())})
-        stats = distributed.mean_of_stats(stats)  # the last global minibatch's, averaged over ranks
-        if ppo.lr_schedule == "adaptive_kl":
-            lr = self.optimizer.param_groups[0]["lr"]
-            if approx_kl > 2 * ppo.desired_kl:
-                lr = max(1e-6, lr / 1.5)
-            elif approx_kl < 0.5 * ppo.desired_kl:
-                lr = min(1e-2, lr * 1.5)
-            self.optimizer.param_groups[0]["lr"] = lr
-        return stats
+                      "charts/action_std": float(self.model.actor_logstd.detach().exp().mean())})
+        self.set_learning_rate(approx_kl)  # adaptive_kl: the next iteration's
+        return distributed.mean_of_stats(stats)
+
+    def set_learning_rate(self, approx_kl: torch.Tensor | None = None) -> None:
+        """Set the networks' learning rate by the schedule (learning_rate.py): before an iteration's
+        rollout (approx_kl None) and after its update (approx_kl: that update's)."""
+        group = self.optimizer.param_groups[0]
+        group["lr"] = learning_rate(self.ppo, self.iteration, self.num_iterations, group["lr"], approx_kl)
+
+    def minibatch_step(self, batch: dict, mb: torch.Tensor, critic_only: bool = False) -> dict:
+        """One gradient step of the PPO loss (losses.py) on the samples `mb` of a flat batch; with
+        critic_only the value loss alone (the actor's parameters get no gradient, so Adam leaves
+        them). Returns the minibatch's losses (tensors), its approximate KLs and clip fraction."""
+        ppo, model = self.ppo, self.model
+        obs = {k: v[mb] for k, v in batch["obs"].items()}
+        mean = model.action_mean(obs)  # one actor pass for the policy and the bound loss
+        _, newlogp, entropy, newvalue = model.get_action_and_value(obs, batch["actions"][mb], mean=mean)
+        logratio = newlogp - batch["logprobs"][mb]
+        ratio = logratio.exp()
+        with torch.no_grad():
+            old_approx_kl, approx_kl = losses.approx_kl(logratio, ratio)
+            clipfrac = losses.clip_fraction(ratio, ppo.clip_coef)
+        adv = batch["advantages"][mb]
+        if ppo.norm_adv and len(mb) > 1:
+            adv = losses.normalised_advantages(adv, *distributed.mean_std(adv))  # of the global minibatch
+        pg_loss = losses.policy_loss(adv, ratio, ppo.clip_coef)
+        v_loss = losses.value_loss(newvalue, batch["returns"][mb], batch["values"][mb],
+                                   ppo.clip_coef if ppo.clip_vloss else None)
+        ent = entropy.mean()
+        loss = losses.total_loss(pg_loss, v_loss, ent, ppo.ent_coef, ppo.vf_coef)
+        out = {"pg_loss": pg_loss, "v_loss": v_loss, "entropy": ent, "old_approx_kl": old_approx_kl,
+               "approx_kl": approx_kl, "clipfrac": clipfrac}
+        if ppo.action_bound_coef:
+            out["bound_loss"] = action_bound_loss(mean)
+            loss = loss + ppo.action_bound_coef * out["bound_loss"]
+        if critic_only:
+            loss = v_loss * ppo.vf_coef
+        self.optimizer.zero_grad()
+        loss.backward()
+        distributed.sync_grads(model)  # the global minibatch's gradient on every rank
+        torch.nn.utils.clip_grad_norm_(model.parameters(), ppo.max_grad_norm)
+        self.optimizer.step()
+        return out
 
     def update_weights(self, terms) -> float:
         """One ascent step on J(w) of reward_weights.py; returns J before the step."""
@@ -477,9 +480,7 @@ class Trainer:
         try:
             while self.iteration < stop:
                 self.iteration += 1
-                if self.ppo.lr_schedule == "anneal":
-                    frac = 1.0 - (self.iteration - 1.0) / self.num_iterations
-                    self.optimizer.param_groups[0]["lr"] = frac * self.ppo.learning_rate
+                self.set_learning_rate()  # anneal: this iteration's
                 ro = self.rollout()
                 stats = self.update(ro)
                 weights_before = self.reward_weights.as_dict()
