@@ -7,7 +7,8 @@ sub-environment, the step at which its first episode ended (-1: still flying at 
 that episode's record (return, raw terms, length, success, collision, termination, time to
 goal, closest approach), plus the policy's action counts. `on_step(k, actions, flying)` is
 called before each env step with the clipped actions (N, A) and the (N,) bool mask of the
-sub-environments still in their first episode.
+sub-environments still in their first episode. The steps are ppo/rollout.py's `unroll`, the
+loop the trainer's rollout runs.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 import torch
 
 from taichi_insect.rl.env.success import EpisodeTracker
+from taichi_insect.rl.ppo.rollout import episode_tracker, unroll
 
 
 @dataclass
@@ -39,14 +41,13 @@ def run_first_episodes(env, policy, steps: int, stochastic: bool = False, seed: 
     """Fly `steps` control steps from the env's current state (reset it first); stop early once
     every first episode has ended when stop_when_done."""
     n = env.num_envs
-    tracker = EpisodeTracker(n, env.task, env.body_length_m(), env.max_steps, env.control_period_s(),
-                             len(env.reward_names))
+    tracker = episode_tracker(env)
     gen = torch.Generator().manual_seed(int(seed))
     flying = torch.ones(n, dtype=torch.bool)
     out = FirstEpisodes(torch.full((n,), -1, dtype=torch.int64), tracker=tracker,
                         actions={"count": 0, "nonfinite": 0, "clipped": 0})
-    obs = env.obs
-    for k in range(int(steps)):
+
+    def act(k, obs):
         action = policy.act(obs, stochastic=stochastic, generator=gen)
         fly = flying.to(action.device)
         out.actions["count"] += int(flying.sum())
@@ -55,21 +56,29 @@ def run_first_episodes(env, policy, steps: int, stochastic: bool = False, seed: 
         action = action.clamp(-1.0, 1.0)
         if on_step is not None:
             on_step(k, action, flying.clone())
-        obs, reward, term, trunc, info = env.step(action)
-        rec = tracker.step(reward, info["reward_terms"], info["distance_m"], info["collision"], term, trunc,
-                           info.get("arrived"))
-        if rec is not None:
-            first = flying[rec["index"]]
-            idx = rec["index"][first]
-            for key, val in rec.items():
-                if key == "index":
-                    continue
-                if key not in out.records:
-                    fill = float("nan") if val.dtype.is_floating_point else 0
-                    out.records[key] = torch.full((n,) + val.shape[1:], fill, dtype=val.dtype)
-                out.records[key][idx] = val[first]
-            out.ended_at[idx] = k + 1
-            flying[idx] = False
-        if stop_when_done and not bool(flying.any()):
-            break
+        return action
+
+    def after_step(k, step):
+        if step.ended is not None:
+            _keep_first(out, flying, step.ended, k + 1)
+        return stop_when_done and not bool(flying.any())
+
+    unroll(env, act, steps, tracker, after_step)
     return out
+
+
+def _keep_first(out: FirstEpisodes, flying: torch.Tensor, rec: dict, step: int) -> None:
+    """Keep the records of the episodes in `rec` (a tracker's, ended at control step `step`) that
+    are their sub-environment's first; those sub-environments stop flying."""
+    n = len(flying)
+    first = flying[rec["index"]]
+    idx = rec["index"][first]
+    for key, val in rec.items():
+        if key == "index":
+            continue
+        if key not in out.records:
+            fill = float("nan") if val.dtype.is_floating_point else 0
+            out.records[key] = torch.full((n,) + val.shape[1:], fill, dtype=val.dtype)
+        out.records[key][idx] = val[first]
+    out.ended_at[idx] = step
+    flying[idx] = False

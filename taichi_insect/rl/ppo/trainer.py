@@ -29,8 +29,7 @@ import torch
 from taichi_insect.atomic import write_json
 from taichi_insect.errors import DataFileError
 from taichi_insect.progress import progress_bar
-from taichi_insect.rl.env.success import EpisodeTracker
-from taichi_insect.rl.ppo import allocator, distributed, losses, run_lock
+from taichi_insect.rl.ppo import allocator, distributed, losses, rollout, run_lock
 from taichi_insect.rl.ppo import checkpoint as ckpt
 from taichi_insect.rl.ppo import warm_start as warm
 from taichi_insect.rl.ppo.gae import gae, next_values
@@ -146,8 +145,7 @@ class Trainer:
         self.minibatch_size = self.local_batch_size // ppo.num_minibatches  # per rank
         self.num_iterations = max(1, ppo.total_timesteps // self.batch_size)
         self.minibatch_generator = distributed.shared_generator(ppo.seed, self.device)  # None: torch's RNG
-        self.tracker = EpisodeTracker(n, env.task, env.body_length_m(), env.max_steps, env.control_period_s(),
-                                      len(env.reward_names))
+        self.tracker = rollout.episode_tracker(env)
         self.iteration, self.global_step = 0, 0
         self.warm_started_from = None
         if distributed.is_main():  # before the first write into the run dir (run_lock.py)
@@ -289,41 +287,12 @@ class Trainer:
                    progress=progress, _resume_data=data, allow_species_mismatch=allow_species_mismatch)
 
     # ------------------------------------------------------------------ one iteration
-    def rollout(self):
-        env, ppo, model, policy = self.env, self.ppo, self.model, self.policy
-        T, n, dev = ppo.num_steps, env.num_envs, self.device
+    def rollout(self) -> dict:
+        """One rollout of num_steps x num_envs steps from the env's current state (rollout.collect)."""
         _use_threads(self.rollout_threads)
-        space = env.single_observation_space
-        buf = {k: torch.zeros((T, n) + space[k].shape, device=dev) for k in space.spaces}
-        actions = torch.zeros((T, n) + env.single_action_space.shape, device=dev)
-        logprobs, values, final_values, rewards = (torch.zeros(T, n, device=dev) for _ in range(4))
-        terms = torch.zeros(T, n, len(env.reward_names), device=dev)
-        terminated, truncated = (torch.zeros(T, n, dtype=torch.bool, device=dev) for _ in range(2))
-        episodes = []
-        obs = env.obs
-        with torch.no_grad():
-            for t in range(T):
-                self.global_step += n * self.world_size
-                distributed.update_norm(self.norm, obs["state"])  # every rank's states
-                o = policy.normalise(obs)
-                for k in buf:
-                    buf[k][t] = o[k]
-                action, logp, _, value = model.get_action_and_value(o)
-                actions[t], logprobs[t], values[t] = action, logp, value
-                obs, reward, term, trunc, info = env.step(action)
-                rewards[t], terms[t], terminated[t], truncated[t] = reward, info["reward_terms"], term, trunc
-                if "final_obs" in info:
-                    mask = info["_final_obs"].to(dev)
-                    fo = policy.normalise({k: v[mask] for k, v in info["final_obs"].items()})
-                    final_values[t, mask] = model.get_value(fo)
-                rec = self.tracker.step(reward, info["reward_terms"], info["distance_m"],
-                                        info["collision"], term, trunc, info.get("arrived"))
-                if rec is not None:
-                    episodes.append(rec)
-            last_value = model.get_value(policy.normalise(obs))
-        return dict(obs=buf, actions=actions, logprobs=logprobs, values=values, final_values=final_values,
-                    rewards=rewards, terms=terms, terminated=terminated, truncated=truncated,
-                    last_value=last_value, episodes=episodes)
+        ro = rollout.collect(self.env, self.policy, self.ppo.num_steps, self.tracker, distributed.update_norm)
+        self.global_step += self.ppo.num_steps * self.env.num_envs * self.world_size
+        return ro
 
     def advantages(self, ro) -> tuple[torch.Tensor, torch.Tensor]:
         """(advantages (T, N), returns (T, N)) of a rollout by GAE. With the time left observed
