@@ -4,11 +4,14 @@ A checkpoint is a dict of plain tensors, dicts, lists, strings and numbers, tagg
 FORMAT and VERSION. It holds the model (actor, critic, normaliser buffers), the optimisers,
 the reward weights, every RNG state (torch, numpy, python), the environment snapshot
 (env.get_state), the episode tracker, the iteration and step counters and the configs.
+A run writes checkpoints/latest.pt (and snapshots iteration_NNNNNN.pt) at the iterations
+`names_due` gives; a resume repairs the run's config.json from it (`repair_config_json`).
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import random
 import re
@@ -18,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from taichi_insect.atomic import temporary_path, write_atomically
+from taichi_insect.atomic import temporary_path, write_atomically, write_json
 from taichi_insect.errors import DataFileError
 
 FORMAT = "taichi_insect.ppo_checkpoint"
@@ -212,3 +215,31 @@ def upgrade_v1(data: dict) -> None:
         h = torch.tensor([float(rw["h"][old[n]]) if n in old else 0.0 for n in names])
         data["reward_weights"] = {"w0": w0, "signs": torch.tensor(signs_of(names)), "h": h}
     data["version"] = VERSION
+
+
+def snapshot_name(iteration: int) -> str:
+    """The file name of the checkpoint kept at an iteration (Trainer.train's snapshot_every)."""
+    return f"iteration_{int(iteration):06d}.pt"
+
+
+def names_due(iteration: int, stop: int, save_every: int, snapshot_every: int | None) -> tuple:
+    """The checkpoints to write after `iteration` (a run that stops at `stop`): latest.pt and the
+    iteration's snapshot at a multiple of snapshot_every; latest.pt alone every save_every
+    iterations and at the stop; none otherwise."""
+    if snapshot_every and iteration % snapshot_every == 0:
+        return ("latest.pt", snapshot_name(iteration))
+    if iteration % save_every == 0 or iteration == stop:
+        return ("latest.pt",)
+    return ()
+
+
+def repair_config_json(run_dir: Path, config: dict) -> None:
+    """On resume, a missing or unreadable RUN/config.json is rewritten from `config` (the checkpoint's)."""
+    path = Path(run_dir) / "config.json"
+    try:
+        json.loads(path.read_text())
+        return
+    except (OSError, ValueError, UnicodeDecodeError):
+        pass
+    write_json(path, config)
+    print(f"resume: {path} was missing or corrupt; rewritten from the checkpoint", file=sys.stderr)

@@ -1,9 +1,11 @@
 """PPO trainer (clipped surrogate, GAE(lambda)) on the environment's device, with run directory,
 checkpoints and exact resume.
 
-One iteration = rollout (num_steps x num_envs, time-major buffers; the env's own rewards) ->
-bootstrap values -> GAE -> update_epochs x num_minibatches PPO steps -> reward-weight step
--> log -> checkpoint every save_every iterations. The trainer knows no reward term: the env
+One iteration (`iterate`) = the schedule's learning rate (learning_rate.py) -> rollout
+(rollout.py: num_steps x num_envs, time-major buffers; the env's own rewards) -> bootstrap values
+-> GAE -> update_epochs x num_minibatches PPO steps (losses.py) -> reward-weight step. Around it
+`train` calls its hooks: the log row (log_rows.py; the distributed gathers in `gather_for_log`),
+the checkpoints due (checkpoint.names_due) and the progress report. The trainer knows no reward term: the env
 computes its named terms and their weighted total (rewards.py); the learnable weights
 (reward_weights.py) read the raw terms from info["reward_terms"] and set the env's weights
 (env.set_reward_weights).
@@ -15,7 +17,6 @@ in one process. Rank 0 alone writes the run directory (docs/distributed.md).
 
 from __future__ import annotations
 
-import json
 import os
 import random
 import sys
@@ -29,7 +30,7 @@ import torch
 from taichi_insect.atomic import write_json
 from taichi_insect.errors import DataFileError
 from taichi_insect.progress import progress_bar
-from taichi_insect.rl.ppo import allocator, distributed, losses, rollout, run_lock
+from taichi_insect.rl.ppo import allocator, distributed, log_rows, losses, rollout, run_lock
 from taichi_insect.rl.ppo import checkpoint as ckpt
 from taichi_insect.rl.ppo import warm_start as warm
 from taichi_insect.rl.ppo.gae import gae, next_values
@@ -61,6 +62,13 @@ def torch_threads(setting: int | None, vision: bool, world_size: int = 1) -> tup
     return setting, setting
 
 
+def seed_everything(seed: int) -> None:
+    """Seed python's `random`, numpy's and torch's global generators."""
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
 def _use_threads(n: int | None) -> None:
     if n and torch.get_num_threads() != n:
         torch.set_num_threads(n)
@@ -85,11 +93,6 @@ def make_env(settings: dict):
     return make(settings["task"], **kw)
 
 
-def snapshot_name(iteration: int) -> str:
-    """The file name of the checkpoint kept at an iteration (Trainer.train's snapshot_every)."""
-    return f"iteration_{int(iteration):06d}.pt"
-
-
 class Trainer:
     """`Trainer(run_dir, ppo, env)` starts a run; `Trainer.resume(run_dir)` continues one.
 
@@ -110,31 +113,51 @@ class Trainer:
         self.rank, self.world_size = distributed.rank(), distributed.world_size()
         self.progress = progress and distributed.is_main()
         if _resume_data is None:
-            seed = ppo.seed + self.rank  # each rank its own action noise; the networks are rank 0's
-            random.seed(seed)
-            np.random.seed(seed)
-            torch.manual_seed(seed)
+            seed_everything(ppo.seed + self.rank)  # each rank its own action noise; the networks are rank 0's
+        self._build_env(env)
+        self.rollout_threads, self.update_threads = torch_threads(
+            ppo.threads, "depth" in self.env.single_observation_space.spaces, self.world_size)
+        _use_threads(self.rollout_threads)
+        self.device = self.env.device
+        self._build_learners()
+        self._size_batches()
+        self.minibatch_generator = distributed.shared_generator(ppo.seed, self.device)  # None: torch's RNG
+        self.tracker = rollout.episode_tracker(self.env)
+        self.iteration, self.global_step = 0, 0
+        self.warm_started_from = None
+        if distributed.is_main():  # before the first write into the run dir (run_lock.py)
+            lock = run_lock.acquire(self.run_dir)
+            weakref.finalize(self, run_lock.release, lock)
+        if _resume_data is not None:
+            self._continue(_resume_data, allow_species_mismatch)
+        else:
+            self._start()
+        self.env.set_reward_weights(self.reward_weights.weights().detach())
+
+    def _build_env(self, env) -> None:
+        """self.env and self.env_settings of the env settings (a dict, None: the defaults) or a built env."""
         if isinstance(env, dict) or env is None:
-            self.env_settings = env_settings_for(env or {}, ppo.seed)
+            self.env_settings = env_settings_for(env or {}, self.ppo.seed)
             self.env = make_env(self.env_settings)
         else:
             self.env = env
             config = getattr(env, "config", None)
             self.env_settings = config.to_dict() if config is not None else {"task": env.task.name}
-        env = self.env
-        self.rollout_threads, self.update_threads = torch_threads(
-            ppo.threads, "depth" in env.single_observation_space.spaces, self.world_size)
-        _use_threads(self.rollout_threads)
-        self.device = env.device
+
+    def _build_learners(self) -> None:
+        """The policy (networks and normaliser), the learnable reward weights, and their optimisers."""
+        env, wl = self.env, self.weight_learning
         self.policy = Policy.build(env, self.network)
         self.model, self.norm = self.policy.model, self.policy.norm
-        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=ppo.learning_rate, eps=1e-5)
-        wl = self.weight_learning
+        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=self.ppo.learning_rate, eps=1e-5)
         self.reward_weights = RewardWeights(env.weights.detach().cpu(), env.reward_names,
                                             [float(x) for x in env.reward_signs], wl.learn,
                                             wl.reg).to(self.device)
         self.weights_optimizer = torch.optim.Adam([self.reward_weights.h], lr=wl.lr)
-        n, T = env.num_envs, ppo.num_steps
+
+    def _size_batches(self) -> None:
+        """The rollout's batch (this rank's and every rank's), the minibatch and the iteration count."""
+        ppo, n, T = self.ppo, self.env.num_envs, self.ppo.num_steps
         self.local_batch_size = n * T  # this rank's rollout
         self.batch_size = self.local_batch_size * self.world_size  # every rank's
         if ppo.num_minibatches > self.local_batch_size:
@@ -144,34 +167,33 @@ class Trainer:
                              "env.num_envs")
         self.minibatch_size = self.local_batch_size // ppo.num_minibatches  # per rank
         self.num_iterations = max(1, ppo.total_timesteps // self.batch_size)
-        self.minibatch_generator = distributed.shared_generator(ppo.seed, self.device)  # None: torch's RNG
-        self.tracker = rollout.episode_tracker(env)
-        self.iteration, self.global_step = 0, 0
-        self.warm_started_from = None
-        if distributed.is_main():  # before the first write into the run dir (run_lock.py)
-            lock = run_lock.acquire(self.run_dir)
-            weakref.finalize(self, run_lock.release, lock)
-        if _resume_data is not None:
-            ckpt.check_species(_resume_data, self.species_fingerprint(), ckpt.resolve(self.run_dir),
-                               allow_species_mismatch)
-            self._load_state(_resume_data)
-            if distributed.is_main():
-                self._repair_config_json()
-            self.logger = ScalarLogger(self.run_dir, self.iteration, self.global_step + 1) \
-                if distributed.is_main() else distributed.NullLogger()
-        else:
-            if env.trim_action is not None:  # start at the hover command: the mean's bias = trim action
-                with torch.no_grad():
-                    self.model.actor.head.bias.copy_(env.trim_action.float().mean(0).to(self.device))
-            if self.warm_start.init_from is not None:
-                self.warm_started_from = warm.apply(self.policy, self.warm_start)
-            distributed.broadcast_params(self.model, self.norm)  # every rank starts from rank 0's networks
-            if distributed.is_main():
-                self.run_dir.mkdir(parents=True, exist_ok=True)
-                write_json(self.run_dir / "config.json", self.config_dict())
-            env.reset(seed=distributed.env_seed(self.env_settings.get("seed", ppo.seed), n))
-            self.logger = ScalarLogger(self.run_dir) if distributed.is_main() else distributed.NullLogger()
-        env.set_reward_weights(self.reward_weights.weights().detach())
+
+    def _start(self) -> None:
+        """A new run: the actor's mean at the trim action, the warm start, rank 0's networks on every
+        rank, config.json, the env's first reset and a fresh log."""
+        env = self.env
+        if env.trim_action is not None:  # start at the hover command: the mean's bias = trim action
+            with torch.no_grad():
+                self.model.actor.head.bias.copy_(env.trim_action.float().mean(0).to(self.device))
+        if self.warm_start.init_from is not None:
+            self.warm_started_from = warm.apply(self.policy, self.warm_start)
+        distributed.broadcast_params(self.model, self.norm)  # every rank starts from rank 0's networks
+        if distributed.is_main():
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            write_json(self.run_dir / "config.json", self.config_dict())
+        env.reset(seed=distributed.env_seed(self.env_settings.get("seed", self.ppo.seed), env.num_envs))
+        self.logger = ScalarLogger(self.run_dir) if distributed.is_main() else distributed.NullLogger()
+
+    def _continue(self, data: dict, allow_species_mismatch: bool) -> None:
+        """A resumed run: the checkpoint's state (its species checked), config.json repaired, the
+        log cut back to the checkpoint's iteration."""
+        ckpt.check_species(data, self.species_fingerprint(), ckpt.resolve(self.run_dir),
+                           allow_species_mismatch)
+        self._load_state(data)
+        if distributed.is_main():
+            ckpt.repair_config_json(self.run_dir, self.config_dict())
+        self.logger = ScalarLogger(self.run_dir, self.iteration, self.global_step + 1) \
+            if distributed.is_main() else distributed.NullLogger()
 
     # ------------------------------------------------------------------ config and state
     def species_fingerprint(self) -> dict:
@@ -194,17 +216,6 @@ class Trainer:
         return {**self.settings(), "env_resolved": full_env, "num_iterations": self.num_iterations,
                 "batch_size": self.batch_size, "world_size": self.world_size,
                 "warm_started_from": self.warm_started_from, "command": " ".join(sys.argv)}
-
-    def _repair_config_json(self):
-        """On resume, a missing or unreadable config.json is rewritten from the checkpoint."""
-        path = self.run_dir / "config.json"
-        try:
-            json.loads(path.read_text())
-            return
-        except (OSError, ValueError, UnicodeDecodeError):
-            pass
-        write_json(path, self.config_dict())
-        print(f"resume: {path} was missing or corrupt; rewritten from the checkpoint", file=sys.stderr)
 
     def state_payload(self) -> dict:
         """The checkpoint's content. With several ranks a collective: "shards" holds every rank's
@@ -406,35 +417,45 @@ class Trainer:
         self.env.set_reward_weights(rw.weights().detach())
         return float(distributed.all_reduce_mean(obj.detach()))
 
-    def _episode_row(self, episodes, ro) -> dict:
-        row = {}
-        if episodes:
-            cat = {k: torch.cat([e[k] for e in episodes]) for k in episodes[0] if k != "index"}
-            ttg = cat["time_to_goal_s"][~torch.isnan(cat["time_to_goal_s"])]
-            row.update({"charts/episodic_return": float(cat["return"].mean()),
-                        "charts/episodic_length": float(cat["length"].double().mean()),
-                        "charts/success_rate": float(cat["success"].double().mean()),
-                        "charts/collision_rate": float(cat["collision"].double().mean()),
-                        "charts/termination_rate": float(cat["terminated"].double().mean()),
-                        "charts/time_to_goal_s": float(ttg.mean()) if len(ttg) else float("nan"),
-                        "charts/episodes": int(len(cat["return"]))})
-            for i, name in enumerate(self.env.reward_names):
-                row[f"episodic/{name}"] = float(cat["terms"][:, i].mean())
-        else:
-            row.update({k: float("nan") for k in ("charts/episodic_return", "charts/episodic_length",
-                                                   "charts/success_rate", "charts/collision_rate",
-                                                   "charts/termination_rate", "charts/time_to_goal_s")})
-            row["charts/episodes"] = 0
-            for name in self.env.reward_names:
-                row[f"episodic/{name}"] = float("nan")
-        w = self.reward_weights.weights().detach()
-        mean_terms = distributed.all_reduce_mean(ro["terms"].reshape(-1, ro["terms"].shape[-1]).mean(0))
-        for i, name in enumerate(self.env.reward_names):
-            row[f"rewards/{name}"] = float(mean_terms[i])
-            row[f"rewards/weighted_{name}"] = float(mean_terms[i] * w[i])
-        return row
-
     # ------------------------------------------------------------------ the loop
+    def iterate(self) -> tuple[dict, dict, dict, float]:
+        """One PPO iteration: the schedule's learning rate, a rollout, the PPO update, the reward
+        weights' step. Returns (the rollout, the update's statistics, the reward weights before
+        their step, the objective J before it)."""
+        self.iteration += 1
+        self.set_learning_rate()  # anneal: this iteration's
+        ro = self.rollout()
+        stats = self.update(ro)
+        weights_before = self.reward_weights.as_dict()
+        objective = self.update_weights(ro["terms"])
+        return ro, stats, weights_before, objective
+
+    def gather_for_log(self, ro) -> tuple[list, torch.Tensor]:
+        """(every rank's records of the episodes that ended in rollout `ro`, the (R,) mean raw reward
+        terms over every rank's rollout): collectives, after the parameters' sync check (DDP_CHECK=1)."""
+        distributed.check_in_sync(self.model, self.norm, self.reward_weights,
+                                  where=f"after iteration {self.iteration}")
+        episodes = distributed.all_gather_list(ro["episodes"])
+        mean_terms = distributed.all_reduce_mean(ro["terms"].reshape(-1, ro["terms"].shape[-1]).mean(0))
+        return episodes, mean_terms
+
+    def log_row(self, ro, stats: dict, weights_before: dict, objective: float, sps: float) -> dict:
+        """The iteration's row of scalars.csv and TensorBoard (log_rows.py for the episode and reward
+        columns)."""
+        episodes, mean_terms = self.gather_for_log(ro)
+        names = self.env.reward_names
+        return {"iteration": self.iteration, "global_step": self.global_step,
+                "charts/learning_rate": self.optimizer.param_groups[0]["lr"], "charts/SPS": sps,
+                **log_rows.episode_columns(episodes, names),
+                **log_rows.reward_columns(mean_terms, self.reward_weights.weights().detach(), names),
+                **stats, **weights_before, "weights/objective": objective}
+
+    def checkpoint(self, stop: int, snapshot_every: int | None) -> None:
+        """Write the checkpoints due after this iteration (checkpoint.names_due)."""
+        names = ckpt.names_due(self.iteration, stop, self.ppo.save_every, snapshot_every)
+        if names:
+            self.save(*names)
+
     def train(self, until_iteration: int | None = None, snapshot_every: int | None = None,
               label: str | None = None) -> dict:
         """Train to `until_iteration` (None: the schedule's end). snapshot_every: also keep the
@@ -448,35 +469,12 @@ class Trainer:
         t0, step0, row = time.perf_counter(), self.global_step, {}
         try:
             while self.iteration < stop:
-                self.iteration += 1
-                self.set_learning_rate()  # anneal: this iteration's
-                ro = self.rollout()
-                stats = self.update(ro)
-                weights_before = self.reward_weights.as_dict()
-                objective = self.update_weights(ro["terms"])
-                distributed.check_in_sync(self.model, self.norm, self.reward_weights,  # DDP_CHECK=1
-                                          where=f"after iteration {self.iteration}")
-                episodes = distributed.all_gather_list(ro["episodes"])  # every rank's, for the log
+                ro, stats, weights_before, objective = self.iterate()
                 sps = (self.global_step - step0) / max(1e-9, time.perf_counter() - t0)
-                row = {"iteration": self.iteration, "global_step": self.global_step,
-                       "charts/learning_rate": self.optimizer.param_groups[0]["lr"], "charts/SPS": sps,
-                       **self._episode_row(episodes, ro), **stats, **weights_before,
-                       "weights/objective": objective}
+                row = self.log_row(ro, stats, weights_before, objective, sps)
                 self.logger.log(row)
-                snapshot = bool(snapshot_every) and self.iteration % snapshot_every == 0
-                if snapshot:
-                    self.save("latest.pt", snapshot_name(self.iteration))
-                elif self.iteration % self.ppo.save_every == 0 or self.iteration == stop:
-                    self.save()
-                if bar is not None:
-                    bar.set_postfix_str(f"steps {self.global_step:,} SPS {sps:.0f} "
-                                        f"return {row['charts/episodic_return']:.2f} "
-                                        f"success {row['charts/success_rate']:.2f}", refresh=False)
-                    bar.update(1)
-                elif self.progress:
-                    print(f"{label}: iter {self.iteration}/{self.num_iterations} step {self.global_step} "
-                          f"SPS {sps:.0f} return {row['charts/episodic_return']:.3f} "
-                          f"success {row['charts/success_rate']:.3f}", file=sys.stderr, flush=True)
+                self.checkpoint(stop, snapshot_every)
+                self._report(bar, label, row)
         except distributed.RankFailure as exc:
             latest = self.run_dir / "checkpoints" / "latest.pt"
             raise distributed.RankFailure(f"{exc}. The last checkpoint ({latest}) is intact: continue with "
@@ -491,3 +489,16 @@ class Trainer:
         return {"run_dir": str(self.run_dir), "iteration": self.iteration, "global_step": self.global_step,
                 "num_iterations": self.num_iterations, "wall_s": time.perf_counter() - t0,
                 "last": {k: v for k, v in row.items() if isinstance(v, (int, float))}}
+
+    def _report(self, bar, label: str, row: dict) -> None:
+        """The iteration on the progress bar, or as a log line on stderr without one."""
+        sps = row["charts/SPS"]
+        if bar is not None:
+            bar.set_postfix_str(f"steps {self.global_step:,} SPS {sps:.0f} "
+                                f"return {row['charts/episodic_return']:.2f} "
+                                f"success {row['charts/success_rate']:.2f}", refresh=False)
+            bar.update(1)
+        elif self.progress:
+            print(f"{label}: iter {self.iteration}/{self.num_iterations} step {self.global_step} "
+                  f"SPS {sps:.0f} return {row['charts/episodic_return']:.3f} "
+                  f"success {row['charts/success_rate']:.3f}", file=sys.stderr, flush=True)
