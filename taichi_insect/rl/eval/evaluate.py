@@ -37,6 +37,77 @@ def _quantiles(x: torch.Tensor) -> dict:
     return {"p10": q[0], "median": q[1], "p90": q[2]}
 
 
+class _StepLog:
+    """What eval keeps of each control step (run_first_episodes' on_step, before the env step):
+    the progress bar, the video recorder's copy, the bodies' positions (for tracks_out), and per
+    species the wing commands and the body motion of the sub-environments still in their first
+    episode."""
+
+    def __init__(self, env, bar, recorder, keep_positions: bool):
+        self.env, self.bar, self.recorder = env, bar, recorder
+        names = env.species_names()
+        self.kinds = sorted(set(names))
+        self.species_of = torch.tensor([self.kinds.index(s) for s in names])
+        self.amp, self.freq = {s: [] for s in self.kinds}, {s: [] for s in self.kinds}
+        self.motion = BodyMotion(env.num_envs)
+        self.positions = [] if keep_positions else None
+
+    def __call__(self, k, action, flying):
+        env, bar, recorder, n = self.env, self.bar, self.recorder, self.env.num_envs
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"episodes done {n - int(flying.sum())}/{n}", refresh=False)
+        if recorder is not None and bool(flying[:recorder.episodes].any()):  # until its episodes end
+            recorder.observe(env)
+        if self.positions is not None:
+            self.positions.append(env.body_positions_m().detach().double().cpu().numpy().copy())
+        commands = env.wing_commands(action)
+        if commands is None:
+            return
+        amp, freq = commands[0].cpu(), commands[1].cpu()
+        for j, s in enumerate(self.kinds):
+            sel = flying & (self.species_of == j)
+            self.amp[s].append(amp[sel].flatten())
+            self.freq[s].append(freq[sel].flatten())
+        self.motion.observe(env.sim, flying)
+
+    def kinematics(self) -> tuple[dict, dict]:
+        """({species: commanded amplitude and frequency, mean and SD, next to the measured ones},
+        {species: body motion summary}) of the species flown (none without a simulator)."""
+        kinematics, motion = {}, {}
+        for sp in self.env.sim.species if self.env.sim is not None else ():
+            if not self.amp.get(sp.name):
+                continue
+            a_m, a_sd = _mean_sd(torch.cat(self.amp[sp.name]))
+            f_m, f_sd = _mean_sd(torch.cat(self.freq[sp.name]))
+            st = sp.statistics
+            kinematics[sp.name] = {
+                "amplitude_mean_deg": a_m, "amplitude_sd_deg": a_sd, "frequency_mean_hz": f_m,
+                "frequency_sd_hz": f_sd, "measured_amplitude_mean_deg": st["amplitude_mean_deg"],
+                "measured_amplitude_sd_deg": st["amplitude_sd_deg"],
+                "measured_frequency_mean_hz": st["frequency_mean_hz"],
+                "measured_frequency_sd_hz": st["frequency_sd_hz"]}
+            motion[sp.name] = self.motion.summary(self.species_of == self.kinds.index(sp.name))
+        return kinematics, motion
+
+
+def _outcomes(cat: dict, env, rw, ended: torch.Tensor) -> dict:
+    """The figures of the first episodes' records `cat` (those that ended): rates, time to goal,
+    closest approach, tracking error, returns (under the learned and the initial weights), length."""
+    ret0 = weighted_reward(cat["terms"], rw.w0, rw.signs) if tuple(rw.names) == tuple(env.reward_names) \
+        else torch.full_like(cat["return"], float("nan"))
+    ttg = cat["time_to_goal_s"][cat["success"]]
+    lengths_m = env.body_length_m().cpu()[ended]
+    return {"success_rate": float(cat["success"].double().mean()),
+            "collision_rate": float(cat["collision"].double().mean()),
+            "termination_rate": float(cat["terminated"].double().mean()),
+            "time_to_goal_s": float(ttg.mean()) if len(ttg) else float("nan"),
+            "closest_approach_m": _quantiles(cat["closest_m"]),
+            "tracking_error_body_lengths": _quantiles(cat["track_error_m"] / lengths_m),
+            "mean_return": float(cat["return"].mean()), "mean_return_initial_weights": float(ret0.mean()),
+            "mean_length_steps": float(cat["length"].double().mean())}
+
+
 def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = None,
              stochastic: bool = False, tracks_out=None, allow_species_mismatch: bool = False,
              progress: bool = False, recorder=None, **overrides) -> dict:
@@ -52,84 +123,34 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
                          seed=int(seed), **overrides)
     policy = Policy.load(path, env, data)
     rw = policy.reward_weights
-    n = env.num_envs
     if tuple(rw.names) == tuple(env.reward_names):
         env.set_reward_weights(rw.weights().detach())
     env.reset(seed=int(seed), options={"randomize_clocks": False})
-    names = env.species_names()
-    kinds = sorted(set(names))
-    species_of = torch.tensor([kinds.index(s) for s in names])
-    cmd_amp, cmd_freq = {s: [] for s in kinds}, {s: [] for s in kinds}
-    motion = BodyMotion(n)
-    positions = []
     steps = int(env.max_steps.max()) + 2
     bar = progress_bar(steps, "eval", enabled=progress, unit="step")
-
-    def on_step(k, action, flying):
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix_str(f"episodes done {n - int(flying.sum())}/{n}", refresh=False)
-        if recorder is not None and bool(flying[:recorder.episodes].any()):  # until its episodes end
-            recorder.observe(env)
-        if tracks_out is not None:
-            positions.append(env.body_positions_m().detach().double().cpu().numpy().copy())
-        commands = env.wing_commands(action)
-        if commands is None:
-            return
-        amp, freq = commands[0].cpu(), commands[1].cpu()
-        for j, s in enumerate(kinds):
-            sel = flying & (species_of == j)
-            cmd_amp[s].append(amp[sel].flatten())
-            cmd_freq[s].append(freq[sel].flatten())
-        motion.observe(env.sim, flying)
-
+    log = _StepLog(env, bar, recorder, tracks_out is not None)
     try:
-        run = run_first_episodes(env, policy, steps, stochastic=stochastic, seed=seed, on_step=on_step)
+        run = run_first_episodes(env, policy, steps, stochastic=stochastic, seed=seed, on_step=log)
         if bar is not None:  # every first episode over: the bar ends full, at the steps flown
             bar.total = bar.n
-            bar.set_postfix_str(f"episodes done {int(run.ended.sum())}/{n}")
+            bar.set_postfix_str(f"episodes done {int(run.ended.sum())}/{env.num_envs}")
     finally:
         close(bar)
     if recorder is not None:
         recorder.finish(env, run)
-    ended = run.ended
-    cat = {k: v[ended] for k, v in run.records.items()}
+    cat = {k: v[run.ended] for k, v in run.records.items()}
     if env.sim is not None:
-        idx = torch.nonzero(ended).flatten()
-        motion.end_episodes(idx, cat["length"], env.control_period_s().cpu()[idx])
-    ret0 = weighted_reward(cat["terms"], rw.w0, rw.signs) if tuple(rw.names) == tuple(env.reward_names) \
-        else torch.full_like(cat["return"], float("nan"))
-    ttg = cat["time_to_goal_s"][cat["success"]]
-    out = {"checkpoint": str(ckpt.resolve(path)), "task": env.task.name,
-           "episodes": int(len(cat["return"])),
+        idx = torch.nonzero(run.ended).flatten()
+        log.motion.end_episodes(idx, cat["length"], env.control_period_s().cpu()[idx])
+    kinematics, motion = log.kinematics()
+    out = {"checkpoint": str(ckpt.resolve(path)), "task": env.task.name, "episodes": int(len(cat["return"])),
            "iteration": int(data["iteration"]), "global_step": int(data["global_step"]), "seed": int(seed),
-           "stochastic": bool(stochastic),
-           "success_rate": float(cat["success"].double().mean()),
-           "collision_rate": float(cat["collision"].double().mean()),
-           "termination_rate": float(cat["terminated"].double().mean()),
-           "time_to_goal_s": float(ttg.mean()) if len(ttg) else float("nan"),
-           "closest_approach_m": _quantiles(cat["closest_m"]),
-           "tracking_error_body_lengths": _quantiles(cat["track_error_m"] / env.body_length_m().cpu()[ended]),
-           "mean_return": float(cat["return"].mean()), "mean_return_initial_weights": float(ret0.mean()),
-           "mean_length_steps": float(cat["length"].double().mean()),
-           "reward_weights": rw.as_dict(), "kinematics": {},
-           "policy_actions": dict(run.actions)}
-    if env.sim is not None:
-        for sp in env.sim.species:
-            if not cmd_amp.get(sp.name):
-                continue
-            a_m, a_sd = _mean_sd(torch.cat(cmd_amp[sp.name]))
-            f_m, f_sd = _mean_sd(torch.cat(cmd_freq[sp.name]))
-            st = sp.statistics
-            out["kinematics"][sp.name] = {
-                "amplitude_mean_deg": a_m, "amplitude_sd_deg": a_sd, "frequency_mean_hz": f_m,
-                "frequency_sd_hz": f_sd, "measured_amplitude_mean_deg": st["amplitude_mean_deg"],
-                "measured_amplitude_sd_deg": st["amplitude_sd_deg"],
-                "measured_frequency_mean_hz": st["frequency_mean_hz"],
-                "measured_frequency_sd_hz": st["frequency_sd_hz"]}
-            out.setdefault("body_motion", {})[sp.name] = motion.summary(species_of == kinds.index(sp.name))
+           "stochastic": bool(stochastic), **_outcomes(cat, env, rw, run.ended),
+           "reward_weights": rw.as_dict(), "kinematics": kinematics, "policy_actions": dict(run.actions)}
+    if motion:
+        out["body_motion"] = motion
     if tracks_out is not None:
-        out["tracks_out"] = write_tracks(tracks_out, positions, run.ended_at.numpy(),
+        out["tracks_out"] = write_tracks(tracks_out, log.positions, run.ended_at.numpy(),
                                          env.control_period_s().cpu().numpy())
     out["wall_s"] = time.perf_counter() - t0
     return out
