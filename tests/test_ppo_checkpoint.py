@@ -150,3 +150,10 @@ def test_vision_run_resumes_exactly_with_its_channels_last_update(tmp_path, monk
     assert resumed.iteration == full.iteration == 4
     for k, v in params(full).items():
         assert torch.equal(v, params(resumed)[k]), k
+
+
+def test_the_checkpoints_due_after_an_iteration():
+    due = [ckpt.names_due(i, stop=7, save_every=3, snapshot_every=None) for i in range(1, 8)]
+    assert due == [(), (), ("latest.pt",), (), (), ("latest.pt",), ("latest.pt",)]  # every 3rd and the stop
+    assert ckpt.names_due(4, stop=7, save_every=3, snapshot_every=2) == ("latest.pt", "iteration_000004.pt")
+    assert ckpt.names_due(5, stop=7, save_every=3, snapshot_every=2) == ()

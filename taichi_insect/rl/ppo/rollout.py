@@ -85,8 +85,8 @@ def collect(env, policy, num_steps: int, tracker: EpisodeTracker, update_norm: C
         return action
 
     def after_step(t, s: Step):
-        rewards[t], terms[t], terminated[t], truncated[t] = s.reward, s.info["reward_terms"], s.terminated, \
-            s.truncated
+        rewards[t], terms[t] = s.reward, s.info["reward_terms"]
+        terminated[t], truncated[t] = s.terminated, s.truncated
         if "final_obs" in s.info:
             mask = s.info["_final_obs"].to(dev)
             fo = policy.normalise({k: v[mask] for k, v in s.info["final_obs"].items()})

@@ -149,6 +149,7 @@ class Trainer:
         env, wl = self.env, self.weight_learning
         self.policy = Policy.build(env, self.network)
         self.model, self.norm = self.policy.model, self.policy.norm
+        # the schedule's start value; set_learning_rate (learning_rate.py) alone moves it
         self.optimizer = torch.optim.Adam(self.model.parameters(), lr=self.ppo.learning_rate, eps=1e-5)
         self.reward_weights = RewardWeights(env.weights.detach().cpu(), env.reward_names,
                                             [float(x) for x in env.reward_signs], wl.learn,
