@@ -217,7 +217,7 @@ def test_symmetric_actions_are_bounded_mean_and_difference_pairs(f32):
 
 
 def test_observed_target_displacement_is_capped_in_length_not_direction(f32):
-    from taichi_insect.rl.env.vector_env import rotate_into_body
+    from taichi_insect.rl.env.body_frame import rotate_into_body
 
     env = make(task="avoid", num_envs=3, vision=False, target_observation_max_m=0.5)
     obs, _ = env.reset(seed=0)
@@ -317,8 +317,8 @@ def test_spawn_speed_starts_level_flight_at_the_trim_of_that_speed(f32):
                                torch.full((3,), math.radians(sol["body_pitch_deg"]), dtype=torch.float64),
                                atol=1e-5, rtol=0)
     a = env.trim_action.clone()
-    a[:, 2:4] = (2 * (sol["frequency_hz"] - env.f_lo) / env.f_span - 1).float()
-    a[:, 4:6] = math.radians(sol["stroke_offset_deg"]) / env.offset_range
+    a[:, 2:4] = (2 * (sol["frequency_hz"] - env.ranges.f_lo) / env.ranges.f_span - 1).float()
+    a[:, 4:6] = math.radians(sol["stroke_offset_deg"]) / env.ranges.offset_range
     for _ in range(3):  # 12 wingbeats at the trim of that speed
         obs, *_ = env.step(a.float())
     assert float((env.sim.velocity.double().norm(dim=-1) - speed).abs().max()) < 0.05 * speed

@@ -168,6 +168,18 @@ class Simulator:
             teth = torch.as_tensor(pick(tethered, np.zeros(len(sel))) > 0.5)
             self.free[idx] = (~teth).to(torch.int32).to(self.device)
 
+    def park(self, mask):
+        """Park the insects where mask (N,) bool at the origin, at rest, level (their state
+        zeroed, a unit quaternion), keeping the batch finite until they are reset; the others'
+        state is untouched."""
+        mask = torch.as_tensor(mask, device=self.device)
+        self.state[mask] = torch.nan_to_num(self.state[mask], nan=0.0) * 0.0
+        self.state[mask, L.QW] = 1.0
+
+    def finite(self) -> torch.Tensor:
+        """(N,) bool: the insects whose state is finite in every column."""
+        return torch.isfinite(self.state).all(-1)
+
     # ------------------------------------------------------------------ the step
     def set_commands(self, amplitude=None, frequency=None, stroke_offset=None):
         """Commanded amplitude (N, 2) rad, frequency (N, 2) Hz and stroke-mean offset (N, 2)

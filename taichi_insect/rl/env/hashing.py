@@ -8,6 +8,7 @@ whatever N is. SplitMix64 finaliser (Steele, Lea & Flood 2014) on int64 torch te
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 _M1 = -4658895280553007687  # 0xBF58476D1CE4E5B9 as int64
@@ -34,3 +35,13 @@ def uniform(seed: torch.Tensor, episode: torch.Tensor, draws: int, stream: int =
     k = torch.arange(draws, dtype=torch.int64, device=seed.device).reshape(1, -1)
     key = mix64(mix64(mix64(seed) ^ episode) ^ (k + (stream << 20)))
     return _srl(key, 11).to(torch.float64) / float(1 << 53)
+
+
+def check_seed(seed, num_envs: int = 1) -> int:
+    """A seed as an int in [0, 2^63 - num_envs) (sub-environment i gets seed + i), else a
+    ValueError naming what is allowed (bools, floats, strings and NaN are refused)."""
+    ok = isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_))
+    if not ok or not 0 <= int(seed) < 2**63 - num_envs:
+        raise ValueError(f"seed must be an integer in [0, 2^63 - num_envs) = [0, {2**63 - num_envs}); "
+                         f"got {seed!r}")
+    return int(seed)

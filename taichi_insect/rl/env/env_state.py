@@ -1,0 +1,32 @@
+"""The snapshot of an `InsectVectorEnv` for exact resume: the simulator's tensors, the env's
+episode tensors and its counters (what `get_state` returns and `set_state` continues from)."""
+
+from __future__ import annotations
+
+SIM_TENSORS = ("state", "wingbeat", "diag", "time", "free", "external")
+ENV_TENSORS = ("targets", "steps", "episode", "seeds", "prev_vel", "prev_omega", "accel", "omega_dot",
+               "weights", "reached")
+
+
+def snapshot(env) -> dict:
+    """{"sim.<name>": tensor, "env.<name>": tensor, "counts": {name: int}} (clones)."""
+    out = {f"sim.{k}": getattr(env.sim, k).clone() for k in SIM_TENSORS}
+    out.update({f"env.{k}": getattr(env, k).clone() for k in ENV_TENSORS})
+    out["counts"] = {k: int(v) for k, v in env.counts.items()}
+    return out
+
+
+def restore(env, state: dict):
+    """Copy a snapshot into env (its observation is then to be rebuilt)."""
+    for k in SIM_TENSORS:
+        saved, target = state[f"sim.{k}"], getattr(env.sim, k)
+        if k == "diag" and saved.shape[1:] != target.shape[1:]:  # v1 runs saved 18 columns
+            target.zero_()
+            target[:, :saved.shape[1]].copy_(saved)
+        else:
+            target.copy_(saved)
+    for k in ENV_TENSORS:
+        if f"env.{k}" in state or k != "reached":  # runs before env-owned rewards had no `reached`
+            setattr(env, k, state[f"env.{k}"].clone().to(env.device))
+    env.counts = dict(state["counts"])
+    env.has_reset = True  # a restored env continues where the saved one was

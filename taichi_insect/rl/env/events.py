@@ -1,0 +1,131 @@
+"""Event terms: what happens to the insects an env resets (by mask, the same step).
+
+A reset draws its random numbers once (`draw_reset`: counter-based uniforms keyed by each
+sub-environment's seed and episode, hashing.py) and then runs the env's reset events in the
+order of `TERMS`:
+- spawn: each insect at a point uniform in one of the scene's spawn boxes (the task's start
+  height above it), yaw uniform in +-0.25 rad where the task turns it (else facing +x), the
+  wingbeat at a random phase; at rest with the hover trim's body pitch where solved (else the
+  species' flight pitch), or, with spawn_speed_m_s, in level flight along the heading at the
+  trim of that speed (its pitch, and its frequency within the species' range, on both sides).
+- targets: the task's targets over the episode (tasks.py) from the start point.
+- reset: the episode's bookkeeping: the step counter (on the first reset a random part of
+  the first half of the episode, to desynchronise the batch), the dynamics estimates, the
+  arrival flag and the episode count.
+Adding a term: a function (env, ResetDraw) and a line in TERMS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from taichi_insect.rl.env import hashing
+from taichi_insect.rl.env.trim_commands import in_range_hz, trim_command
+
+
+@dataclass(frozen=True)
+class SpawnState:
+    """Per insect (N,) NumPy: the spawn body pitch (rad), speed (m/s) and wingbeat frequency (Hz)."""
+
+    pitch: np.ndarray
+    speed: np.ndarray
+    frequency: np.ndarray
+
+
+def spawn_state(species, speeds_m_s, trims, species_index, model, kinematics, dynamics) -> SpawnState:
+    """SpawnState of the species (speeds_m_s: the spawn speed of each; trims: each one's hover
+    trim_command), the trim at the spawn speed solved where it is not 0."""
+    at_speed = [t if v == 0 else trim_command(s.path, model, kinematics, dynamics, v)
+                for t, s, v in zip(trims, species, speeds_m_s)]
+    pitch = np.array([s.body_pitch_rad if t[2] is None else t[2] for t, s in zip(at_speed, species)])
+    freq = np.array([in_range_hz(t[0], s) if v > 0 else s.baseline_frequency_hz
+                     for t, s, v in zip(at_speed, species, speeds_m_s)])
+    return SpawnState(pitch[species_index], np.array(speeds_m_s)[species_index], freq[species_index])
+
+
+@dataclass(frozen=True)
+class ResetDraw:
+    """One reset's draws: mask (N,) bool, idx (M,) its insects (tensor) and sel (M,) (NumPy), u
+    (M, 8) uniforms, start (M, 3) world m, yaw (M,) rad; clock_offset: desynchronise the clocks."""
+
+    mask: torch.Tensor
+    idx: torch.Tensor
+    sel: np.ndarray
+    u: np.ndarray
+    start: np.ndarray
+    yaw: np.ndarray
+    clock_offset: bool
+
+
+def draw_reset(env, mask: torch.Tensor, clock_offset: bool) -> ResetDraw | None:
+    """The draws of a reset of the insects where mask (None when there are none)."""
+    idx = torch.nonzero(mask).flatten()
+    if len(idx) == 0:
+        return None
+    u = hashing.uniform(env.seeds[idx], env.episode[idx], 8).cpu().numpy()
+    scene = env.scene
+    boxes = scene.spawns if len(scene.spawns) else np.stack([[scene.bounds_min, scene.bounds_max]])
+    pick = np.minimum((u[:, 4] * len(boxes)).astype(int), len(boxes) - 1)
+    lo, hi = boxes[pick, 0], boxes[pick, 1]
+    start = lo + u[:, 5:8] * (hi - lo) + np.array([0.0, 0.0, env.task.start_height_m])
+    yaw = (u[:, 3] - 0.5) * 0.5 if env.task.random_yaw else np.zeros(len(idx))
+    return ResetDraw(mask, idx, idx.cpu().numpy(), u, start, yaw, clock_offset)
+
+
+def spawn(env, d: ResetDraw):
+    n, sel = env.num_envs, d.sel
+    pos, yaw, phase, velocity = np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros((n, 3))
+    pos[sel], yaw[sel], phase[sel] = d.start, d.yaw, d.u[:, 2]
+    v0 = env.spawn.speed[sel]
+    velocity[sel] = np.stack([v0 * np.cos(d.yaw), v0 * np.sin(d.yaw), np.zeros_like(v0)], 1)
+    env.sim.reset(mask=d.mask, position=pos, pitch=env.spawn.pitch, yaw=yaw, phase=phase, velocity=velocity,
+                  frequency=np.repeat(env.spawn.frequency[:, None], 2, 1))
+
+
+def targets(env, d: ResetDraw):
+    times = np.arange(env.t_max + 1)[None] * env.period.cpu().numpy()[d.sel][:, None]
+    names = env.species_names()
+    tgt = env.task.targets(d.start, times, env.speeds[d.sel], d.u, env.scene, env.config, env.task_data,
+                           [names[i] for i in d.sel])
+    env.targets[d.idx] = torch.as_tensor(tgt, dtype=env.targets.dtype, device=env.device)
+
+
+def reset(env, d: ResetDraw):
+    idx = d.idx
+    if d.clock_offset:
+        first = d.u[:, 0] * env.max_steps[idx].cpu().numpy() * 0.5
+        env.steps[idx] = torch.as_tensor(first.astype(np.int64), device=env.device)
+    else:
+        env.steps[idx] = 0
+    env.prev_vel[idx] = env.sim.velocity[idx].double()
+    env.prev_omega[idx] = env.sim.angular_velocity[idx].double()
+    env.accel[idx] = 0.0
+    env.omega_dot[idx] = 0.0
+    env.reached[idx] = False
+    env.episode[idx] += 1
+
+
+TERMS = {"spawn": spawn, "targets": targets, "reset": reset}
+
+
+def reset_mask(options: dict | None, num_envs: int, device) -> torch.Tensor:
+    """(N,) bool: the insects a reset(options=...) resets, options["reset_mask"] (a bool tensor
+    of shape (N,)) or all; else a ValueError."""
+    if not (options and "reset_mask" in options):
+        return torch.ones(num_envs, dtype=torch.bool, device=device)
+    mask = torch.as_tensor(options["reset_mask"], device=device)
+    if mask.dtype != torch.bool or tuple(mask.shape) != (num_envs,):
+        raise ValueError(f"options['reset_mask'] must be a bool tensor of shape ({num_envs},); "
+                         f"got {mask.dtype} {tuple(mask.shape)}")
+    return mask
+
+
+def run_reset_events(env, mask: torch.Tensor, clock_offset: bool = False):
+    """Reset the insects where mask (N,) bool: one draw, then every reset event in order."""
+    d = draw_reset(env, mask, clock_offset)
+    if d is not None:
+        for fn in TERMS.values():
+            fn(env, d)

@@ -1,0 +1,165 @@
+"""Observation terms: the parts of the observation, each a function of the env after a step.
+
+`observation["state"]` (N, S) float32 is the concatenation, in the order of `TERMS`, of the
+state terms the env's config names (non-finite values read as 0); an image term fills its
+own key. The terms (frames: body = the insect's, world = the scene's):
+- target (3, m): displacement to the target in the body frame, its length capped at
+  `target_observation_max_m` (0: no cap) with the direction kept, so that a far goal reads as
+  a waypoint at that distance. The paper's d.
+- body_angles (3, rad): roll, pitch (nose up), yaw. The paper's b.
+- velocity (3, m/s, body). The paper's v.
+- acceleration (3, m/s^2, body): the mean over the last control interval. The paper's a.
+- angular_velocity (3, rad/s, body).
+- commands (4 or 6): the current commands A_l, A_r, f_l, f_r mapped to [-1, 1], and with an
+  action set that commands them the stroke-mean offsets o_l, o_r / offset range.
+- phase (4): cos and sin of 2 pi x the left and the right wingbeat phase: where in the
+  wingbeat the next command will act.
+- time_left (1): the fraction of the episode left, 1 - step / time limit in [0, 1].
+- target_velocity (3, m/s, body): the target's velocity over the control interval ahead.
+- depth (image, (N, 1, H, W) in [0, 1], 1 = nothing within range): the depth camera's
+  image, rendered in place; on when the env's vision is.
+The paper's state is (target, body_angles, velocity, acceleration). Adding a term: a function
+(env, frame) -> (N, size) float64 and a line in TERMS.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from taichi_insect.physics.kinematics import AMP_CMD, FREQ_CMD, OFF_CMD, PHASE
+from taichi_insect.rl.env.body_frame import euler_angles, rotate_into_body, rotation_matrices
+
+
+@dataclass(frozen=True)
+class BodyFrame:
+    """What several terms share in one observation: q (N, 4) float64 body->world quaternions,
+    r (N, 3, 3) their rotation matrices, render_mask (N,) bool or None (images: render only
+    these, the others' images being current)."""
+
+    q: torch.Tensor
+    r: torch.Tensor
+    render_mask: torch.Tensor | None = None
+
+
+def target(env, f: BodyFrame) -> torch.Tensor:
+    d = rotate_into_body(f.q, env.target_m() - env.sim.position.double(), f.r)
+    cap = env.config.target_observation_max_m
+    if cap > 0:
+        d = d * torch.clamp(cap / d.norm(dim=-1, keepdim=True).clamp(min=1e-12), max=1.0)
+    return d
+
+
+def body_angles(env, f: BodyFrame) -> torch.Tensor:
+    return euler_angles(f.q)
+
+
+def velocity(env, f: BodyFrame) -> torch.Tensor:
+    return rotate_into_body(f.q, env.sim.velocity.double(), f.r)
+
+
+def acceleration(env, f: BodyFrame) -> torch.Tensor:
+    return rotate_into_body(f.q, env.accel, f.r)
+
+
+def angular_velocity(env, f: BodyFrame) -> torch.Tensor:
+    return env.sim.angular_velocity.double()
+
+
+def commands(env, f: BodyFrame) -> torch.Tensor:
+    wb, r = env.sim.wingbeat.double(), env.ranges
+    parts = [2 * (wb[..., AMP_CMD] - r.amp_lo) / r.amp_span - 1,
+             2 * (wb[..., FREQ_CMD] - r.f_lo) / r.f_span - 1]
+    if env.action_term.offsets:
+        parts.append(wb[..., OFF_CMD] / r.offset_range)
+    return torch.cat(parts, -1)
+
+
+def phase(env, f: BodyFrame) -> torch.Tensor:
+    angle = 2 * math.pi * env.sim.wingbeat[..., PHASE].double()
+    return torch.cat([torch.cos(angle), torch.sin(angle)], -1)
+
+
+def time_left(env, f: BodyFrame) -> torch.Tensor:
+    return env.time_left()[:, None]
+
+
+def target_velocity(env, f: BodyFrame) -> torch.Tensor:
+    return rotate_into_body(f.q, env.target_velocity(), f.r)
+
+
+def depth(env, f: BodyFrame) -> None:
+    env.camera.render_pose(env.sim.state, mask=f.render_mask)
+
+
+@dataclass(frozen=True)
+class ObservationTerm:
+    """One named term: its width in `state` for the env (0 for an image term), its function,
+    whether it is one of the paper's and whether it is an image (a key of its own)."""
+
+    name: str
+    size: Callable
+    fn: Callable
+    paper: bool = False
+    image: bool = False
+
+
+TERMS = {t.name: t for t in (
+    ObservationTerm("target", lambda env: 3, target, paper=True),
+    ObservationTerm("body_angles", lambda env: 3, body_angles, paper=True),
+    ObservationTerm("velocity", lambda env: 3, velocity, paper=True),
+    ObservationTerm("acceleration", lambda env: 3, acceleration, paper=True),
+    ObservationTerm("angular_velocity", lambda env: 3, angular_velocity),
+    ObservationTerm("commands", lambda env: 6 if env.action_term.offsets else 4, commands),
+    ObservationTerm("phase", lambda env: 4, phase),
+    ObservationTerm("time_left", lambda env: 1, time_left),
+    ObservationTerm("target_velocity", lambda env: 3, target_velocity),
+    ObservationTerm("depth", lambda env: 0, depth, image=True),
+)}
+PAPER_STATE = tuple(n for n, t in TERMS.items() if t.paper)
+DEFAULT_STATE = (*PAPER_STATE, "angular_velocity", "commands")
+
+
+def term_names(names) -> tuple:
+    """The named terms in the registry's order (the order of `state`), else a ValueError."""
+    unknown = sorted(set(names) - set(TERMS))
+    if unknown:
+        raise ValueError(f"observation term {unknown[0]!r} unknown; allowed: {', '.join(TERMS)}")
+    return tuple(n for n in TERMS if n in names)
+
+
+def observation_terms(config) -> tuple:
+    """The terms an env config observes."""
+    names = set(PAPER_STATE if config.paper_state else DEFAULT_STATE)
+    for flag, name in (("observe_phase", "phase"), ("observe_time", "time_left"),
+                       ("observe_target_velocity", "target_velocity")):
+        if getattr(config, flag):
+            names.add(name)
+    if config.vision_on:
+        names.add("depth")
+    return term_names(names)
+
+
+def single_space(env, names) -> gym.spaces.Dict:
+    """The observation space of one insect: "state" (S,) and "depth" (1, H, H) with the depth term."""
+    spaces = {"state": gym.spaces.Box(-np.inf, np.inf, (sum(TERMS[n].size(env) for n in names),), np.float32)}
+    if "depth" in names:
+        h = env.camera.depth.shape[-1]
+        spaces["depth"] = gym.spaces.Box(0.0, 1.0, (1, h, h), np.float32)
+    return gym.spaces.Dict(spaces)
+
+
+def observe(env, names, render_mask=None):
+    """Every insect's observation into env.obs (in place); images render only `render_mask`."""
+    q = env.sim.quaternion.double()
+    frame = BodyFrame(q, rotation_matrices(q), render_mask)
+    state = torch.cat([TERMS[n].fn(env, frame) for n in names if not TERMS[n].image], -1)
+    env.obs["state"].copy_(torch.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0))
+    for n in names:
+        if TERMS[n].image:
+            TERMS[n].fn(env, frame)

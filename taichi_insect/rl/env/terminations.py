@@ -1,0 +1,98 @@
+"""Termination terms: what ends an episode before its time limit (terminated, not truncated).
+
+Each term of `TERMS` is a function of the step's `StepOutcome` giving (N,) bool:
+- collision: the body touched an obstacle or the ground (failure).
+- out_of_bounds: the body left the scene's bounds (failure).
+- divergence: a non-finite state, |v| > max_speed_m_s or |omega| > max_rate_rad_s (failure;
+  the insect is parked at the origin until its reset, `Simulator.park`).
+- arrival: the first step within the reach radius where no failure ended the episode
+  (`end_at_target`, reach tasks): the episode ends there as a success (info["arrived"]).
+Failures end the episode before the reward is paid (the reward's `terminated`); the others
+after it. The truncation is the task's time limit. Adding a term: a function and a line in TERMS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+
+
+def diverged(sim, max_speed_m_s: float, max_rate_rad_s: float) -> torch.Tensor:
+    """(N,) bool: the insects whose state is non-finite, or faster than max_speed_m_s (m/s), or
+    turning faster than max_rate_rad_s (rad/s)."""
+    bad = ~sim.finite()
+    bad |= sim.velocity.norm(dim=-1) > max_speed_m_s
+    bad |= sim.angular_velocity.norm(dim=-1) > max_rate_rad_s
+    return bad
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """What the terms read after the physics of a step: contacts (scenes.collision's, .contact
+    and .out_of_bounds (N,) bool), diverged (N,) bool, first_reach (N,) bool (the first step of
+    the episode within the reach radius) and failed (N,) bool (the failures, once known)."""
+
+    contacts: object
+    diverged: torch.Tensor
+    first_reach: torch.Tensor | None = None
+    failed: torch.Tensor | None = None
+
+
+def collision(o: StepOutcome) -> torch.Tensor:
+    return o.contacts.contact
+
+
+def out_of_bounds(o: StepOutcome) -> torch.Tensor:
+    return o.contacts.out_of_bounds
+
+
+def divergence(o: StepOutcome) -> torch.Tensor:
+    return o.diverged
+
+
+def arrival(o: StepOutcome) -> torch.Tensor:
+    return o.first_reach & ~o.failed
+
+
+@dataclass(frozen=True)
+class TerminationTerm:
+    """One named term: its function and whether it ends the episode as a failure."""
+
+    name: str
+    fn: Callable[[StepOutcome], torch.Tensor]
+    failure: bool = True
+    needs_target: bool = False
+    """Only for tasks with one fixed target to reach (Task.reaches_target)."""
+
+
+TERMS = {t.name: t for t in (
+    TerminationTerm("collision", collision),
+    TerminationTerm("out_of_bounds", out_of_bounds),
+    TerminationTerm("divergence", divergence),
+    TerminationTerm("arrival", arrival, failure=False, needs_target=True),
+)}
+DEFAULT_TERMS = ("collision", "out_of_bounds", "divergence")
+
+
+def term_names(names) -> tuple:
+    """The named terms in the registry's order, else a ValueError naming the allowed."""
+    unknown = sorted(set(names) - set(TERMS))
+    if unknown:
+        raise ValueError(f"termination term {unknown[0]!r} unknown; allowed: {', '.join(TERMS)}")
+    return tuple(n for n in TERMS if n in names)
+
+
+def termination_terms(config) -> tuple:
+    """The terms an env config ends episodes by."""
+    return term_names(DEFAULT_TERMS + (("arrival",) if config.end_at_target else ()))
+
+
+def any_of(names, outcome: StepOutcome, failure: bool) -> torch.Tensor:
+    """(N,) bool: the OR of the named terms that are (failure=True) or are not failures."""
+    out = torch.zeros_like(outcome.diverged)
+    for n in names:
+        if TERMS[n].failure == failure:
+            out = out | TERMS[n].fn(outcome)
+    return out
