@@ -117,6 +117,19 @@ def test_diverged_insect_is_reset_and_counted_without_poisoning_the_batch(f32):
     assert torch.isfinite(env.sim.state).all()
 
 
+def test_simulator_park_rests_the_masked_insects_at_the_origin_and_leaves_the_others(f32):
+    env = make(task="hover", num_envs=3)
+    env.reset(seed=0)
+    env.sim.state[1, 7:10] = float("inf")
+    before = env.sim.state.clone()
+    env.sim.park(torch.tensor([False, True, False]))
+    assert env.sim.finite().tolist() == [True, True, True]
+    assert torch.equal(env.sim.state[[0, 2]], before[[0, 2]])
+    want = torch.zeros(L.N_STATE, dtype=before.dtype)
+    want[L.QW] = 1.0
+    assert torch.equal(env.sim.state[1], want)
+
+
 @pytest.mark.parametrize("task", TASKS)
 def test_thousand_steps_of_random_extreme_and_nan_actions(f32, task):
     env = make(task=task, num_envs=2, species=("hoverfly", "morpho"), image_size=8)

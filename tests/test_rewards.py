@@ -208,6 +208,33 @@ def test_an_arrival_is_a_success_and_finish_needs_end_at_target():
         EnvConfig(task="hover", end_at_target=True)
 
 
+def test_the_tracker_given_the_envs_reached_keeps_the_records_it_computes_from_the_distance(f32):
+    """The env's on-device `reached` (info["reached"]) against the tracker's own comparison of the
+    observed distance with the reach radius: the same records over episodes that reach."""
+    from taichi_insect.rl import make
+    from taichi_insect.rl.env.success import EpisodeTracker
+
+    env = make("goal", num_envs=4, species=("hoverfly",), goal_radius_m=0.05, end_at_target=True)
+    trackers = [EpisodeTracker(4, env.task, env.body_length_m(), env.max_steps, env.control_period_s(),
+                               len(env.reward_names)) for _ in range(2)]
+    env.reset(seed=3)
+    gen, reached, records = torch.Generator().manual_seed(0), 0, [[], []]
+    for _ in range(40):
+        a = env.trim_action.float() + 0.3 * torch.randn(4, env.n_actions, generator=gen)
+        _, reward, term, trunc, info = env.step(a)
+        reached += int(info["reached"].sum())
+        args = (reward, info["reward_terms"], info["distance_m"], info["collision"], term, trunc,
+                info["arrived"])
+        for tracker, out, kw in zip(trackers, records, ({"reached": info["reached"]}, {})):
+            rec = tracker.step(*args, **kw)
+            out += [] if rec is None else [rec]
+    assert reached > 0 and len(records[0]) > 0
+    for a, b in zip(*records):
+        for key in a:
+            torch.testing.assert_close(a[key], b[key], rtol=0, atol=0, equal_nan=True)
+    assert len(records[0]) == len(records[1])
+
+
 def test_reward_terms_the_task_cannot_have_and_unknown_terms_are_refused():
     from taichi_insect.rl.env.config import EnvConfig
 

@@ -85,11 +85,15 @@ def run_case(settings: dict) -> dict:
         out["steps"].append(_clone({"obs": obs, "reward": reward, "terminated": term, "truncated": trunc,
                                     "info": info}))
         rec = tracker.step(reward, info["reward_terms"], info["distance_m"], info["collision"], term, trunc,
-                           info.get("arrived"))
+                           info.get("arrived"), **({"reached": info["reached"]} if "reached" in info else {}))
         out["records"].append(_clone(rec))
     out["state"] = _clone(env.get_state())
     out["tracker"] = _clone(tracker.state_dict())
     return out
+
+
+ADDED_INFO = ("reached",)
+"""info keys the env returns since the first fingerprints were taken (left out of the comparison)."""
 
 
 def differences(a, b, where="") -> list:
@@ -101,6 +105,8 @@ def differences(a, b, where="") -> list:
                             if b.is_floating_point() else b)
         return [] if ok else [where]
     if isinstance(a, dict) and isinstance(b, dict):
+        if where.endswith(".info"):
+            b = {k: v for k, v in b.items() if k in a or k not in ADDED_INFO}
         if set(a) != set(b):
             return [f"{where} keys {sorted(set(a) ^ set(b))}"]
         return [d for k in a for d in differences(a[k], b[k], f"{where}.{k}")]

@@ -42,11 +42,15 @@ class EpisodeTracker:
         """(N,) bool: the episodes that came within the reach radius (2 L) for the first time at
         the last `step` (transient: not part of the saved state)."""
 
-    def step(self, reward, terms, distance, collision, terminated, truncated, arrived=None) -> dict | None:
+    def step(self, reward, terms, distance, collision, terminated, truncated, arrived=None,
+             reached=None) -> dict | None:
         """All (N,) (terms (N, K)) tensors of one env step; None when no episode ended. arrived
         (N,) bool: episodes that ended at their target (env info["arrived"], `end_at_target`):
         terminated, but ended as the time limit would have ended them (their success rule reads
-        them as reaching the limit; their record's `terminated` is False)."""
+        them as reaching the limit; their record's `terminated` is False). reached (N,) bool:
+        the episodes within the reach radius at this step or an earlier one, as the env decided
+        on its device (info["reached"]); without it (an env that does not say) the tracker
+        compares the distance with the radius itself."""
         reward, terms, d = reward.double().cpu(), terms.double().cpu(), distance.double().cpu()
         terminated, truncated = terminated.cpu(), truncated.cpu()
         if arrived is not None:
@@ -55,7 +59,7 @@ class EpisodeTracker:
         self.length += 1
         self.ret += reward
         self.terms += terms
-        near = d < REACH_RADIUS_BODY_LENGTHS * self.body_length
+        near = d < REACH_RADIUS_BODY_LENGTHS * self.body_length if reached is None else reached.cpu()
         self.just_reached = ~self.reached & near
         self.first_reach = torch.where(self.just_reached, self.length, self.first_reach)
         self.reached |= near

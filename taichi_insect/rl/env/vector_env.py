@@ -172,7 +172,8 @@ class InsectVectorEnv(FlightVectorEnv):
         self.counts["collisions"] += int((contacts.contact & ~diverged).sum())
         self.counts["out_of_bounds"] += int((contacts.out_of_bounds & ~diverged).sum())
         info = {"reward_terms": self.terms, "counts": dict(self.counts), "diverged": diverged,
-                "collision": contacts.contact, "distance_m": distance.float(), "arrived": arrived}
+                "collision": contacts.contact, "distance_m": distance.float(), "arrived": arrived,
+                "reached": self.reached.clone()}
         self._autoreset(info)
         return self.obs, self.rewards, self.terminated, self.truncated, info
 

@@ -55,13 +55,11 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     """Global gradient-norm clip over actor and critic."""
     action_bound_coef: float = 0.0
-    """Weight of a loss on the actor's Gaussian mean outside [-1, 1] (the env clips actions there),
-    the mean over the minibatch of the summed squared excess per action (0: off, plain PPO). Ours,
-    not the paper's. A mean far past a bound gives samples that all clip to the same command, so
-    the return no longer depends on it and no reward term can pull it back (measured: the Morpho
-    `goal` policy's frequency means sat at 1.3-1.6, and raising w_k from 0.02 to 0.15 for 0.9 M
-    steps left its r_k unchanged). With it (1.0), a 1.1 M-step fine-tune of that policy moved its
-    frequency only from 8.49 to 8.45 Hz: the policy does prefer the top frequency (policies README)."""
+    """Weight of a loss on the actor's Gaussian mean outside the action box [-1, 1], where the env
+    clips actions: the minibatch mean of the summed squared excess per action (0: off, plain
+    PPO). A mean far past a bound gives samples that all clip to the same command, so the return
+    no longer depends on it and no reward term can pull it back; this loss does. Ours, not the
+    paper's (its measurements: the policies README)."""
     save_every: int = 10
     """Checkpoint every this many iterations (and at the end): a killed run loses at most this."""
     threads: int | None = 0
