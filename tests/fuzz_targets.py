@@ -395,7 +395,10 @@ def _real_settings() -> list:
     from taichi_insect.rl.ppo.warm_start import WarmStart
 
     out = []
-    for section, config in (("env", EnvConfig()), ("ppo", PPOConfig()), ("network", NetworkConfig()),
+    for name, v in EnvConfig().to_dict().items():  # the env's sections as dotted keys
+        sections = name in EnvConfig.SECTIONS
+        out += [(f"env.{name}.{k}", x) for k, x in v.items()] if sections else [(f"env.{name}", v)]
+    for section, config in (("ppo", PPOConfig()), ("network", NetworkConfig()),
                             ("weight_learning", WeightLearning()), ("warm_start", WarmStart())):
         for f in dataclasses.fields(config):
             v = getattr(config, f.name)

@@ -76,7 +76,7 @@ def test_env_settings_out_of_range_are_refused(overrides, match):
     from taichi_insect.rl.env.config import EnvConfig
 
     with pytest.raises(ValueError, match=match):
-        EnvConfig(**overrides)
+        EnvConfig().replace(**overrides)
 
 
 @pytest.mark.parametrize("overrides, match", [

@@ -203,9 +203,9 @@ def test_an_arrival_is_a_success_and_finish_needs_end_at_target():
     assert rec["time_to_goal_s"][0].item() == pytest.approx(0.2)
     with pytest.raises(ValueError, match="'finish'.*end_at_target = true"):
         EnvConfig(task="avoid", rewards={"goal": 1.0, "finish": 2.0})
-    EnvConfig(task="avoid", rewards={"goal": 1.0, "finish": 2.0}, end_at_target=True)
+    EnvConfig().replace(task="avoid", rewards={"goal": 1.0, "finish": 2.0}, end_at_target=True)
     with pytest.raises(ValueError, match="end_at_target needs a task with one target"):
-        EnvConfig(task="hover", end_at_target=True)
+        EnvConfig().replace(task="hover", end_at_target=True)
 
 
 def test_the_tracker_given_the_envs_reached_keeps_the_records_it_computes_from_the_distance(f32):

@@ -127,5 +127,6 @@ def run_reset_events(env, mask: torch.Tensor, clock_offset: bool = False):
     """Reset the insects where mask (N,) bool: one draw, then every reset event in order."""
     d = draw_reset(env, mask, clock_offset)
     if d is not None:
-        for fn in TERMS.values():
-            fn(env, d)
+        for name, fn in TERMS.items():
+            if name in env.config.events.reset:
+                fn(env, d)

@@ -12,13 +12,15 @@ from taichi_insect.physics.species import species_for_physics
 
 def build_simulator(config) -> tuple[Simulator, np.ndarray]:
     """(the Simulator, species_index (N,)): sub-environment i flies config.species[i % S], at the
-    control interval and latches of its species (config.control_wingbeats, latches_per_wingbeat)."""
+    control interval and latches of its species (the simulation section's control_wingbeats and
+    latches_per_wingbeat)."""
     keys = list(config.species)
     names = [species_for_physics(s, config.physics) for s in keys]
     species_index = np.arange(config.num_envs) % len(names)
-    beats = [config.control_wingbeats.get(s, 2.0) for s in keys]
-    latches = [config.latches_per_wingbeat.get(s, 1) for s in keys]
-    sim = Simulator(names, species_index, model=config.model, kinematics=config.kinematics,
+    sim_cfg = config.simulation
+    beats = [sim_cfg.control_wingbeats.get(s, 2.0) for s in keys]
+    latches = [sim_cfg.latches_per_wingbeat.get(s, 1) for s in keys]
+    sim = Simulator(names, species_index, model=sim_cfg.model, kinematics=sim_cfg.kinematics,
                     control_wingbeats=beats, latches_per_wingbeat=latches, dynamics=config.dynamics)
     return sim, species_index
 
@@ -36,16 +38,18 @@ def build_sensors(scene, species, species_index, config):
     if not config.vision_on:
         return collider, None
     mounts = np.array([[s.body_length_m / 2, 0.0, 0.0] for s in species])[species_index]
-    camera = DepthCamera(scene, n, resolution=config.image_size, fov_deg=config.fov_deg,
-                         range_m=config.depth_range_m, nearest=config.nearest_obstacles,
+    cam = config.sensors
+    camera = DepthCamera(scene, n, resolution=cam.image_size, fov_deg=cam.fov_deg,
+                         range_m=cam.depth_range_m, nearest=cam.nearest_obstacles,
                          mount_m=mounts, scene_arrays=arrays)
     return collider, camera
 
 
 def episode_steps(task, config, species, species_index, scene, period: torch.Tensor) -> torch.Tensor:
     """(N,) int64 control steps per episode (at least 1): the species' time limit
-    (config.episode_seconds, others 2 s) as the task extends it, over the control period (N,) s."""
-    limit = np.array([config.episode_seconds.get(s, 2.0) for s in config.species])[species_index]
+    (the termination section's episode_seconds, others 2 s) as the task extends it, over the
+    control period (N,) s."""
+    limit = np.array([config.termination.episode_seconds.get(s, 2.0) for s in config.species])[species_index]
     v_max = np.array([s.statistics["speed_range_m_s"][1] for s in species])[species_index]
     limit = task.episode_limit_s(limit, scene, v_max)
     steps = np.maximum(1, np.round(limit / period.cpu().numpy())).astype(np.int64)

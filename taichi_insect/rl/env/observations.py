@@ -49,7 +49,7 @@ class BodyFrame:
 
 def target(env, f: BodyFrame) -> torch.Tensor:
     d = rotate_into_body(f.q, env.target_m() - env.sim.position.double(), f.r)
-    cap = env.config.target_observation_max_m
+    cap = env.config.observation.target_max_m
     if cap > 0:
         d = d * torch.clamp(cap / d.norm(dim=-1, keepdim=True).clamp(min=1e-12), max=1.0)
     return d
@@ -135,11 +135,7 @@ def term_names(names) -> tuple:
 
 def observation_terms(config) -> tuple:
     """The terms an env config observes."""
-    names = set(PAPER_STATE if config.paper_state else DEFAULT_STATE)
-    for flag, name in (("observe_phase", "phase"), ("observe_time", "time_left"),
-                       ("observe_target_velocity", "target_velocity")):
-        if getattr(config, flag):
-            names.add(name)
+    names = set(config.observation.state)
     if config.vision_on:
         names.add("depth")
     return term_names(names)

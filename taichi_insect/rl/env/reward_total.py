@@ -40,9 +40,9 @@ def step_quantities(env, d, distance_before, distance, q_before, terminated, fir
     near_m = None
     if env.camera is not None:
         _, near = env.camera.nearest()
-        near_m = near.double() * env.config.depth_range_m
+        near_m = near.double() * env.config.sensors.depth_range_m
     wb = env.sim.wingbeat.double()
-    cfg = env.config
+    cfg = env.config.reward_settings
     return rewards.StepQuantities(
         d=d, distance_before=distance_before, distance_after=distance,
         amp_deg=torch.rad2deg(wb[..., AMP_CMD]), freq_hz=wb[..., FREQ_CMD], stats=env.stats,

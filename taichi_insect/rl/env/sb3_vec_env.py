@@ -60,8 +60,7 @@ class SB3VecEnv(VecEnv):
         self.dict_obs = self.keys != ("state",)
         obs_space = single if self.dict_obs else single["state"]
         if bootstrap_time_limit is None:
-            config = getattr(env, "config", None)
-            bootstrap_time_limit = not bool(getattr(config, "observe_time", False))
+            bootstrap_time_limit = not bool(getattr(env, "observes_time", False))
         self.bootstrap_time_limit = bool(bootstrap_time_limit)
         self.actions: torch.Tensor | None = None
         self.last_info: dict = {}

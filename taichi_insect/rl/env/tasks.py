@@ -122,7 +122,7 @@ class Goal(ReachTask):
     name = "goal"
 
     def offsets(self, times, speeds, u, scene, config, data, species_names):
-        radius = config.goal_radius_m * np.cbrt(u[:, 2])
+        radius = config.task_options.goal_radius_m * np.cbrt(u[:, 2])
         point = unit_directions(u[:, 0], u[:, 1]) * radius[:, None]
         return np.broadcast_to(point[:, None], times.shape + (3,)).copy()
 
@@ -167,17 +167,17 @@ class Turn(FollowTask):
 
 
 class Track(FollowTask):
-    """A reference trajectory from the start point: the species' CSV (`EnvConfig.trajectory`, or
+    """A reference trajectory from the start point: the species' CSV (`EnvConfig.task_options.trajectory`, or
     the built-in synthetic one), or one of the real flight segments of DATASET:SPLIT picked
     per episode (trajectories.py)."""
 
     name, level = "track", "intermediate"
 
     def prepare(self, config, species):
-        if trajectories.is_real(config.trajectory):
-            segments = trajectories.real_flight_segments(config.trajectory)
+        if trajectories.is_real(config.task_options.trajectory):
+            segments = trajectories.real_flight_segments(config.task_options.trajectory)
             return {s.name: segments for s in species}
-        return {s.name: [trajectories.load_trajectory(config.trajectory
+        return {s.name: [trajectories.load_trajectory(config.task_options.trajectory
                                                       or trajectories.builtin_trajectory(s.name))]
                 for s in species}
 
@@ -198,7 +198,7 @@ class Avoid(ReachTask):
     STAGE_SCENES = {1: "pillars", 2: "garden"}
 
     def scene(self, config):
-        return self.STAGE_SCENES[config.stage] if config.scene == "empty" else config.scene
+        return self.STAGE_SCENES[config.task_options.stage] if config.scene == "empty" else config.scene
 
     def episode_limit_s(self, base_s, scene, top_speed_m_s):
         if not (len(scene.goals) and len(scene.spawns)):

@@ -19,12 +19,12 @@ from typing import Callable
 import torch
 
 
-def diverged(sim, max_speed_m_s: float, max_rate_rad_s: float) -> torch.Tensor:
-    """(N,) bool: the insects whose state is non-finite, or faster than max_speed_m_s (m/s), or
-    turning faster than max_rate_rad_s (rad/s)."""
+def diverged(sim, config) -> torch.Tensor:
+    """(N,) bool: the insects whose state is non-finite, or faster than config.max_speed_m_s
+    (m/s), or turning faster than config.max_rate_rad_s (rad/s) (config: the termination section)."""
     bad = ~sim.finite()
-    bad |= sim.velocity.norm(dim=-1) > max_speed_m_s
-    bad |= sim.angular_velocity.norm(dim=-1) > max_rate_rad_s
+    bad |= sim.velocity.norm(dim=-1) > config.max_speed_m_s
+    bad |= sim.angular_velocity.norm(dim=-1) > config.max_rate_rad_s
     return bad
 
 
@@ -86,7 +86,7 @@ def term_names(names) -> tuple:
 
 def termination_terms(config) -> tuple:
     """The terms an env config ends episodes by."""
-    return term_names(DEFAULT_TERMS + (("arrival",) if config.end_at_target else ()))
+    return term_names(config.termination.terms)
 
 
 def any_of(names, outcome: StepOutcome, failure: bool) -> torch.Tensor:

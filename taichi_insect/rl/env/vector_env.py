@@ -50,16 +50,17 @@ class InsectVectorEnv(FlightVectorEnv):
         self.sim, self.species_index = insect_setup.build_simulator(cfg)
         self.device, self.sim_dtype = self.sim.device, self.sim.dtype
         self.scene = load_scene(cfg.scene_name)
-        sp, idx, dev = self.sim.species, self.species_index, self.device
+        sp, idx, dev, sim_cfg = self.sim.species, self.species_index, self.device, cfg.simulation
         self._species_names = [sp[k].name for k in idx]
-        trims = [trim_command(s.path, cfg.model, cfg.kinematics, cfg.dynamics) for s in sp]
-        self.action_term = actions.TERMS[cfg.action_set]
+        trims = [trim_command(s.path, sim_cfg.model, sim_cfg.kinematics, cfg.dynamics) for s in sp]
+        self.action_term = actions.TERMS[cfg.action.term]
         self.action_names, self.n_actions = self.action_term.components, len(self.action_term.components)
         self.ranges = actions.command_ranges(sp, idx, dev, self.task.wings_may_stop,
-                                             cfg.stroke_offset_range_deg, cfg.asymmetry_range)
+                                             cfg.action.stroke_offset_range_deg, cfg.action.asymmetry_range)
         self.trim_action = actions.trim_action(self.action_term, self.ranges, trims, sp, idx)
-        spawn_speeds = [float(cfg.spawn_speed_m_s.get(k, 0.0)) for k in cfg.species]
-        self.spawn = events.spawn_state(sp, spawn_speeds, trims, idx, cfg.model, cfg.kinematics, cfg.dynamics)
+        spawn_speeds = [float(cfg.events.spawn_speed_m_s.get(k, 0.0)) for k in cfg.species]
+        self.spawn = events.spawn_state(sp, spawn_speeds, trims, idx, sim_cfg.model, sim_cfg.kinematics,
+                                        cfg.dynamics)
         self.stats = species_statistics(sp, idx, dev)  # Eqs 14-15
         self.period = self.sim.control_period.clone()
         self.max_steps = insect_setup.episode_steps(self.task, cfg, sp, idx, self.scene, self.period)
@@ -68,15 +69,15 @@ class InsectVectorEnv(FlightVectorEnv):
         self.task_data = self.task.prepare(cfg, sp)
         self.body_length = per_insect([s.body_length_m for s in sp], idx, dev)
         self.reach_radius = REACH_RADIUS_BODY_LENGTHS * self.body_length
-        self.approach_floor = cfg.approach_floor_body_lengths * self.body_length
-        fine = cfg.goal_fine_delta_body_lengths
+        self.approach_floor = cfg.reward_settings.approach_floor_body_lengths * self.body_length
+        fine = cfg.reward_settings.goal_fine_delta_body_lengths
         self.goal_fine_delta = None if fine <= 0 else torch.as_tensor(
             fine * np.array([s.body_length_m for s in sp])[idx], device=dev)
         self.collider, self.camera = insect_setup.build_sensors(self.scene, sp, idx, cfg)
         self.observation_terms = observations.observation_terms(cfg)
         self.termination_terms = terminations.termination_terms(cfg)
         self.observes_time = "time_left" in self.observation_terms
-        self.reward_setup = reward_total.reward_setup(cfg.rewards, cfg.reward_clip, dev)
+        self.reward_setup = reward_total.reward_setup(cfg.rewards, cfg.reward_settings.clip, dev)
         self.reward_names, self.reward_signs = self.reward_setup.names, self.reward_setup.signs
         self._allocate()
 
@@ -147,7 +148,7 @@ class InsectVectorEnv(FlightVectorEnv):
         self.sim.advance()
         self.steps += 1
         self._dynamics_estimates()
-        diverged = terminations.diverged(self.sim, self.config.max_speed_m_s, self.config.max_rate_rad_s)
+        diverged = terminations.diverged(self.sim, self.config.termination)
         if bool(diverged.any()):  # keep the batch finite
             self.sim.park(diverged)
         contacts = self.collider.check_pose(self.sim.state)

@@ -140,7 +140,7 @@ def write_video(recorder: EpisodeRecorder, path, width: int = 640, height: int =
     if recorder.env is None:
         raise ValueError("no episode was recorded")
     env = recorder.env
-    cfg = env.config
+    cfg = env.config.sensors
     seen = bool(recorder.depth)
     result = write_episode_video(env.scene, clips(recorder, fps), path, width, height, fps,
                                  insect_scale=insect_scale,

@@ -175,8 +175,8 @@ def default_tables() -> dict:
     change)."""
     from taichi_insect.rl.env.config import EnvConfig
 
-    out = {}
-    for section, config in (("env", EnvConfig()), ("ppo", PPOConfig()), ("network", NetworkConfig()),
+    out = {f"env.{k}": v for k, v in EnvConfig.table_defaults().items()}
+    for section, config in (("ppo", PPOConfig()), ("network", NetworkConfig()),
                             ("weight_learning", WeightLearning()), ("warm_start", WarmStart())):
         for f in dataclasses.fields(config):
             if isinstance(getattr(config, f.name), dict):

@@ -1,0 +1,226 @@
+"""The sections of `EnvConfig`: one frozen dataclass per part of the env (simulation, sensors,
+observation, action, termination, events, task options, reward settings), each checking its own
+fields. A preset gives a section as a table (`[env.observation]`), the command line as a dotted
+key (`--set env.action.term=extended`); the flat keys of older settings map onto them
+(config_migration.py)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from taichi_insect.physics.kinematics import LATCHES_PER_WINGBEAT
+from taichi_insect.rl.env import actions, events, observations, terminations
+from taichi_insect.rl.env.config_checks import check_field_types, checked_replace
+
+# Control interval (baseline wingbeats) per species: tens to a few hundred decisions per
+# episode. Hoverfly 4 beats = 21.5 ms; Morpho 1 beat = 154 ms; bumblebee 4 beats = 26 ms;
+# fruit fly 4 beats = 18 ms.
+# The paper's scheme is the default; the shipped Morpho policies decide every half beat
+# (control_wingbeats 0.5) with latches_per_wingbeat 2 and the phase observed (policies README).
+DEFAULT_CONTROL_WINGBEATS = {"hoverfly": 4.0, "morpho": 1.0, "bumblebee": 4.0, "drosophila": 4.0}
+DEFAULT_EPISODE_S = {"hoverfly": 2.0, "morpho": 6.0, "bumblebee": 2.0, "drosophila": 2.0}
+MAX_EPISODE_S = 3600.0
+"""The longest episode time limit (s): an hour of flight, over 10^5 control steps for every species."""
+
+
+class Section:
+    """What every section shares: replace() refusing unknown names (lists read as tuples)."""
+
+    def replace(self, **overrides):
+        name = type(self).__name__
+        return checked_replace(self, f"{name} setting", {k: tuple(v) if isinstance(v, list) else v
+                                                          for k, v in overrides.items()})
+
+
+def _known_terms(what: str, names, registry, allowed=None):
+    bad = sorted(set(names) - set(allowed if allowed is not None else registry))
+    if bad:
+        raise ValueError(f"{what} term {bad[0]!r} unknown; allowed: {', '.join(allowed or registry)}")
+
+
+@dataclass(frozen=True)
+class SimulationConfig(Section):
+    """How the insects are simulated."""
+
+    model: str = "full"
+    """Aerodynamic model: full (the paper's), qs, qs_am (its ablations) or qsm
+    (taichi_insect/physics/qsm.py)."""
+    kinematics: str = "fourier"
+    """Wingbeat model: fourier (Eqs 1-2) or cosine (ablation)."""
+    control_wingbeats: dict = field(default_factory=lambda: dict(DEFAULT_CONTROL_WINGBEATS))
+    """Control interval per species in baseline wingbeats (others: 2)."""
+    latches_per_wingbeat: dict = field(default_factory=dict)
+    """Command latches per wingbeat per species (others: 1, the paper's scheme): 2 latches the
+    commands at mid-beat too, so that each half-stroke can be set apart (use with
+    control_wingbeats 0.5 and the phase observed). Our option, not the paper's."""
+
+    def __post_init__(self):
+        check_field_types(self, "env setting")
+        for name, value in self.control_wingbeats.items():
+            if not 0 < value <= 1000.0:
+                raise ValueError(f"env setting control_wingbeats[{name!r}] must lie in (0, 1000]; "
+                                 f"got {value!r}")
+        for name, n_latch in self.latches_per_wingbeat.items():
+            if n_latch not in LATCHES_PER_WINGBEAT:
+                raise ValueError(f"latches_per_wingbeat[{name!r}] is {n_latch!r}; allowed: "
+                                 f"{' or '.join(map(str, LATCHES_PER_WINGBEAT))}")
+
+
+@dataclass(frozen=True)
+class SensorConfig(Section):
+    """The depth camera (the contact checker has no settings)."""
+
+    vision: bool | None = None
+    """Depth camera on (default: the task's, on for `avoid` only); its image is the `depth` term."""
+    image_size: int = 32
+    """Depth image H = W (the paper uses 64; 32 keeps CPU training fast)."""
+    fov_deg: float = 90.0
+    """Camera field of view, both axes (deg)."""
+    depth_range_m: float = 3.0
+    """Camera far range (depth 1 = nothing within it), m."""
+    nearest_obstacles: int = 4
+    """O of Eq 17: obstacle instances taken from the depth image."""
+
+    def __post_init__(self):
+        check_field_types(self, "env setting", {"image_size": (4, 1024), "fov_deg": (1.0, 179.0),
+                                                "depth_range_m": (1e-3, None), "nearest_obstacles": (0, 64)})
+
+
+@dataclass(frozen=True)
+class ObservationConfig(Section):
+    """The observation's terms (observations.py)."""
+
+    state: tuple = observations.DEFAULT_STATE
+    """The terms of `state`, concatenated in the registry's order; the paper's state is
+    observations.PAPER_STATE. (The `depth` image is on with the sensors' vision.)"""
+    target_max_m: float = 0.5
+    """Cap on the length of the observed target displacement (m; 0: no cap). The `goal` task's
+    goals lie within goal_radius_m, so a policy trained there sees every farther target
+    (`avoid`: about 7 m away) as a waypoint 0.5 m ahead in its direction instead of an input far
+    outside its training range. Our addition, not in the paper."""
+
+    def __post_init__(self):
+        check_field_types(self, "env setting")
+        state = [n for n, t in observations.TERMS.items() if not t.image]
+        _known_terms("observation", self.state, observations.TERMS, state)
+        if not self.target_max_m >= 0:
+            raise ValueError(f"target_observation_max_m must be >= 0 (got {self.target_max_m})")
+
+
+@dataclass(frozen=True)
+class ActionConfig(Section):
+    """The action term (actions.py) and its ranges."""
+
+    term: str = "paper"
+    """paper (A_l, A_r, f_l, f_r), extended (plus the stroke-mean offsets o_l, o_r) or symmetric
+    (the extended six as mean and bounded half-difference pairs)."""
+    asymmetry_range: float = 0.25
+    """`symmetric`: the largest half-difference between the sides, in action units ([-1, 1] spans
+    each command's range); 0.25 lets the sides differ by a quarter of the range."""
+    stroke_offset_range_deg: float = 15.0
+    """o in [-1, 1] maps to +/- this stroke-mean offset (deg; positive shifts the stroke toward
+    the tail, pitching the nose down)."""
+
+    def __post_init__(self):
+        check_field_types(self, "env setting", {"stroke_offset_range_deg": (0.0, 90.0)})
+        if self.term not in actions.TERMS:
+            raise ValueError(f"action term (action_set) {self.term!r} unknown; allowed: "
+                             f"{', '.join(actions.TERMS)}")
+        if not 0 < self.asymmetry_range <= 1:
+            raise ValueError(f"asymmetry_range must be in (0, 1] (got {self.asymmetry_range})")
+
+
+@dataclass(frozen=True)
+class TerminationConfig(Section):
+    """What ends an episode (terminations.py) and its time limit (the truncation)."""
+
+    terms: tuple = terminations.DEFAULT_TERMS
+    """The termination terms; `arrival` (formerly end_at_target) ends a reach task at the first
+    step within the reach radius, a success. For insects that cannot hover (the Morpho needs
+    about 0.7 m/s on physics v2) flying on past the target means turning back inside the scene;
+    pair it with the `finish` reward term. Our option, not the paper's."""
+    max_speed_m_s: float = 20.0
+    """Divergence: |v| above this ends the episode (terminated) and resets the insect."""
+    max_rate_rad_s: float = 2000.0
+    """Divergence: |omega| above this (rad/s)."""
+    episode_seconds: dict = field(default_factory=lambda: dict(DEFAULT_EPISODE_S))
+    """Time limit per species (s) (others: 2); `avoid` extends it to 1.5 x the course length over
+    the species' top speed."""
+
+    def __post_init__(self):
+        check_field_types(self, "env setting", {"max_speed_m_s": (1e-6, None),
+                                                "max_rate_rad_s": (1e-6, None)})
+        _known_terms("termination", self.terms, terminations.TERMS)
+        for name, value in self.episode_seconds.items():
+            if not 0 < value <= MAX_EPISODE_S:
+                raise ValueError(f"env setting episode_seconds[{name!r}] must lie in (0, {MAX_EPISODE_S:g}]; "
+                                 f"got {value!r}")
+
+
+@dataclass(frozen=True)
+class EventConfig(Section):
+    """What a reset does (events.py)."""
+
+    reset: tuple = tuple(events.TERMS)
+    """The reset events, run in the registry's order."""
+    spawn_speed_m_s: dict = field(default_factory=dict)
+    """Spawn speed per species (m/s; others: 0, at rest): level flight along the spawn heading, at
+    the body pitch and wingbeat frequency (within the species' range) of the full trim at that
+    speed (trim.solve; physics v2). For insects that cannot hover (the Morpho trims in range only
+    from about 0.7 m/s on physics v2). Our option, not the paper's."""
+
+    def __post_init__(self):
+        check_field_types(self, "env setting")
+        _known_terms("event", self.reset, events.TERMS)
+        for name, value in self.spawn_speed_m_s.items():  # finite numbers: check_field_types
+            if not 0 <= value <= 10:
+                raise ValueError(f"env setting spawn_speed_m_s[{name!r}] must be a number in [0, 10] m/s; "
+                                 f"got {value!r}")
+
+
+@dataclass(frozen=True)
+class TaskOptions(Section):
+    """Settings single tasks read (tasks.py)."""
+
+    stage: int = 1
+    """`avoid` stage: 1 = pillars (cylinders, cubes), 2 = garden (trees, flowers)."""
+    goal_radius_m: float = 0.5
+    """`goal`: goals uniform in a ball of this radius around the start (m)."""
+    trajectory: str | None = None
+    """`track`: CSV path of a reference trajectory (default: the species' synthetic one), or
+    DATASET:SPLIT for the real flight segments of a track dataset (`flydra:train`,
+    `flydra:test`, `mosquito:all`; trajectories.py), one picked per episode."""
+
+    def __post_init__(self):
+        check_field_types(self, "env setting", {"goal_radius_m": (0.0, None)})
+        if self.stage not in (1, 2):
+            raise ValueError("stage must be 1 or 2")
+
+
+@dataclass(frozen=True)
+class RewardSettings(Section):
+    """The reward terms' scales and the clip of their total (rewards.py, reward_total.py)."""
+
+    clip: float | None = 10.0
+    """The step's total reward is clipped to [-clip, clip] (None: off). A tumbling insect pays
+    r_b ~ 1e8 rad^2/s^4 (w_b r_b ~ 80 per step) against r_g <= 1; the clip keeps value targets in
+    range. The raw terms are not clipped."""
+    goal_delta_m: float = 0.3
+    """delta of Eq 13 (m)."""
+    goal_fine_delta_body_lengths: float = 2.0
+    """Fine scale of r_g in body lengths of each insect (0: the paper's single Gaussian);
+    2 = the goal success radius."""
+    approach_floor_body_lengths: float = 2.0
+    """Where the `approach` term stops paying, in body lengths (default: the reach radius); a
+    floor inside the radius keeps the deterministic policy aiming into it (docs/policies.md)."""
+    sensing_range_m: float = 1.0
+    """d_s of Eq 17 (m)."""
+
+    def __post_init__(self):
+        check_field_types(self, "env setting", {"sensing_range_m": (0.0, None),
+                                                "approach_floor_body_lengths": (1e-3, None)})
+        if self.clip is not None and not self.clip > 0:
+            raise ValueError(f"env setting reward_clip must be > 0 or None; got {self.clip!r}")
+        if not (self.goal_delta_m > 0 and self.goal_fine_delta_body_lengths >= 0):
+            raise ValueError("goal_delta_m must be > 0 and goal_fine_delta_body_lengths >= 0 "
+                             f"(got {self.goal_delta_m}, {self.goal_fine_delta_body_lengths})")
