@@ -1,9 +1,11 @@
 """A fingerprint of the vectorized env: what a few envs return over 30 seeded steps, saved to
 compare one version of the code with another bit for bit.
 
-    python tools/env_fingerprint.py save /tmp/env_before
-    python tools/env_fingerprint.py compare /tmp/env_before
+    PYTHONPATH=CHECKOUT python tools/env_fingerprint.py save /tmp/env_before
+    PYTHONPATH=CHECKOUT python tools/env_fingerprint.py compare /tmp/env_before
 
+(PYTHONPATH picks the checkout whose env is fingerprinted: a script's own folder, not the
+working directory, comes first on its path.)
 Each case builds an env from flat settings (`make(task, **settings)`, the form presets and
 checkpoints store), resets it with a fixed seed and steps it with fixed pseudo-random actions
 (out-of-range ones throughout, a NaN action at step 3), recording the observations, rewards,

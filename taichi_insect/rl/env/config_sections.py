@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from taichi_insect.physics.kinematics import LATCHES_PER_WINGBEAT
 from taichi_insect.rl.env import actions, events, observations, terminations
 from taichi_insect.rl.env.config_checks import check_field_types, checked_replace
+from taichi_insect.rl.env.term_order import in_registry_order
 
 # Control interval (baseline wingbeats) per species: tens to a few hundred decisions per
 # episode. Hoverfly 4 beats = 21.5 ms; Morpho 1 beat = 154 ms; bumblebee 4 beats = 26 ms;
@@ -30,12 +31,6 @@ class Section:
         name = type(self).__name__
         return checked_replace(self, f"{name} setting", {k: tuple(v) if isinstance(v, list) else v
                                                           for k, v in overrides.items()})
-
-
-def _known_terms(what: str, names, registry, allowed=None):
-    bad = sorted(set(names) - set(allowed if allowed is not None else registry))
-    if bad:
-        raise ValueError(f"{what} term {bad[0]!r} unknown; allowed: {', '.join(allowed or registry)}")
 
 
 @dataclass(frozen=True)
@@ -101,8 +96,8 @@ class ObservationConfig(Section):
 
     def __post_init__(self):
         check_field_types(self, "env setting")
-        state = [n for n, t in observations.TERMS.items() if not t.image]
-        _known_terms("observation", self.state, observations.TERMS, state)
+        state_terms = {n: t for n, t in observations.TERMS.items() if not t.image}
+        in_registry_order("observation", self.state, state_terms)
         if not self.target_max_m >= 0:
             raise ValueError(f"target_observation_max_m must be >= 0 (got {self.target_max_m})")
 
@@ -150,7 +145,7 @@ class TerminationConfig(Section):
     def __post_init__(self):
         check_field_types(self, "env setting", {"max_speed_m_s": (1e-6, None),
                                                 "max_rate_rad_s": (1e-6, None)})
-        _known_terms("termination", self.terms, terminations.TERMS)
+        in_registry_order("termination", self.terms, terminations.TERMS)
         for name, value in self.episode_seconds.items():
             if not 0 < value <= MAX_EPISODE_S:
                 raise ValueError(f"env setting episode_seconds[{name!r}] must lie in (0, {MAX_EPISODE_S:g}]; "
@@ -171,7 +166,7 @@ class EventConfig(Section):
 
     def __post_init__(self):
         check_field_types(self, "env setting")
-        _known_terms("event", self.reset, events.TERMS)
+        in_registry_order("event", self.reset, events.TERMS)
         for name, value in self.spawn_speed_m_s.items():  # finite numbers: check_field_types
             if not 0 <= value <= 10:
                 raise ValueError(f"env setting spawn_speed_m_s[{name!r}] must be a number in [0, 10] m/s; "

@@ -14,8 +14,13 @@ own key. The terms (frames: body = the insect's, world = the scene's):
   action set that commands them the stroke-mean offsets o_l, o_r / offset range.
 - phase (4): cos and sin of 2 pi x the left and the right wingbeat phase: where in the
   wingbeat the next command will act.
-- time_left (1): the fraction of the episode left, 1 - step / time limit in [0, 1].
-- target_velocity (3, m/s, body): the target's velocity over the control interval ahead.
+- time_left (1): the fraction of the episode left, 1 - step / time limit in [0, 1]; with it the
+  time limit is part of the task and the trainer ends the return there instead of
+  bootstrapping it (Pardo et al. 2018, "Time limits in reinforcement learning"). Ours.
+- target_velocity (3, m/s, body): the target's velocity over the control interval ahead, zero
+  for a fixed target: for follow tasks, where the displacement alone shows where the reference
+  is, not where it goes (flybody's tracking tasks show the reference ahead, Vaxenburg et al.
+  2024). Ours; on `drosophila-track` it did not help (docs/training.md).
 - depth (image, (N, 1, H, W) in [0, 1], 1 = nothing within range): the depth camera's
   image, rendered in place; on when the env's vision is.
 The paper's state is (target, body_angles, velocity, acceleration). Adding a term: a function
@@ -34,6 +39,7 @@ import torch
 
 from taichi_insect.physics.kinematics import AMP_CMD, FREQ_CMD, OFF_CMD, PHASE
 from taichi_insect.rl.env.body_frame import euler_angles, rotate_into_body, rotation_matrices
+from taichi_insect.rl.env.term_order import in_registry_order
 
 
 @dataclass(frozen=True)
@@ -125,20 +131,12 @@ PAPER_STATE = tuple(n for n, t in TERMS.items() if t.paper)
 DEFAULT_STATE = (*PAPER_STATE, "angular_velocity", "commands")
 
 
-def term_names(names) -> tuple:
-    """The named terms in the registry's order (the order of `state`), else a ValueError."""
-    unknown = sorted(set(names) - set(TERMS))
-    if unknown:
-        raise ValueError(f"observation term {unknown[0]!r} unknown; allowed: {', '.join(TERMS)}")
-    return tuple(n for n in TERMS if n in names)
-
-
 def observation_terms(config) -> tuple:
     """The terms an env config observes."""
     names = set(config.observation.state)
     if config.vision_on:
         names.add("depth")
-    return term_names(names)
+    return in_registry_order("observation", names, TERMS)
 
 
 def single_space(env, names) -> gym.spaces.Dict:

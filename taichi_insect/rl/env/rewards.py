@@ -46,6 +46,8 @@ from typing import Callable
 
 import torch
 
+from taichi_insect.rl.env.term_order import in_registry_order
+
 
 @dataclass(frozen=True)
 class StepQuantities:
@@ -198,10 +200,7 @@ learn to stay up (measured, docs/training.md)."""
 
 def term_names(weights: dict) -> tuple:
     """The named terms in the registry's order (a fixed order: checkpoints and logs rely on it)."""
-    unknown = sorted(set(weights) - set(TERMS))
-    if unknown:
-        raise ValueError(f"reward term {unknown[0]!r} unknown; allowed: {', '.join(TERMS)}")
-    return tuple(n for n in TERMS if n in weights)
+    return in_registry_order("reward", weights, TERMS)
 
 
 def compute_terms(names, quantities: StepQuantities) -> torch.Tensor:

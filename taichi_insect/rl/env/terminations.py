@@ -18,6 +18,8 @@ from typing import Callable
 
 import torch
 
+from taichi_insect.rl.env.term_order import in_registry_order
+
 
 def diverged(sim, config) -> torch.Tensor:
     """(N,) bool: the insects whose state is non-finite, or faster than config.max_speed_m_s
@@ -76,17 +78,9 @@ TERMS = {t.name: t for t in (
 DEFAULT_TERMS = ("collision", "out_of_bounds", "divergence")
 
 
-def term_names(names) -> tuple:
-    """The named terms in the registry's order, else a ValueError naming the allowed."""
-    unknown = sorted(set(names) - set(TERMS))
-    if unknown:
-        raise ValueError(f"termination term {unknown[0]!r} unknown; allowed: {', '.join(TERMS)}")
-    return tuple(n for n in TERMS if n in names)
-
-
 def termination_terms(config) -> tuple:
     """The terms an env config ends episodes by."""
-    return term_names(config.termination.terms)
+    return in_registry_order("termination", config.termination.terms, TERMS)
 
 
 def any_of(names, outcome: StepOutcome, failure: bool) -> torch.Tensor:
