@@ -57,7 +57,7 @@ class Task:
     name = ""
     level = "beginner"
     vision = False
-    """Depth camera on by default (EnvConfig.vision None)."""
+    """Depth camera on by default (EnvConfig.sensors.vision None)."""
     start_height_m = 0.0
     """Spawn this much above the scene's spawn box."""
     random_yaw = True
