@@ -373,3 +373,44 @@ def test_track_on_real_flights_uses_disjoint_train_and_test_segments(f32):
         assert min(np.abs(rel[i] - trajectories.sample(seg, times)).max() for seg in train) < 1e-6
     with pytest.raises(Exception, match="split 'dev' unknown"):
         trajectories.real_flight_segments("flydra:dev")
+
+
+@pytest.mark.parametrize("settings", [
+    dict(task="forward", action_set="extended", observe_phase=True, observe_time=True,
+         observe_target_velocity=True),
+    dict(task="goal", paper_state=True, observe_time=True),
+    dict(task="hover", species=("morpho", "hoverfly"), action_set="symmetric", target_observation_max_m=0.0),
+])
+def test_the_state_is_the_flat_settings_state_recomputed_from_the_simulator(f32, settings):
+    """The composition of observation terms against the state written out as the flat settings
+    defined it (d capped, angles, v, a, then w, commands, offsets; phase, time left, target
+    velocity), from the simulator's tensors: equal bit for bit."""
+    from taichi_insect.physics.kinematics import AMP_CMD, FREQ_CMD, OFF_CMD, PHASE
+    from taichi_insect.rl.env.body_frame import euler_angles, rotate_into_body
+
+    env = make(num_envs=4, **{"species": ("hoverfly",), **settings})
+    env.reset(seed=2)
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(4):
+        env.step(torch.rand(4, env.n_actions, generator=gen) * 2 - 1)
+        q, wb, r = env.sim.quaternion.double(), env.sim.wingbeat.double(), env.ranges
+        d = rotate_into_body(q, env._target() - env.sim.position.double())
+        cap = settings.get("target_observation_max_m", 0.5)
+        if cap > 0:
+            d = d * torch.clamp(cap / d.norm(dim=-1, keepdim=True).clamp(min=1e-12), max=1.0)
+        parts = [d, euler_angles(q), rotate_into_body(q, env.sim.velocity.double()),
+                 rotate_into_body(q, env.accel)]
+        if not settings.get("paper_state"):
+            parts += [env.sim.angular_velocity.double(), 2 * (wb[..., AMP_CMD] - r.amp_lo) / r.amp_span - 1,
+                      2 * (wb[..., FREQ_CMD] - r.f_lo) / r.f_span - 1]
+            if settings.get("action_set", "paper") != "paper":
+                parts.append(wb[..., OFF_CMD] / r.offset_range)
+        if settings.get("observe_phase"):
+            angle = 2 * math.pi * wb[..., PHASE]
+            parts += [torch.cos(angle), torch.sin(angle)]
+        if settings.get("observe_time"):
+            parts.append((1.0 - env.steps.double() / env.max_steps.double()).clamp(0.0, 1.0)[:, None])
+        if settings.get("observe_target_velocity"):
+            parts.append(rotate_into_body(q, env.target_velocity()))
+        want = torch.nan_to_num(torch.cat(parts, -1), nan=0.0, posinf=0.0, neginf=0.0).float()
+        assert torch.equal(env.obs["state"], want)
