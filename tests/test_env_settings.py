@@ -114,3 +114,22 @@ def test_version_1_reward_options_still_migrate():
     assert env["rewards"] == {"goal": 1.0, "kinematic": 0.1, "dynamics": 0.0, "balance": 0.0,
                               "collision": 1.0, "alive": 1.0}
     assert env["reward_settings"] == {"clip": 5.0} and "phase" in env["observation"]["state"]
+
+
+def test_a_stage_recorded_with_the_flat_settings_resumes_without_a_change():
+    """A preset stage's record written before the sections (its env the flat EnvConfig's whole
+    table) compares equal with the stage's settings now (curriculum.settings_changes)."""
+    from taichi_insect.rl.recipes import curriculum, presets
+
+    _, stages = presets.load("morpho-avoid")
+    for stage in stages:
+        now = curriculum.stage_settings(stage)
+        config = EnvConfig().replace(**stage.env)
+        flat = {k: v for k, v in now["env"].items() if k not in EnvConfig.SECTIONS}
+        for key, (section, name) in FLAT_KEYS.items():
+            value = getattr(getattr(config, section), name)
+            flat[key] = list(value) if isinstance(value, tuple) else value
+        for key, (section, name, terms, inverted) in FLAT_SWITCHES.items():
+            flat[key] = all(t in getattr(getattr(config, section), name) for t in terms) != inverted
+        old = {**now, "env": dict(sorted(flat.items()))}
+        assert curriculum._plain(curriculum._env_resolved(old)) == now

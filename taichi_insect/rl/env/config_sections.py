@@ -86,7 +86,7 @@ class ObservationConfig(Section):
     """The observation's terms (observations.py)."""
 
     state: tuple = observations.DEFAULT_STATE
-    """The terms of `state`, concatenated in the registry's order; the paper's state is
+    """The terms of `state`, concatenated (and kept) in the registry's order; the paper's state is
     observations.PAPER_STATE. (The `depth` image is on with the sensors' vision.)"""
     target_max_m: float = 0.5
     """Cap on the length of the observed target displacement (m; 0: no cap). The `goal` task's
@@ -97,7 +97,7 @@ class ObservationConfig(Section):
     def __post_init__(self):
         check_field_types(self, "env setting")
         state_terms = {n: t for n, t in observations.TERMS.items() if not t.image}
-        in_registry_order("observation", self.state, state_terms)
+        object.__setattr__(self, "state", in_registry_order("observation", self.state, state_terms))
         if not self.target_max_m >= 0:
             raise ValueError(f"target_observation_max_m must be >= 0 (got {self.target_max_m})")
 
@@ -145,7 +145,7 @@ class TerminationConfig(Section):
     def __post_init__(self):
         check_field_types(self, "env setting", {"max_speed_m_s": (1e-6, None),
                                                 "max_rate_rad_s": (1e-6, None)})
-        in_registry_order("termination", self.terms, terminations.TERMS)
+        object.__setattr__(self, "terms", in_registry_order("termination", self.terms, terminations.TERMS))
         for name, value in self.episode_seconds.items():
             if not 0 < value <= MAX_EPISODE_S:
                 raise ValueError(f"env setting episode_seconds[{name!r}] must lie in (0, {MAX_EPISODE_S:g}]; "
@@ -166,7 +166,7 @@ class EventConfig(Section):
 
     def __post_init__(self):
         check_field_types(self, "env setting")
-        in_registry_order("event", self.reset, events.TERMS)
+        object.__setattr__(self, "reset", in_registry_order("event", self.reset, events.TERMS))
         for name, value in self.spawn_speed_m_s.items():  # finite numbers: check_field_types
             if not 0 <= value <= 10:
                 raise ValueError(f"env setting spawn_speed_m_s[{name!r}] must be a number in [0, 10] m/s; "

@@ -95,18 +95,24 @@ def stage_settings(stage: Stage) -> dict:
     """A stage's settings as recorded and compared: its env resolved over EnvConfig's defaults
     (so that a default given explicitly or left out compare equal; an env registered with
     rl.register keeps its own table), as JSON values."""
-    d = stage.to_dict()
+    return _plain(_env_resolved(stage.to_dict()))
+
+
+def _env_resolved(d: dict) -> dict:
+    """Settings with their env table resolved over EnvConfig's defaults, in today's sections
+    (older flat keys migrated), when it is valid and the insects'."""
     from taichi_insect.rl import registered
 
-    if d["env"].get("task") not in registered():
+    env = d.get("env")
+    if isinstance(env, dict) and env.get("task") not in registered():
         from taichi_insect.rl.env.config import EnvConfig
 
         try:
-            d["env"] = EnvConfig().replace(**{k: tuple(v) if isinstance(v, list) else v
-                                             for k, v in d["env"].items()}).to_dict()
+            d = {**d, "env": EnvConfig().replace(**{k: tuple(v) if isinstance(v, list) else v
+                                                   for k, v in env.items()}).to_dict()}
         except (TypeError, ValueError):
             pass
-    return _plain(d)
+    return d
 
 
 def _flat(d, prefix="") -> dict:
@@ -120,10 +126,10 @@ def _flat(d, prefix="") -> dict:
 
 
 def recorded_settings(stage_dir: Path) -> dict | None:
-    """The settings a stage folder's stage.json recorded (None: no record, or one written before
-    settings were recorded)."""
+    """The settings a stage folder's stage.json recorded, their env in today's form (None: no
+    record, or one written before settings were recorded)."""
     settings = (_read_record(Path(stage_dir)) or {}).get("settings")
-    return settings if isinstance(settings, dict) else None
+    return _plain(_env_resolved(settings)) if isinstance(settings, dict) else None
 
 
 def settings_changes(run_dir, stages, start_stage: int = 1) -> list[str]:
