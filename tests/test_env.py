@@ -414,3 +414,28 @@ def test_the_state_is_the_flat_settings_state_recomputed_from_the_simulator(f32,
             parts.append(rotate_into_body(q, env.target_velocity()))
         want = torch.nan_to_num(torch.cat(parts, -1), nan=0.0, posinf=0.0, neginf=0.0).float()
         assert torch.equal(env.obs["state"], want)
+
+
+def test_tasks_name_the_terms_they_bring_and_offer():
+    """A task names its terms: the image terms it sees (avoid: depth) and the terms only a task
+    with one target offers, which are exactly the registries' target-needing terms; a config
+    that names one for a task that does not offer it is refused, naming the tasks that do."""
+    from taichi_insect.rl.env import observations, rewards, tasks, terminations
+    from taichi_insect.rl.env.config import EnvConfig
+
+    needing = {n for n, t in rewards.TERMS.items() if t.needs_target}
+    needing |= {n for n, t in terminations.TERMS.items() if t.needs_target}
+    assert set(tasks.TARGET_TERMS) == needing
+    for name in tasks.TASKS:
+        task = tasks.get(name)
+        assert set(task.offers) == (needing if task.reaches_target else set())
+        assert all(observations.TERMS[t].image for t in task.sees)
+        assert task.vision == (name == "avoid")
+    assert "depth" in observations.observation_terms(EnvConfig(task="avoid"))
+    assert "depth" not in observations.observation_terms(EnvConfig().replace(task="avoid", vision=False))
+    assert "depth" in observations.observation_terms(EnvConfig().replace(vision=True))
+    with pytest.raises(ValueError, match=r"reward term 'reach' needs a task with one target to reach "
+                                         r"\(goal, avoid\)"):
+        EnvConfig().replace(task="hover", rewards={"goal": 1.0, "reach": 1.0})
+    with pytest.raises(ValueError, match="termination term 'arrival'"):
+        EnvConfig().replace(task="forward", end_at_target=True)

@@ -111,17 +111,17 @@ class EnvConfig:
         """The terms a task cannot have: those that need one target to reach, the finish term
         without the arrival."""
         task = task_registry.get(self.task)
-        reaching = ", ".join(t for t in TASKS if task_registry.get(t).reaches_target)
         names = term_names(self.rewards)
         if not names or any(not w >= 0 for w in self.rewards.values()):
             raise ValueError(f"env setting rewards must name at least one term with a weight >= 0; got "
                              f"{self.rewards!r}")
         for name in names:
-            if TERMS[name].needs_target and not task.reaches_target:
+            if TERMS[name].needs_target and name not in task.offers:
+                offering = ", ".join(t for t in TASKS if name in task_registry.get(t).offers)
                 raise ValueError(f"reward term {name!r} needs a task with one target to reach "
-                                 f"({reaching}), not {self.task!r}")
+                                 f"({offering}), not {self.task!r}")
         ends = self.termination.terms
-        if any(terminations.TERMS[n].needs_target for n in ends) and not task.reaches_target:
+        if any(terminations.TERMS[n].needs_target and n not in task.offers for n in ends):
             raise ValueError(f"env setting end_at_target needs a task with one target to reach (termination "
                              f"term 'arrival'), not {self.task!r}")
         if self.rewards.get("finish", 0) > 0 and "arrival" not in ends:

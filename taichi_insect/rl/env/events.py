@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from taichi_insect.rl.env import hashing
+from taichi_insect.rl.env import hashing, tasks
 from taichi_insect.rl.env.trim_commands import in_range_hz, trim_command
 
 
@@ -88,8 +88,9 @@ def spawn(env, d: ResetDraw):
 def targets(env, d: ResetDraw):
     times = np.arange(env.t_max + 1)[None] * env.period.cpu().numpy()[d.sel][:, None]
     names = env.species_names()
-    tgt = env.task.targets(d.start, times, env.speeds[d.sel], d.u, env.scene, env.config, env.task_data,
-                           [names[i] for i in d.sel])
+    draw = tasks.TargetDraw(times, env.speeds[d.sel], d.u, env.scene, env.config, env.task_data,
+                            tuple(names[i] for i in d.sel))
+    tgt = env.task.targets(d.start, draw)
     env.targets[d.idx] = torch.as_tensor(tgt, dtype=env.targets.dtype, device=env.device)
 
 

@@ -134,8 +134,8 @@ DEFAULT_STATE = (*PAPER_STATE, "angular_velocity", "commands")
 def observation_terms(config) -> tuple:
     """The terms an env config observes."""
     names = set(config.observation.state)
-    if config.vision_on:
-        names.add("depth")
+    vision = config.sensors.vision
+    names |= set(config.task_object.sees if vision is None else ("depth",) if vision else ())
     return in_registry_order("observation", names, TERMS)
 
 

@@ -1,9 +1,9 @@
 """Tasks as objects (Lu et al. Sec. VI-B: beginner, intermediate, expert levels).
 
 A task owns what differs between tasks: where an insect spawns, its target over the episode,
-the time limit, the scene and whether it sees (depth vision), and its success rule. The env,
-the trainer, `eval` and the demo ask the task; no code outside this registry branches on a
-task's name. `get(name)` gives the task; `TASKS` lists them.
+the time limit, the scene, the terms it sees (depth vision) and offers, and its success rule.
+The env, the trainer, `eval` and the demo ask the task; no code outside this registry branches
+on a task's name. `get(name)` gives the task; `TASKS` lists them.
 
 Targets are (N, T + 1, 3) world metres sampled at the control steps; the goal term (Eq 13)
 and the `d` of the observation follow them.
@@ -27,6 +27,7 @@ control step (EpisodeTracker in success.py keeps the sums):
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -36,6 +37,10 @@ CLIMB_DEG, GLIDE_DEG, TURN_RATE_DEG_S = 20.0, 15.0, 90.0
 GLIDE_START_HEIGHT_M = 1.5
 REACH_RADIUS_BODY_LENGTHS = 2.0
 """The reach radius of the reach tasks, and the follow tasks' tolerance, in body lengths."""
+TARGET_TERMS = ("arrival", "approach", "reach", "finish", "hold_turn")
+"""The terms that need one fixed target to reach: the `arrival` termination
+(terminations.py) and the reward terms approach, reach, finish and hold_turn (rewards.py);
+the reach tasks offer them (Task.offers)."""
 
 
 def cruise_speed(species) -> float:
@@ -51,13 +56,33 @@ def unit_directions(u0, u1) -> np.ndarray:
     return np.stack([np.cos(2 * math.pi * u0) * r, np.sin(2 * math.pi * u0) * r, z], 1)
 
 
+@dataclass(frozen=True)
+class TargetDraw:
+    """What a task's targets of one reset may read (each task reads the one to three it needs):
+    times (n, T + 1) s of the control steps, speeds (n,) m/s (the species' cruise speed), u
+    (n, >= 4) uniforms of this episode, the scene, the env config, the task's prepared data
+    (Task.prepare) and the species' names (n,), for the n insects being reset."""
+
+    times: np.ndarray
+    speeds: np.ndarray
+    u: np.ndarray
+    scene: object
+    config: object
+    data: dict | None = None
+    species_names: tuple = ()
+
+
 class Task:
     """The base: a fixed target at the start, reached as `reach` tasks are, no vision."""
 
     name = ""
     level = "beginner"
-    vision = False
-    """Depth camera on by default (EnvConfig.sensors.vision None)."""
+    sees: tuple = ()
+    """The image observation terms (observations.py) the task brings: on when the sensors'
+    `vision` is left to the task (None). `avoid` sees `depth`."""
+    offers: tuple = ()
+    """The terms only this kind of task can have (they need one fixed target to reach): a
+    config naming one of them for a task that does not offer it is refused."""
     start_height_m = 0.0
     """Spawn this much above the scene's spawn box."""
     random_yaw = True
@@ -65,7 +90,13 @@ class Task:
     wings_may_stop = False
     """The frequency action's range starts at 0 Hz (else at the species' lowest)."""
     reaches_target = False
-    """One fixed target to reach: the reach radius, and the `approach` and `reach` terms, apply."""
+    """One fixed target to reach: the reach radius applies, and the task offers the terms that
+    need it (TARGET_TERMS)."""
+
+    @property
+    def vision(self) -> bool:
+        """Depth camera on by default (the task sees an image term)."""
+        return bool(self.sees)
 
     def scene(self, config) -> str:
         """The scene's name or path for an env config."""
@@ -79,16 +110,15 @@ class Task:
         """Per-species data the targets need, built once per env (species: the env's list)."""
         return None
 
-    def offsets(self, times, speeds, u, scene, config, data, species_names) -> np.ndarray:
-        """Target minus start (N, T + 1, 3) m, or absolute targets where `absolute` is True."""
-        return np.zeros(times.shape + (3,))
+    def offsets(self, d: TargetDraw) -> np.ndarray:
+        """Target minus start (n, T + 1, 3) m, or absolute targets where `absolute` is True."""
+        return np.zeros(d.times.shape + (3,))
 
     absolute = False
 
-    def targets(self, start, times, speeds, u, scene, config, data=None, species_names=None) -> np.ndarray:
-        """Targets (N, T + 1, 3) world m for start (N, 3), times (N, T + 1) s, speeds (N,) m/s,
-        u (N, >= 4) uniforms of this episode."""
-        off = self.offsets(times, speeds, u, scene, config, data, species_names)
+    def targets(self, start, d: TargetDraw) -> np.ndarray:
+        """Targets (n, T + 1, 3) world m for start (n, 3) m and the reset's draw."""
+        off = self.offsets(d)
         return off if self.absolute else start[:, None] + off
 
     def success(self, tracker, truncated):
@@ -98,6 +128,7 @@ class Task:
 
 class ReachTask(Task):
     reaches_target = True
+    offers = TARGET_TERMS
 
     def success(self, tracker, truncated):
         return tracker.reached & truncated & ~tracker.collided
@@ -121,10 +152,10 @@ class Hover(HoldTask):
 class Goal(ReachTask):
     name = "goal"
 
-    def offsets(self, times, speeds, u, scene, config, data, species_names):
-        radius = config.task_options.goal_radius_m * np.cbrt(u[:, 2])
-        point = unit_directions(u[:, 0], u[:, 1]) * radius[:, None]
-        return np.broadcast_to(point[:, None], times.shape + (3,)).copy()
+    def offsets(self, d: TargetDraw):
+        radius = d.config.task_options.goal_radius_m * np.cbrt(d.u[:, 2])
+        point = unit_directions(d.u[:, 0], d.u[:, 1]) * radius[:, None]
+        return np.broadcast_to(point[:, None], d.times.shape + (3,)).copy()
 
 
 class Line(FollowTask):
@@ -132,11 +163,11 @@ class Line(FollowTask):
 
     angle_deg = 0.0
 
-    def offsets(self, times, speeds, u, scene, config, data, species_names):
+    def offsets(self, d: TargetDraw):
         a = math.radians(self.angle_deg)
-        out = np.zeros(times.shape + (3,))
-        out[..., 0] = speeds[:, None] * times * math.cos(a)
-        out[..., 2] = speeds[:, None] * times * math.sin(a)
+        out = np.zeros(d.times.shape + (3,))
+        out[..., 0] = d.speeds[:, None] * d.times * math.cos(a)
+        out[..., 2] = d.speeds[:, None] * d.times * math.sin(a)
         return out
 
 
@@ -157,12 +188,12 @@ class Glide(Line):
 class Turn(FollowTask):
     name = "turn"
 
-    def offsets(self, times, speeds, u, scene, config, data, species_names):
+    def offsets(self, d: TargetDraw):
         w = math.radians(TURN_RATE_DEG_S)
-        rho = speeds[:, None] / w
-        out = np.zeros(times.shape + (3,))
-        out[..., 0] = rho * np.sin(w * times)
-        out[..., 1] = rho * (1 - np.cos(w * times))
+        rho = d.speeds[:, None] / w
+        out = np.zeros(d.times.shape + (3,))
+        out[..., 0] = rho * np.sin(w * d.times)
+        out[..., 1] = rho * (1 - np.cos(w * d.times))
         return out
 
 
@@ -181,12 +212,12 @@ class Track(FollowTask):
                                                       or trajectories.builtin_trajectory(s.name))]
                 for s in species}
 
-    def offsets(self, times, speeds, u, scene, config, data, species_names):
-        out = np.zeros(times.shape + (3,))
-        for i, name in enumerate(species_names):  # once per reset, per env: trajectories differ by species
-            refs = data[name]
-            pick = min(int(u[i, 1] * len(refs)), len(refs) - 1)
-            out[i] = trajectories.sample(refs[pick], times[i])
+    def offsets(self, d: TargetDraw):
+        out = np.zeros(d.times.shape + (3,))
+        for i, name in enumerate(d.species_names):  # once per reset, per env: trajectories differ by species
+            refs = d.data[name]
+            pick = min(int(d.u[i, 1] * len(refs)), len(refs) - 1)
+            out[i] = trajectories.sample(refs[pick], d.times[i])
         return out
 
 
@@ -194,7 +225,8 @@ class Avoid(ReachTask):
     """The scene's goal region across its obstacles, seen with the depth camera."""
 
     name, level = "avoid", "expert"
-    vision, random_yaw, absolute = True, False, True
+    sees = ("depth",)
+    random_yaw, absolute = False, True
     STAGE_SCENES = {1: "pillars", 2: "garden"}
 
     def scene(self, config):
@@ -207,14 +239,14 @@ class Avoid(ReachTask):
         span = np.linalg.norm(scene.goals[0, :3] - scene.spawns[:, :, :].mean((0, 1)))
         return np.maximum(base_s, 1.5 * span / np.maximum(top_speed_m_s, 1e-6))
 
-    def offsets(self, times, speeds, u, scene, config, data, species_names):
-        goals = scene.goals
+    def offsets(self, d: TargetDraw):
+        goals, u = d.scene.goals, d.u
         pick = np.minimum((u[:, 3] * len(goals)).astype(int), len(goals) - 1)
         centre, radius = goals[pick, :3], goals[pick, 3]
         r = radius * np.cbrt(u[:, 2])
         off = np.stack([np.cos(2 * math.pi * u[:, 0]), np.sin(2 * math.pi * u[:, 0]),
                         2 * u[:, 1] - 1], 1) * r[:, None] * np.array([1, 1, 0.5])
-        return np.broadcast_to((centre + off)[:, None], times.shape + (3,)).copy()
+        return np.broadcast_to((centre + off)[:, None], d.times.shape + (3,)).copy()
 
 
 _REGISTRY = {t.name: t for t in (Hover(), Forward(), Climb(), Glide(), Turn(), Goal(), Track(), Avoid())}
