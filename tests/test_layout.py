@@ -105,3 +105,25 @@ def test_from_rl_import_reads_each_name(tmp_path):
     src.write_text("def f():\n    from taichi_insect.rl import make, recipes\n")
     assert list(imports(src)) == ["taichi_insect.rl.make", "taichi_insect.rl.recipes"]
     assert violations("taichi_insect.rl.eval.swarm", "taichi_insect.rl.recipes")
+
+
+MAX_RL_FUNCTION_LINES, MAX_VECTOR_ENV_LINES, MAX_ENV_CONFIG_FIELDS = 60, 250, 15
+"""The environment-as-terms issue's size targets: no function in rl/ over 60 lines, the vector
+env a composition of its terms in at most 250 lines, EnvConfig at most 15 fields (its sections
+counted as one each)."""
+
+
+def test_rl_stays_in_small_parts():
+    import dataclasses
+
+    from taichi_insect.rl.env.config import EnvConfig
+
+    long = [f"{p.relative_to(ROOT)}:{n.lineno} {n.name} ({n.end_lineno - n.lineno + 1} lines)"
+            for p in sorted((ROOT / "rl").rglob("*.py"))
+            for n in ast.walk(ast.parse(p.read_text()))
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
+            and n.end_lineno - n.lineno + 1 > MAX_RL_FUNCTION_LINES]
+    assert not long, f"functions in rl/ over {MAX_RL_FUNCTION_LINES} lines: {long}"
+    lines = len((ROOT / "rl" / "env" / "vector_env.py").read_text().splitlines())
+    assert lines <= MAX_VECTOR_ENV_LINES, f"rl/env/vector_env.py has {lines} lines"
+    assert len(dataclasses.fields(EnvConfig)) <= MAX_ENV_CONFIG_FIELDS
