@@ -96,13 +96,19 @@ def cmd_train(args) -> int:
         code = _train(args)
     except distributed.RankFailure as exc:
         print(f"error: {exc}", file=sys.stderr)
+        several = distributed.world_size() > 1
         distributed.finish(ok=False)
+        if several:  # end before the interpreter's teardown of torch's threads can abort (end_process)
+            distributed.end_process(3)
         return 3
     except BaseException as exc:
         distributed.announce_failure(exc)  # the other ranks quote it
         distributed.finish(ok=False)
         raise
+    several = distributed.world_size() > 1
     distributed.finish()
+    if several:
+        distributed.end_process(code)
     return code
 
 

@@ -33,6 +33,7 @@ import os
 import re
 import signal
 import socket
+import sys
 import threading
 import time
 import warnings
@@ -109,6 +110,22 @@ def finish(ok: bool = True) -> None:
         tdist.destroy_process_group()
     except Exception:  # a group a lost rank broke: the process ends anyway
         pass
+
+
+def end_process(code: int) -> None:
+    """End a rank of a multi-process run at once, once its work is done: flush its output, then
+    os._exit(code). The trainer's own clean-up (checkpoint, logs, the run lock) and the group's
+    leave (finish) have run by then; what is skipped is the interpreter's shutdown, where torch's
+    communication threads are torn down and, now and then, end the process in std::terminate
+    (SIGABRT, 'terminate called without an active exception') instead of with `code`: measured
+    2026-12-24, once in a full suite run (the killed-rank test's survivor) and once in three runs
+    of tests/test_distributed.py (a rank of an uninterrupted run)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def pin_cuda_device(local_rank: int) -> bool:
