@@ -321,7 +321,8 @@ def test_eval_reports_non_finite_and_clipped_policy_actions(trained):
 
 def test_trim_of_a_one_kilogram_species_reports_instead_of_crashing(ti64, tmp_path):
     """A species that validates but cannot fly at its wingbeat (1 kg on hoverfly wings): the
-    trim runs to its end and says the frequency is out of range."""
+    trim ends infeasible, the frequency at its upper bound (twice the species' highest), and
+    the report says the frequency is out of range."""
     from taichi_insect.physics import plausibility
     from taichi_insect.physics.species import load_species
 
@@ -332,6 +333,9 @@ def test_trim_of_a_one_kilogram_species_reports_instead_of_crashing(ti64, tmp_pa
     path.write_text("\n".join(text) + "\n")
     result = plausibility.run(str(path))
     assert result["trim_in_range"] is False
+    assert result["trim"]["status"] == "infeasible"
+    assert result["trim"]["limiting"]["variable"] == "frequency_hz"
+    assert result["trim"]["limiting"]["side"] == "upper"
 
 
 @pytest.mark.parametrize("extra, match", [

@@ -158,10 +158,15 @@ def test_an_unsolvable_trim_stays_in_bounds_and_says_why(ti64, capsys):
     a 1635 deg stroke offset (or a NaN error); from the 2.25 m/s trim the 2.5 m/s one needs more
     than twice the species' top frequency. Each now ends inside the bounds with its status, the
     second naming the frequency's upper bound, and `trim` exits 3 with the reason."""
+    import json
+
     from taichi_insect.apps.cli import main
     from taichi_insect.physics import trim
 
-    cold = trim.solve("morpho", 1.5)
+    assert main(["trim", "morpho", "--speed", "1.5", "--json"]) == 3
+    out = capsys.readouterr()
+    assert "no trim of morpho at 1.5 m/s" in out.err
+    cold = json.loads(out.out)["trim"]
     lower, upper = (np.array(b) for b in zip(*cold["bounds"].values()))
     values = np.array([cold[k] for k in trim.UNKNOWNS])
     assert not cold["converged"] and cold["status"] in ("not_converged", "infeasible")
@@ -170,8 +175,6 @@ def test_an_unsolvable_trim_stays_in_bounds_and_says_why(ti64, capsys):
     assert warm["status"] == "infeasible"
     assert warm["limiting"]["variable"] == "frequency_hz" and warm["limiting"]["side"] == "upper"
     assert warm["frequency_hz"] == pytest.approx(warm["bounds"]["frequency_hz"][1])
-    assert main(["trim", "morpho", "--speed", "1.5"]) == 3
-    assert "no trim of morpho at 1.5 m/s" in capsys.readouterr().err
 
 
 def test_speed_sweep_writes_the_power_curve_with_published_points(ti64, tmp_path, capsys):

@@ -41,6 +41,9 @@ UNKNOWNS = ("frequency_hz", "stroke_offset_deg", "body_pitch_deg")
 OFFSET_BOUND_DEG, PITCH_BOUND_DEG = 60.0, 90.0
 FREQUENCY_BOUND_FACTORS = (0.5, 2.0)
 """Trim frequencies are sought in [0.5 x the species' lowest, 2 x its highest] frequency."""
+PINNED_STEPS = 3
+"""The search ends (infeasible) after this many Newton steps in a row held at a bound without
+the residual falling by 1 %."""
 
 
 _SIMULATORS: dict = {}
@@ -184,8 +187,9 @@ def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6
     steps = np.array([1e-4 * x[0], 1e-4, 1e-4])
     r = _residual(species, x, speed_m_s, model, substeps, length)[0]
     iterations, converged, diverged = 0, False, not np.isfinite(r).all()
+    pinned = 0  # Newton steps in a row held at a bound without the residual falling by 1 %
     for iterations in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
-        if diverged:
+        if diverged or pinned >= PINNED_STEPS:
             break
         points = np.vstack([x] + [x + np.eye(3)[k] * steps[k] for k in range(3)])
         rs = _residual(species, points, speed_m_s, model, substeps, length)
@@ -209,6 +213,8 @@ def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6
         if not np.isfinite(r_new).all():
             diverged = True
             break
+        at_bound = limiting_bound(trial, lower, upper) is not None
+        pinned = pinned + 1 if at_bound and np.linalg.norm(r_new) > 0.99 * np.linalg.norm(r) else 0
         x, r = trial, r_new
         steps[0] = 1e-4 * x[0]
         if np.abs(r).max() < tol:
