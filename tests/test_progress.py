@@ -55,12 +55,15 @@ def test_train_names_the_stage_in_its_bar_or_its_log_lines(tmp_path, monkeypatch
     out, err = capsys.readouterr()
     json.loads(out)  # stdout keeps exactly the JSON
     assert "stage 1/2 a" in err and "stage 2/2 b" in err
+    # the altitude episodes outlast these short stages: return and success read as not measured
+    # yet, never as nan (test_train_reports_return_and_success_once_episodes_end: the other case)
+    assert "nan" not in err and "no episode ended yet" in err
     if forced == "1":
-        assert "SPS" in err and "success" in err and "steps 64" in err
+        assert "SPS" in err and "steps 64" in err
     else:  # one plain line per iteration
         lines = [ln for ln in err.splitlines() if ln.startswith("stage ")]
         assert len(lines) == 4 and lines[0].startswith("stage 1/2 a: iter 1/2 step 32 SPS")
-        assert "success" in lines[0]
+        assert lines[0].endswith("no episode ended yet")
     assert json.loads((tmp_path / "run" / "2_b" / "stage.json").read_text())["of"] == 2
     for flag in ((), ("--no-progress",)):
         assert main(["eval", str(tmp_path / "run" / "2_b"), "--episodes", "2", "--json", *flag]) == 0
@@ -122,3 +125,20 @@ def test_a_fresh_cache_gets_the_notice_once_and_a_filled_one_none(tmp_path):
     assert runs[0].stderr.count("first run on this machine") == 1
     assert "first run on this machine" not in runs[1].stderr
     assert runs[0].stdout == runs[1].stdout == ""
+
+
+def test_train_reports_return_and_success_once_episodes_end(capsys):
+    """The log line of an iteration with ended episodes gives their return and success; one
+    with none says so instead of printing nan."""
+    from types import SimpleNamespace
+
+    from taichi_insect.rl.ppo.trainer import Trainer
+
+    me = SimpleNamespace(global_step=64, iteration=2, num_iterations=4, progress=True)
+    row = {"charts/SPS": 1000.0, "charts/episodic_return": 1.5, "charts/success_rate": 0.25}
+    Trainer._report(me, None, "stage 1/1 a", row)
+    Trainer._report(me, None, "stage 1/1 a", {**row, "charts/episodic_return": float("nan"),
+                                               "charts/success_rate": float("nan")})
+    first, second = capsys.readouterr().err.splitlines()
+    assert first == "stage 1/1 a: iter 2/4 step 64 SPS 1000 return 1.500 success 0.250"
+    assert second == "stage 1/1 a: iter 2/4 step 64 SPS 1000 no episode ended yet"

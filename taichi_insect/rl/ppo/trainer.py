@@ -17,6 +17,7 @@ in one process. Rank 0 alone writes the run directory (docs/distributed.md).
 
 from __future__ import annotations
 
+import math
 import os
 import random
 import sys
@@ -492,14 +493,15 @@ class Trainer:
                 "last": {k: v for k, v in row.items() if isinstance(v, (int, float))}}
 
     def _report(self, bar, label: str, row: dict) -> None:
-        """The iteration on the progress bar, or as a log line on stderr without one."""
-        sps = row["charts/SPS"]
+        """The iteration on the progress bar, or as a log line on stderr without one (return and
+        success read "no episode ended yet" until one has)."""
+        sps, ret, success = row["charts/SPS"], row["charts/episodic_return"], row["charts/success_rate"]
+        digits = 2 if bar is not None else 3
+        episodes = ("no episode ended yet" if math.isnan(ret) and math.isnan(success)
+                    else f"return {ret:.{digits}f} success {success:.{digits}f}")
         if bar is not None:
-            bar.set_postfix_str(f"steps {self.global_step:,} SPS {sps:.0f} "
-                                f"return {row['charts/episodic_return']:.2f} "
-                                f"success {row['charts/success_rate']:.2f}", refresh=False)
+            bar.set_postfix_str(f"steps {self.global_step:,} SPS {sps:.0f} {episodes}", refresh=False)
             bar.update(1)
         elif self.progress:
             print(f"{label}: iter {self.iteration}/{self.num_iterations} step {self.global_step} "
-                  f"SPS {sps:.0f} return {row['charts/episodic_return']:.3f} "
-                  f"success {row['charts/success_rate']:.3f}", file=sys.stderr, flush=True)
+                  f"SPS {sps:.0f} {episodes}", file=sys.stderr, flush=True)
