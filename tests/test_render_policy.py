@@ -26,6 +26,7 @@ def test_render_policy_writes_frames_video_and_mosaic(tmp_path, capsys, f32):
     assert (res["policy"], res["task"], res["species"]) == (GOAL, "goal", "hoverfly")
     assert res["scene"] == "empty" and res["scene_from"] == "policy"  # the goal policy's own scene
     assert res["flight"] == "simulated, policy" and res["outcome"]["insects"] == 2
+    assert res["targets_drawn"] == 2  # a goal policy: each insect's own target is outlined
     frames = sorted((out / "frames").glob("frame_*.png"))
     assert len(frames) == res["n_frames"] == 2  # t = 0 and 0.05 s
     assert cv2.imread(str(frames[-1])).shape == (36, 64, 3)
@@ -42,6 +43,24 @@ def test_render_policy_in_another_scene_says_the_scene_was_overridden(tmp_path, 
                  "--out", str(tmp_path / "p"), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["scene"] == "pillars" and res["scene_from"] == "--scene"
+    assert res["targets_drawn"] == 1  # -n 1: the one insect's own target, in any scene
+
+
+def test_target_markers_are_each_insects_first_target_with_the_reach_radius(f32):
+    """The spheres `render --policy` outlines for a goal policy: every insect's target at its
+    first step (the env's own), with the reach radius (2 body lengths)."""
+    import numpy as np
+
+    from taichi_insect.rl.eval.swarm import fly_policy, target_markers
+
+    res = fly_policy(GOAL, insects=3, seconds=0.05, seed=4, progress=False)
+    flight = res["flights"][0]
+    marks = target_markers(flight)
+    assert marks.shape == (3, 4)
+    env = flight.env
+    env.reset(seed=4)  # the same seed draws the same first targets
+    np.testing.assert_array_equal(marks[:, :3], env.target_m().cpu().numpy())
+    np.testing.assert_allclose(marks[:, 3], 2.0 * env.body_length_m().cpu().numpy())
 
 
 @pytest.mark.parametrize("extra, message", [

@@ -104,7 +104,7 @@ def _render_policy(args) -> int:
 
     from taichi_insect.physics.species import load_species
     from taichi_insect.render.render import render_trajectory
-    from taichi_insect.rl.eval.swarm import fly_policy, swarm_trajectory
+    from taichi_insect.rl.eval.swarm import fly_policy, swarm_trajectory, target_markers
     from taichi_insect.rl.ppo import checkpoint as ckpt
 
     if args.motion == "kinematic":
@@ -120,7 +120,9 @@ def _render_policy(args) -> int:
     shapes, traj = swarm_trajectory(res)
     result = render_trajectory(flight.env.scene, shapes, traj, Path(args.out), width=args.width,
                                height=args.height, fps=args.fps, view=args.view, trails=not args.no_trails,
-                               insect_scale=args.insect_scale, goals=True, progress=not args.no_progress)
+                               insect_scale=args.insect_scale, goals=flight.env.task.absolute,
+                               targets=target_markers(flight),
+                               progress=not args.no_progress)
     result.update({"scene": flight.env.scene.name, "species": flight.name, "n": args.n,
                    "seconds": args.seconds, "flight": "simulated, policy", "policy": str(path),
                    "task": flight.task, "scene_from": "--scene" if args.scene else "policy",

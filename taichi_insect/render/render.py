@@ -314,12 +314,13 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
                       fps: float | None = None, view: str = "follow", trails: bool = True,
                       insect_scale: float = 1.0, write_frames: bool = True, camera_resolution: int = 64,
                       camera_range_m: float = 5.0, progress: bool = False, trail_s: float | None = None,
-                      goals: bool = False) -> dict:
+                      goals: bool = False, targets: np.ndarray | None = None) -> dict:
     """Render every frame of a trajectory: frames/frame_00000.png..., video.mp4 (H.264; see
     render/video.py), depth_mosaic.png (the insects' eyes at the last frame). view: follow
     (insect 0), overview, swarm (one fixed view of the whole flight) or swarm_follow (a camera
     that follows the swarm); trail_s: trails of the last seconds only (None: the whole
-    flight); goals: draw the scene's goal spheres. Returns the written paths."""
+    flight); goals: draw the scene's goal spheres; targets (G, 4) world m: more spheres to
+    outline (centre xyz, radius: the insects' own targets). Returns the written paths."""
     from taichi_insect.render.video import VideoWriter
     from taichi_insect.scenes.camera import DepthCamera
 
@@ -345,6 +346,8 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
         frame = renderer.render(cam, trajectory.pose(k), trajectory.wing_rotation[k])
         if goals and len(scene.goals):
             draw_goals(frame, cam, scene.goals)
+        if targets is not None and len(targets):
+            draw_goals(frame, cam, targets, colour=(40, 170, 240))
         if trails and k > 0:
             draw_trails(frame, cam, trajectory.position_m[max(0, k + 1 - keep):k + 1])
         writer.write(frame.image)
@@ -360,7 +363,7 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     depth = eye.render(trajectory.position_m[-1], trajectory.quaternion[-1])
     mosaic = depth_mosaic(depth, out / "depth_mosaic.png")
     return {"frames": frames, "n_frames": trajectory.n_frames, "video": str(video_path),
-            "video_codec": writer.codec, "fps": fps,
+            "video_codec": writer.codec, "fps": fps, "targets_drawn": 0 if targets is None else len(targets),
             "size": [width, height], "depth_mosaic": mosaic["png"], "view": view,
             "contacts": int(trajectory.contact[-1].sum()), "pix_classes": {
                 name: int(np.sum(frame.pix_class == code)) for name, code in

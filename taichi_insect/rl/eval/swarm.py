@@ -30,6 +30,7 @@ import torch
 
 from taichi_insect.physics.kinematics import PHASE, PHASE_WRAP
 from taichi_insect.progress import progress_bar
+from taichi_insect.rl.env.tasks import REACH_RADIUS_BODY_LENGTHS
 from taichi_insect.rl.eval.body_motion import BodyMotion
 from taichi_insect.rl.eval.runner import run_first_episodes
 from taichi_insect.rl.ppo.policy import Policy, load_env
@@ -51,6 +52,7 @@ class SpeciesFlight:
     frozen_at: np.ndarray  # (n,) control step at which the insect's episode ended (-1: still flying)
     collided: np.ndarray  # (n,) bool, its episode ended in a collision
     outcome: dict
+    targets_m: np.ndarray | None = None  # (n, 3) world m: each insect's target at its first step
 
 
 def _build(name, checkpoint, n, scene, seed):
@@ -117,6 +119,8 @@ def _fly(flights, scene_name, insects, seconds, seed, frame_period_s, progress) 
         _record(f)
 
         def on_step(k, action, flying, f=f, env=env, amp=amp, freq=freq, motion=motion):
+            if k == 0:
+                f.targets_m = env.target_m().cpu().numpy().copy()
             if k > 0:
                 _record(f)
                 if bar is not None:
@@ -214,3 +218,15 @@ def swarm_trajectory(result):
         contact.append((times[:, None] >= (f.frozen_at[None] - 1) * f.period_s) & f.collided[None])
     return InsectShapes.concat(shapes), Trajectory(times, np.concatenate(pos, 1), np.concatenate(quat, 1),
                                                    np.concatenate(wings, 1), np.concatenate(contact, 1))
+
+
+def target_markers(flight: SpeciesFlight) -> np.ndarray:
+    """(G, 4) spheres (centre xyz, radius; world m) to draw for a flight's targets: for a task
+    with one fixed target per insect of its own drawing (`goal`), each insect's target with the
+    reach radius; otherwise none (G = 0: `avoid` flies to its scene's goal region, drawn as the
+    scene's; the follow tasks' targets move)."""
+    env = flight.env
+    if flight.targets_m is None or not env.task.reaches_target or env.task.absolute:
+        return np.zeros((0, 4))
+    radius = (REACH_RADIUS_BODY_LENGTHS * env.body_length_m()).cpu().numpy()
+    return np.concatenate([flight.targets_m, radius[:, None]], 1)
