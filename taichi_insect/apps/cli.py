@@ -14,25 +14,16 @@ import sys
 from pathlib import Path
 
 from taichi_insect import jsonio
+from taichi_insect.apps.output import emit as _emit
+from taichi_insect.apps.output import log as _log
 from taichi_insect.atomic import write_json, write_text
 from taichi_insect.errors import DataFileError
-from taichi_insect.progress import NO_PROGRESS_HELP, write
-
-
-def _emit(args, result: dict, text: str):
-    if getattr(args, "json", False):
-        print(jsonio.dumps(result))
-    else:
-        print(text)
+from taichi_insect.progress import NO_PROGRESS_HELP
 
 
 def _print_bench(args, result: dict):
     """A benchmark's report: one line of JSON with --json, else indented (strict JSON both)."""
     print(jsonio.dumps(result) if args.json else jsonio.dumps(result, indent=2))
-
-
-def _log(msg: str):
-    write(msg)  # stderr, below a progress bar that is showing
 
 
 # --------------------------------------------------------------------------- species

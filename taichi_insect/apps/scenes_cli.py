@@ -13,18 +13,9 @@ import contextlib
 import sys
 
 from taichi_insect import jsonio
-from taichi_insect.progress import NO_PROGRESS_HELP, write
-
-
-def _emit(args, result: dict, text: str):
-    if getattr(args, "json", False):
-        print(jsonio.dumps(result))
-    else:
-        print(text)
-
-
-def _log(msg: str):
-    write(msg)  # stderr, below a progress bar that is showing
+from taichi_insect.apps.output import emit as _emit
+from taichi_insect.apps.output import log as _log
+from taichi_insect.progress import NO_PROGRESS_HELP
 
 
 def _init(precision: str | None = None):
