@@ -87,7 +87,7 @@ def run_case(settings: dict) -> dict:
         out["steps"].append(_clone({"obs": obs, "reward": reward, "terminated": term, "truncated": trunc,
                                     "info": info}))
         rec = tracker.step(reward, info["reward_terms"], info["distance_m"], info["collision"], term, trunc,
-                           info.get("arrived"), **({"reached": info["reached"]} if "reached" in info else {}))
+                           info.get("arrived"), reached=info.get("reached"))
         out["records"].append(_clone(rec))
     out["state"] = _clone(env.get_state())
     out["tracker"] = _clone(tracker.state_dict())

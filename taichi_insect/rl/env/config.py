@@ -10,12 +10,10 @@ from dataclasses import dataclass, field
 
 from taichi_insect.rl.env import tasks as task_registry
 from taichi_insect.rl.env import terminations
-from taichi_insect.rl.env.config_checks import check_field_types, checked_replace  # noqa: F401 (re-exported)
-from taichi_insect.rl.env.config_migration import LEGACY_SHAPING, upgrade_env_settings  # noqa: F401 (re-exported)
-from taichi_insect.rl.env.config_sections import (  # noqa: F401 (DEFAULT_*, MAX_EPISODE_S re-exported)
-    DEFAULT_CONTROL_WINGBEATS,
+from taichi_insect.rl.env.config_checks import check_field_types, checked_replace
+from taichi_insect.rl.env.config_migration import upgrade_env_settings
+from taichi_insect.rl.env.config_sections import (
     DEFAULT_EPISODE_S,
-    MAX_EPISODE_S,
     ActionConfig,
     EventConfig,
     ObservationConfig,
@@ -27,16 +25,13 @@ from taichi_insect.rl.env.config_sections import (  # noqa: F401 (DEFAULT_*, MAX
 )
 from taichi_insect.rl.env.rewards import PAPER_WEIGHTS, TERMS, term_names
 
-TASKS, LEVELS = task_registry.TASKS, task_registry.LEVELS
+TASKS = task_registry.TASKS
 
 # Physics versions: the simulator's dynamics and the species files they fly. v1 is the first
 # milestone's (rigid body, massless wings, the species files frozen in data/species/legacy/v1),
 # kept so that every policy flies on the physics it was trained on; v2 is flight dynamics v2
 # (taichi_insect/kernels/coupled.py) with the current species files.
 PHYSICS_DYNAMICS = {"v1": "rigid", "v2": "coupled"}
-SECTION_TYPES = (SimulationConfig, SensorConfig, ObservationConfig, ActionConfig, TerminationConfig,
-                 EventConfig, TaskOptions, RewardSettings)
-"""The sections' types, in the order of EnvConfig.SECTIONS."""
 MAX_NUM_ENVS = 2**18
 """The largest batch the env builds (about 2.3 GB of state and observation buffers)."""
 
@@ -88,10 +83,10 @@ class EnvConfig:
         if isinstance(self.species, str):
             object.__setattr__(self, "species", (self.species,))
         check_field_types(self, "env setting", {"num_envs": (1, MAX_NUM_ENVS), "seed": (0, 2**62)})
-        for name, kind in zip(self.SECTIONS, SECTION_TYPES):
-            if not isinstance(getattr(self, name), kind):
-                raise ValueError(f"env setting {name} must be a table of its section's settings; got "
-                                 f"{getattr(self, name)!r:.80}")
+        for f in dataclasses.fields(self):  # a section's type is its field's default factory
+            if f.name in self.SECTIONS and not isinstance(getattr(self, f.name), f.default_factory):
+                raise ValueError(f"env setting {f.name} must be a table of its section's settings; got "
+                                 f"{getattr(self, f.name)!r:.80}")
         if self.physics not in PHYSICS_DYNAMICS:
             raise ValueError(f"physics {self.physics!r} unknown; allowed: {', '.join(PHYSICS_DYNAMICS)}")
         object.__setattr__(self, "species", tuple(self.species))

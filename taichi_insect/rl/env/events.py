@@ -87,7 +87,7 @@ def spawn(env, d: ResetDraw):
 
 def targets(env, d: ResetDraw):
     times = np.arange(env.t_max + 1)[None] * env.period.cpu().numpy()[d.sel][:, None]
-    names = env.species_names()
+    names = env._species_names
     draw = tasks.TargetDraw(times, env.speeds[d.sel], d.u, env.scene, env.config, env.task_data,
                             tuple(names[i] for i in d.sel))
     tgt = env.task.targets(d.start, draw)

@@ -83,12 +83,12 @@ def commands(env, f: BodyFrame) -> torch.Tensor:
              2 * (wb[..., FREQ_CMD] - r.f_lo) / r.f_span - 1]
     if env.action_term.offsets:
         parts.append(wb[..., OFF_CMD] / r.offset_range)
-    return torch.cat(parts, -1)
+    return parts
 
 
 def phase(env, f: BodyFrame) -> torch.Tensor:
     angle = 2 * math.pi * env.sim.wingbeat[..., PHASE].double()
-    return torch.cat([torch.cos(angle), torch.sin(angle)], -1)
+    return [torch.cos(angle), torch.sin(angle)]
 
 
 def time_left(env, f: BodyFrame) -> torch.Tensor:
@@ -134,8 +134,8 @@ DEFAULT_STATE = (*PAPER_STATE, "angular_velocity", "commands")
 def observation_terms(config) -> tuple:
     """The terms an env config observes."""
     names = set(config.observation.state)
-    vision = config.sensors.vision
-    names |= set(config.task_object.sees if vision is None else ("depth",) if vision else ())
+    if config.vision_on:
+        names.add("depth")
     return in_registry_order("observation", names, TERMS)
 
 
@@ -152,7 +152,12 @@ def observe(env, names, render_mask=None):
     """Every insect's observation into env.obs (in place); images render only `render_mask`."""
     q = env.sim.quaternion.double()
     frame = BodyFrame(q, rotation_matrices(q), render_mask)
-    state = torch.cat([TERMS[n].fn(env, frame) for n in names if not TERMS[n].image], -1)
+    parts = []
+    for n in names:
+        if not TERMS[n].image:  # a term gives one (N, k) tensor or a list of them
+            value = TERMS[n].fn(env, frame)
+            parts.extend(value) if isinstance(value, list) else parts.append(value)
+    state = torch.cat(parts, -1)
     env.obs["state"].copy_(torch.nan_to_num(state, nan=0.0, posinf=0.0, neginf=0.0))
     for n in names:
         if TERMS[n].image:

@@ -31,16 +31,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from taichi_insect.rl.env import trajectories
+from taichi_insect.rl.env import rewards, terminations, trajectories
 
 CLIMB_DEG, GLIDE_DEG, TURN_RATE_DEG_S = 20.0, 15.0, 90.0
 GLIDE_START_HEIGHT_M = 1.5
 REACH_RADIUS_BODY_LENGTHS = 2.0
 """The reach radius of the reach tasks, and the follow tasks' tolerance, in body lengths."""
-TARGET_TERMS = ("arrival", "approach", "reach", "finish", "hold_turn")
-"""The terms that need one fixed target to reach: the `arrival` termination
-(terminations.py) and the reward terms approach, reach, finish and hold_turn (rewards.py);
-the reach tasks offer them (Task.offers)."""
+TARGET_TERMS = tuple(n for registry in (terminations.TERMS, rewards.TERMS)
+                     for n, term in registry.items() if term.needs_target)
+"""The terms that need one fixed target to reach, as their registries mark them (`needs_target`):
+the `arrival` termination and the reward terms approach, reach, finish and hold_turn; the reach
+tasks offer them (Task.offers)."""
 
 
 def cruise_speed(species) -> float:
@@ -80,9 +81,6 @@ class Task:
     sees: tuple = ()
     """The image observation terms (observations.py) the task brings: on when the sensors'
     `vision` is left to the task (None). `avoid` sees `depth`."""
-    offers: tuple = ()
-    """The terms only this kind of task can have (they need one fixed target to reach): a
-    config naming one of them for a task that does not offer it is refused."""
     start_height_m = 0.0
     """Spawn this much above the scene's spawn box."""
     random_yaw = True
@@ -92,6 +90,12 @@ class Task:
     reaches_target = False
     """One fixed target to reach: the reach radius applies, and the task offers the terms that
     need it (TARGET_TERMS)."""
+
+    @property
+    def offers(self) -> tuple:
+        """The terms only this kind of task can have (TARGET_TERMS for a task with one target to
+        reach, else none): a config naming one of them for a task that does not offer it is refused."""
+        return TARGET_TERMS if self.reaches_target else ()
 
     @property
     def vision(self) -> bool:
@@ -128,7 +132,6 @@ class Task:
 
 class ReachTask(Task):
     reaches_target = True
-    offers = TARGET_TERMS
 
     def success(self, tracker, truncated):
         return tracker.reached & truncated & ~tracker.collided

@@ -83,10 +83,15 @@ def termination_terms(config) -> tuple:
     return in_registry_order("termination", config.termination.terms, TERMS)
 
 
-def any_of(names, outcome: StepOutcome, failure: bool) -> torch.Tensor:
-    """(N,) bool: the OR of the named terms that are (failure=True) or are not failures."""
-    out = torch.zeros_like(outcome.diverged)
+def split_by_failure(names) -> tuple[tuple, tuple]:
+    """(failure terms, the others) of a list of term names, each in the list's order."""
+    return (tuple(n for n in names if TERMS[n].failure), tuple(n for n in names if not TERMS[n].failure))
+
+
+def any_of(names, outcome: StepOutcome) -> torch.Tensor:
+    """(N,) bool: the OR of the named terms (all False when there are none)."""
+    out = None
     for n in names:
-        if TERMS[n].failure == failure:
-            out = out | TERMS[n].fn(outcome)
-    return out
+        hit = TERMS[n].fn(outcome)
+        out = hit if out is None else out | hit
+    return torch.zeros_like(outcome.diverged) if out is None else out

@@ -63,6 +63,7 @@ class InsectVectorEnv(FlightVectorEnv):
                                         cfg.dynamics)
         self.stats = species_statistics(sp, idx, dev)  # Eqs 14-15
         self.period = self.sim.control_period.clone()
+        self._top_speed_step = (self.stats["v_max"] * self.period).double()
         self.max_steps = insect_setup.episode_steps(self.task, cfg, sp, idx, self.scene, self.period)
         self.t_max = int(self.max_steps.max())
         self.speeds = np.array([cruise_speed(s) for s in sp])[idx]
@@ -71,11 +72,11 @@ class InsectVectorEnv(FlightVectorEnv):
         self.reach_radius = REACH_RADIUS_BODY_LENGTHS * self.body_length
         self.approach_floor = cfg.reward_settings.approach_floor_body_lengths * self.body_length
         fine = cfg.reward_settings.goal_fine_delta_body_lengths
-        self.goal_fine_delta = None if fine <= 0 else torch.as_tensor(
-            fine * np.array([s.body_length_m for s in sp])[idx], device=dev)
+        self.goal_fine_delta = None if fine <= 0 else fine * self.body_length
         self.collider, self.camera = insect_setup.build_sensors(self.scene, sp, idx, cfg)
         self.observation_terms = observations.observation_terms(cfg)
         self.termination_terms = terminations.termination_terms(cfg)
+        self.failure_terms, self.ending_terms = terminations.split_by_failure(self.termination_terms)
         self.observes_time = "time_left" in self.observation_terms
         self.reward_setup = reward_total.reward_setup(cfg.rewards, cfg.reward_settings.clip, dev)
         self.reward_names, self.reward_signs = self.reward_setup.names, self.reward_setup.signs
@@ -159,14 +160,13 @@ class InsectVectorEnv(FlightVectorEnv):
         first_reach = ~self.reached & (distance < self.reach_radius)
         self.reached |= first_reach
         outcome = terminations.StepOutcome(contacts, diverged, first_reach)
-        failed = terminations.any_of(self.termination_terms, outcome, failure=True)
+        failed = terminations.any_of(self.failure_terms, outcome)
         quantities = reward_total.step_quantities(self, d, distance_before, distance, q_before, failed,
                                                   first_reach, held)
         terms, total = reward_total.step_reward(self.reward_setup, self.weights, quantities, diverged)
         self.terms.copy_(terms)
         self.rewards.copy_(total)
-        arrived = terminations.any_of(self.termination_terms, dataclasses.replace(outcome, failed=failed),
-                                      failure=False)
+        arrived = terminations.any_of(self.ending_terms, dataclasses.replace(outcome, failed=failed))
         self.terminated.copy_(failed | arrived)
         self.truncated.copy_((self.steps >= self.max_steps) & ~self.terminated)
         self.counts["diverged"] += int(diverged.sum())
@@ -202,8 +202,8 @@ class InsectVectorEnv(FlightVectorEnv):
 
     def top_speed_step_m(self) -> torch.Tensor:
         """(N,) float64 m: one control period's travel at the species' top speed (the upper end
-        of its measured speed range); the unit of the progress reward."""
-        return (self.stats["v_max"] * self.period).double()
+        of its measured speed range); the unit of the progress reward (fixed per env)."""
+        return self._top_speed_step
 
     def target_velocity(self) -> torch.Tensor:
         """(N, 3) float64 world m/s: the target's velocity over the control interval ahead,

@@ -101,7 +101,7 @@ def split_legacy(ppo: dict) -> tuple[dict, dict, dict, dict]:
     network, weight learning, warm start) settings of today; the shaping options and the reward
     clip are the env's now (config.upgrade_env_settings) and are dropped here. Today's PPO
     settings come back as they are, with empty others."""
-    from taichi_insect.rl.env.config import LEGACY_SHAPING
+    from taichi_insect.rl.env.config_migration import LEGACY_SHAPING
 
     names = {f.name for f in dataclasses.fields(PPOConfig)}
     network = ("hidden", "conv_channels", "encoder_dim", "init_log_std", "obs_clip")
