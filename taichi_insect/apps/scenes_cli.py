@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import sys
 
-from taichi_insect import jsonio
 from taichi_insect.apps.output import emit as _emit
 from taichi_insect.apps.output import log as _log
 from taichi_insect.progress import NO_PROGRESS_HELP
@@ -117,7 +116,7 @@ def _render_policy(args) -> int:
     result.update({"scene": flight.env.scene.name, "species": flight.name, "n": args.n,
                    "seconds": args.seconds, "flight": "simulated, policy", "policy": str(path),
                    "task": flight.task, "scene_from": "--scene" if args.scene else "policy",
-                   "outcome": jsonio.json_ready(res["metrics"]["species"][flight.name]),
+                   "outcome": res["metrics"]["species"][flight.name],  # made strict by emit
                    "display_note": "poses between control steps are interpolated for display"})
     return _report_render(args, result)
 

@@ -60,10 +60,8 @@ def published_points(sp) -> list[dict]:
     """The species file's published powers (W/kg) with their source and the speeds (m/s) they
     stand for: 0 when the sources measured hovering (either cites it), else the species'
     measured speed range."""
-    from taichi_insect.validation import read_toml
-
     stats = sp.statistics
-    sources = read_toml(sp.path).get("sources", {})
+    sources = sp.raw.get("sources", {})  # the species file as its loader read it
     keys = [(k, label) for k, label in (("power_perfect_storage_W_kg", "perfect elastic storage"),
                                         ("power_zero_storage_W_kg", "no elastic storage"))
             if stats.get(k) is not None]
@@ -84,17 +82,17 @@ def sweep(species, speeds, model: str = "full", progress: bool = True) -> dict:
     published, minimum_power_speed_m_s (of the perfect-storage total over the converged rows,
     None when none converged), all_converged}."""
     from taichi_insect.physics import trim
-    from taichi_insect.physics.simulator import Simulator
+    from taichi_insect.physics.species import Species, load_species
     from taichi_insect.progress import track
 
-    sp = Simulator([species], [0]).species[0]
+    sp = species if isinstance(species, Species) else load_species(species)
     rows, x0 = [], None
     for v in track(speeds, f"trim {sp.name}", enabled=progress, unit="speed"):
         res = trim.solve(species, speed_m_s=v, model=model, x0=x0)
         row = {"speed_m_s": float(v), "status": res["status"], "limiting": res["limiting"],
                "iterations": res["iterations"], "residual": res["residual"]}
         row.update({k: res[k] for k in ROW_KEYS})
-        if res["converged"]:
+        if res["status"] == "converged":
             row["power"] = {k: res["power"][k] for k in POWER_KEYS}
             x0 = [res["frequency_hz"], math.radians(res["stroke_offset_deg"]),
                   math.radians(res["body_pitch_deg"])]
@@ -141,5 +139,4 @@ def curve_arrays(result: dict) -> dict:
     for k in POWER_KEYS:
         out[k] = np.array([r["power"][k] for r in solved])
     out["frequency_hz"] = np.array([r["frequency_hz"] for r in solved])
-    out["body_pitch_deg"] = np.array([r["body_pitch_deg"] for r in solved])
     return out

@@ -35,12 +35,15 @@ import torch
 from taichi_insect.kernels import layout as L
 from taichi_insect.physics import frames, kinematics
 from taichi_insect.physics.simulator import GRAVITY, Simulator
+from taichi_insect.physics.species import Species, load_species
 
 BEAT_SUBSTEPS = 256
 UNKNOWNS = ("frequency_hz", "stroke_offset_deg", "body_pitch_deg")
 OFFSET_BOUND_DEG, PITCH_BOUND_DEG = 60.0, 90.0
 FREQUENCY_BOUND_FACTORS = (0.5, 2.0)
 """Trim frequencies are sought in [0.5 x the species' lowest, 2 x its highest] frequency."""
+UNIT_SCALES = (1.0, 180.0 / math.pi, 180.0 / math.pi)
+"""From the unknowns' units (Hz, rad, rad) to the reported ones (Hz, deg, deg)."""
 PINNED_STEPS = 3
 """The search ends (infeasible) after this many Newton steps in a row held at a bound without
 the residual falling by 1 %."""
@@ -124,13 +127,16 @@ def held_beat(species, frequency_hz, offset_rad, pitch_rad, speed_m_s=0.0, model
             "weight_N": float(sim.species[0].mass_kg * GRAVITY)}
 
 
-def _residual(species, x, speed, model, substeps, body_length):
-    """(N, 3) residuals (Fx / W, Fz / W - 1, My / (W L)) at N points x = (f, o, theta)."""
+def _residual(species, x, speed, model, substeps, body_length, keep: dict | None = None):
+    """(N, 3) residuals (Fx / W, Fz / W - 1, My / (W L)) at N points x = (f, o, theta); keep: a
+    dict that receives the wingbeat (held_beat's result) of a single point as "beat"."""
     x = np.atleast_2d(x)
     out = np.zeros((len(x), 3))
     for f in np.unique(x[:, 0]):  # one simulator per frequency, the points at it batched
         rows = np.nonzero(x[:, 0] == f)[0]
         beat = held_beat(species, f, x[rows, 1], x[rows, 2], speed, model, substeps)
+        if keep is not None and len(x) == 1:
+            keep["beat"] = beat
         w = beat["weight_N"]
         out[rows] = np.stack([beat["force_N"][:, 0] / w, beat["force_N"][:, 2] / w - 1.0,
                               beat["moment_N_m"][:, 1] / (w * body_length)], 1)
@@ -149,7 +155,7 @@ def bounds(sp) -> tuple[np.ndarray, np.ndarray]:
 def limiting_bound(x, lower, upper) -> dict | None:
     """The first unknown of x sitting on its bound: {variable, side, bound (in the variable's
     unit), allowed [lo, hi]}, or None."""
-    scale = np.array([1.0, 180.0 / math.pi, 180.0 / math.pi])
+    scale = UNIT_SCALES
     for k, name in enumerate(UNKNOWNS):
         for side, b in (("lower", lower[k]), ("upper", upper[k])):
             if abs(x[k] - b) <= 1e-9 * max(1.0, abs(b)):
@@ -178,14 +184,14 @@ def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6
     status (converged, infeasible with the `limiting` bound, diverged or not_converged), the
     stroke plane's inclination and the powers at the trim.
     """
-    probe = Simulator([species], [0])
-    sp = probe.species[0]
+    sp = species if isinstance(species, Species) else load_species(species)
     length = sp.body_length_m
     lower, upper = bounds(sp)
     x = np.array(x0 if x0 is not None else [sp.baseline_frequency_hz, 0.0, sp.body_pitch_rad], float)
     x = np.clip(x, lower, upper)
     steps = np.array([1e-4 * x[0], 1e-4, 1e-4])
-    r = _residual(species, x, speed_m_s, model, substeps, length)[0]
+    at_x = {}  # the wingbeat at x, kept from its residual for the powers below
+    r = _residual(species, x, speed_m_s, model, substeps, length, at_x)[0]
     iterations, converged, diverged = 0, False, not np.isfinite(r).all()
     pinned = 0  # Newton steps in a row held at a bound without the residual falling by 1 %
     for iterations in range(1, max_iter + 1):  # noqa: B007 (the count is returned)
@@ -206,7 +212,8 @@ def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6
             trial = x + lam * dx
             trial[0] = max(trial[0], 0.2 * x[0])
             trial = np.clip(trial, lower, upper)
-            r_new = _residual(species, trial, speed_m_s, model, substeps, length)[0]
+            at_trial = {}
+            r_new = _residual(species, trial, speed_m_s, model, substeps, length, at_trial)[0]
             if np.linalg.norm(r_new) < r0:
                 break
             lam *= 0.5
@@ -215,7 +222,7 @@ def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6
             break
         at_bound = limiting_bound(trial, lower, upper) is not None
         pinned = pinned + 1 if at_bound and np.linalg.norm(r_new) > 0.99 * np.linalg.norm(r) else 0
-        x, r = trial, r_new
+        x, r, at_x = trial, r_new, at_trial
         steps[0] = 1e-4 * x[0]
         if np.abs(r).max() < tol:
             converged = True
@@ -223,7 +230,7 @@ def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6
     limiting = None if converged else limiting_bound(x, lower, upper)
     status = ("converged" if converged else "diverged" if diverged
               else "infeasible" if limiting is not None else "not_converged")
-    beat = held_beat(species, x[0], [x[1]], [x[2]], speed_m_s, model, substeps)
+    beat = at_x["beat"]
     mass = sp.mass_kg
     p_a, p_i, p_pos = beat["power_W"][0]
     lo, hi = sp.frequency_range_hz
@@ -240,7 +247,7 @@ def solve(species, speed_m_s=0.0, model="full", substeps=BEAT_SUBSTEPS, tol=1e-6
         "weight_N": beat["weight_N"], "converged": converged, "iterations": iterations,
         "status": status, "limiting": limiting,
         "bounds": {name: [float(a * k), float(b * k)] for name, a, b, k in
-                   zip(UNKNOWNS, lower, upper, (1.0, 180.0 / math.pi, 180.0 / math.pi))},
+                   zip(UNKNOWNS, lower, upper, UNIT_SCALES)},
         "stroke_plane_deg": stroke_plane_inclination_deg(sp, float(x[2])),
         "power": {
             "aerodynamic_W_kg": float(p_a / mass),

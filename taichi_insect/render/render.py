@@ -347,7 +347,7 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
         if goals and len(scene.goals):
             draw_goals(frame, cam, scene.goals)
         if targets is not None and len(targets):
-            draw_goals(frame, cam, targets, colour=(40, 170, 240))
+            draw_goals(frame, cam, targets)  # the goal colour, as eval --video draws a target
         if trails and k > 0:
             draw_trails(frame, cam, trajectory.position_m[max(0, k + 1 - keep):k + 1])
         writer.write(frame.image)
