@@ -10,6 +10,7 @@ The temporary name carries the process id, so ranks of a distributed run never s
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 from typing import Callable
 
@@ -18,6 +19,37 @@ def temporary_path(path: Path) -> Path:
     """The hidden temporary file beside `path` written first: `.<stem>.tmp<pid><suffix>`, the
     suffix kept last for writers that choose the format by it (FFmpeg, OpenCV)."""
     return path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return True  # someone else's process (or no way to tell): leave its file
+    return True
+
+
+def remove_stale_temporaries(path) -> list[Path]:
+    """Remove the temporary files of earlier writes of `path` (temporary_path:
+    `.<stem>.tmp<pid><suffix>`) whose process is gone: a run killed during a save leaves one,
+    which would otherwise stay forever. A live process's file (another rank's write) is kept."""
+    path = Path(path)
+    own = temporary_path(path).name
+    pattern = re.compile(re.escape(f".{path.stem}.tmp") + r"(\d+)" + re.escape(path.suffix) + "$")
+    removed = []
+    if not path.parent.is_dir():
+        return removed
+    for p in path.parent.iterdir():
+        m = pattern.match(p.name)
+        if m and p.name != own and not _alive(int(m.group(1))):
+            try:
+                p.unlink()
+                removed.append(p)
+            except OSError:
+                pass
+    return removed
 
 
 def _fsync_file(path: Path) -> None:

@@ -30,7 +30,6 @@ import torch
 
 from taichi_insect.physics.kinematics import PHASE, PHASE_WRAP
 from taichi_insect.progress import progress_bar
-from taichi_insect.rl.env.tasks import REACH_RADIUS_BODY_LENGTHS
 from taichi_insect.rl.eval.body_motion import BodyMotion
 from taichi_insect.rl.eval.runner import run_first_episodes
 from taichi_insect.rl.ppo.policy import Policy, load_env
@@ -228,5 +227,5 @@ def target_markers(flight: SpeciesFlight) -> np.ndarray:
     env = flight.env
     if flight.targets_m is None or not env.task.reaches_target or env.task.absolute:
         return np.zeros((0, 4))
-    radius = (REACH_RADIUS_BODY_LENGTHS * env.body_length_m()).cpu().numpy()
+    radius = env.reach_radius.cpu().numpy()
     return np.concatenate([flight.targets_m, radius[:, None]], 1)

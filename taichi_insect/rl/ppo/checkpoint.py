@@ -12,16 +12,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import random
-import re
 import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from taichi_insect.atomic import temporary_path, write_atomically, write_json
+from taichi_insect.atomic import remove_stale_temporaries, write_atomically, write_json
 from taichi_insect.errors import DataFileError
 
 FORMAT = "taichi_insect.ppo_checkpoint"
@@ -60,37 +58,6 @@ def save(path, payload: dict):
                          binary=True)
     except OSError as exc:
         raise DataFileError(path, None, f"cannot write the checkpoint: {exc.strerror or exc}") from None
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, OverflowError, ValueError):
-        return True  # someone else's process (or no way to tell): leave its file
-    return True
-
-
-def remove_stale_temporaries(path) -> list[Path]:
-    """Remove the temporary files of earlier writes of `path` (atomic.temporary_path:
-    `.<stem>.tmp<pid><suffix>`) whose process is gone: a run killed during a save leaves one,
-    which would otherwise stay forever. A live process's file (another rank's write) is kept."""
-    path = Path(path)
-    own = temporary_path(path).name
-    pattern = re.compile(re.escape(f".{path.stem}.tmp") + r"(\d+)" + re.escape(path.suffix) + "$")
-    removed = []
-    if not path.parent.is_dir():
-        return removed
-    for p in path.parent.iterdir():
-        m = pattern.match(p.name)
-        if m and p.name != own and not _alive(int(m.group(1))):
-            try:
-                p.unlink()
-                removed.append(p)
-            except OSError:
-                pass
-    return removed
 
 
 def species_fingerprint(env) -> dict:
@@ -233,13 +200,14 @@ def names_due(iteration: int, stop: int, save_every: int, snapshot_every: int | 
     return ()
 
 
-def repair_config_json(run_dir: Path, config: dict) -> None:
-    """On resume, a missing or unreadable RUN/config.json is rewritten from `config` (the checkpoint's)."""
+def repair_config_json(run_dir: Path, config) -> None:
+    """On resume, a missing or unreadable RUN/config.json is rewritten from config() (a callable
+    giving the checkpoint's settings, built only when the file needs it)."""
     path = Path(run_dir) / "config.json"
     try:
         json.loads(path.read_text())
         return
     except (OSError, ValueError, UnicodeDecodeError):
         pass
-    write_json(path, config)
+    write_json(path, config())
     print(f"resume: {path} was missing or corrupt; rewritten from the checkpoint", file=sys.stderr)

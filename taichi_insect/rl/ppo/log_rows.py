@@ -39,8 +39,9 @@ def episode_columns(episodes: list, reward_names) -> dict:
 
 def reward_columns(mean_terms: torch.Tensor, weights: torch.Tensor, reward_names) -> dict:
     """rewards/NAME and rewards/weighted_NAME of the (R,) mean raw terms and (R,) weights."""
+    raw, weighted = mean_terms.tolist(), (mean_terms * weights).tolist()  # two host copies, not 2R
     row = {}
     for i, name in enumerate(reward_names):
-        row[f"rewards/{name}"] = float(mean_terms[i])
-        row[f"rewards/weighted_{name}"] = float(mean_terms[i] * weights[i])
+        row[f"rewards/{name}"] = raw[i]
+        row[f"rewards/weighted_{name}"] = weighted[i]
     return row

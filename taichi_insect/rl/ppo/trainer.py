@@ -193,7 +193,7 @@ class Trainer:
                            allow_species_mismatch)
         self._load_state(data)
         if distributed.is_main():
-            ckpt.repair_config_json(self.run_dir, self.config_dict())
+            ckpt.repair_config_json(self.run_dir, self.config_dict)
         self.logger = ScalarLogger(self.run_dir, self.iteration, self.global_step + 1) \
             if distributed.is_main() else distributed.NullLogger()
 

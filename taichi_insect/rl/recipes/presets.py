@@ -284,10 +284,12 @@ def _build(settings: dict, k: int) -> Stage:
                 load_species(sp)
         where = f"stages[{k}].ppo"
         ppo = PPOConfig().replace(**_tuples(settings["ppo"]))
-        if not ppo.num_minibatches <= ppo.num_steps * env.get("num_envs", 64):
+        from taichi_insect.rl.env.config import EnvConfig
+
+        samples = ppo.num_steps * env.get("num_envs", EnvConfig.num_envs)  # the env's own default
+        if not ppo.num_minibatches <= samples:
             raise ValueError(f"num_minibatches ({ppo.num_minibatches}) must be at most the rollout's "
-                             f"num_steps x env.num_envs = {ppo.num_steps * env.get('num_envs', 64)} samples "
-                             "(a minibatch holds at least one)")
+                             f"num_steps x env.num_envs = {samples} samples (a minibatch holds at least one)")
         where = f"stages[{k}].network"
         network = NetworkConfig().replace(**_tuples(settings["network"]))
         where = f"stages[{k}].weight_learning"
@@ -392,7 +394,7 @@ def _full_sources(stage: Stage, given: dict) -> dict:
     d = stage.to_dict()
     out = {}
     for section in (*SECTIONS, "warm_start"):
-        table = d["weight_learning" if section == "weight_learning" else section] or {}
+        table = d[section] or {}
         for f in table:
             key = f"{section}.{f}"
             out[key] = given.get(key, "default")
@@ -401,10 +403,3 @@ def _full_sources(stage: Stage, given: dict) -> dict:
         out[key] = given.get(key, "default")
         out.update({g: src for g, src in given.items() if g.startswith(key + ".")})
     return out
-
-
-def resolved(name, overrides=(), replacements=()) -> dict:
-    """The `--dry-run` view: the file, the description and every stage's full settings."""
-    data, stages = load(name, overrides, replacements)
-    return {"preset": str(preset_path(name)), "description": data.get("description", ""),
-            "stages": [{**s.to_dict(), "sources": s.sources} for s in stages]}
