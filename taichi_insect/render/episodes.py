@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from taichi_insect.render.poses import InsectShapes, Trajectory
-from taichi_insect.render.render import Renderer, draw_goals, draw_trails, follow_view
+from taichi_insect.render.render import Renderer, depth_to_grey, draw_overlays, follow_view
 from taichi_insect.scenes.camera import DepthCamera, SceneArrays
 
 CAPTION_MIN_HEIGHT = 120
@@ -52,7 +52,7 @@ def draw_inset(image: np.ndarray, depth: np.ndarray, rect, label: str | None = N
     import cv2
 
     x, y, side = rect
-    tile = np.round((1.0 - np.clip(np.nan_to_num(depth, nan=1.0), 0.0, 1.0)) * 255).astype(np.uint8)
+    tile = depth_to_grey(np.nan_to_num(depth, nan=1.0))
     tile = cv2.resize(tile, (side, side), interpolation=cv2.INTER_NEAREST)
     cv2.rectangle(image, (x - 1, y - 1), (x + side, y + side), (200, 200, 200), 1)
     image[y:y + side, x:x + side] = tile[..., None]
@@ -86,7 +86,6 @@ def write_episode_video(scene, clips, path, width: int = 640, height: int = 360,
     total = sum(c.trajectory.n_frames for c in clips)
     bar = progress_bar(total, "video", enabled=progress, unit="frame")
     writer = VideoWriter(path, fps, width, height)
-    counts = []
     try:
         for clip in clips:
             traj = clip.trajectory
@@ -101,10 +100,7 @@ def write_episode_video(scene, clips, path, width: int = 640, height: int = 360,
             for k in range(traj.n_frames):
                 view = follow_view(traj, k, clip.shapes, width, height, scale=insect_scale)
                 frame = renderer.render(view, traj.pose(k), traj.wing_rotation[k])
-                if len(goals):
-                    draw_goals(frame, view, goals)
-                if trails and k > 0:
-                    draw_trails(frame, view, traj.position_m[:k + 1])
+                draw_overlays(frame, view, goals, traj.position_m[:k + 1] if trails and k > 0 else None)
                 depth = clip.depth[k] if eye is None else \
                     eye.render(traj.position_m[k], traj.quaternion[k])[0, 0].cpu().numpy()
                 image = frame.image
@@ -114,7 +110,6 @@ def write_episode_video(scene, clips, path, width: int = 640, height: int = 360,
                 writer.write(image)
                 if bar is not None:
                     bar.update(1)
-            counts.append(traj.n_frames)
     except BaseException:
         writer.abort()
         raise
@@ -123,4 +118,5 @@ def write_episode_video(scene, clips, path, width: int = 640, height: int = 360,
     writer.close()
     x, y, side = rect
     return {"video": str(path), "video_codec": writer.codec, "fps": float(fps), "size": [width, height],
-            "frames": int(sum(counts)), "frames_per_episode": counts, "inset_px": [x, y, side, side]}
+            "frames": int(total),
+            "frames_per_episode": [c.trajectory.n_frames for c in clips], "inset_px": [x, y, side, side]}

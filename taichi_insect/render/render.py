@@ -275,6 +275,20 @@ def swarm_follow_views(trajectory, width: int, height: int, fov_deg: float = 50.
     return views
 
 
+def depth_to_grey(depth: np.ndarray) -> np.ndarray:
+    """uint8 grey of depth values in [0, 1] (clipped): near bright, 1 (nothing within range) black."""
+    return np.round((1.0 - np.clip(depth, 0.0, 1.0)) * 255).astype(np.uint8)
+
+
+def draw_overlays(frame: Frame, view: ViewCamera, goals: np.ndarray, trail: np.ndarray | None) -> None:
+    """A frame's overlays, in place: the spheres `goals` (G, 4) outlined, then the trails of the
+    positions `trail` (K, N, 3) world m (None: no trails)."""
+    if len(goals):
+        draw_goals(frame, view, goals)
+    if trail is not None:
+        draw_trails(frame, view, trail)
+
+
 def draw_goals(frame: Frame, view: ViewCamera, goals: np.ndarray, colour=(60, 200, 60)) -> None:
     """Outline each goal sphere (G, 4: centre xyz, radius, world m) in frame.image, in place."""
     import cv2
@@ -301,7 +315,7 @@ def depth_mosaic(depth, path, columns: int | None = None, pixel_scale: int = 3, 
     gap = 2
     big = np.full((rows * (h * pixel_scale + gap) + gap, cols * (w * pixel_scale + gap) + gap), 40, np.uint8)
     for k in range(n):
-        tile = np.round((1.0 - np.clip(d[k], 0.0, 1.0)) * 255).astype(np.uint8)
+        tile = depth_to_grey(d[k])
         tile = np.kron(tile, np.ones((pixel_scale, pixel_scale), np.uint8))
         r, c = divmod(k, cols)
         y, x = gap + r * (h * pixel_scale + gap), gap + c * (w * pixel_scale + gap)
@@ -337,6 +351,8 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
         swarm_view(trajectory, width, height) if view == "swarm" else None
     following = swarm_follow_views(trajectory, width, height) if view == "swarm_follow" else None
     keep = trajectory.n_frames if trail_s is None else max(2, int(round(trail_s * fps)))
+    own = np.zeros((0, 4)) if targets is None else np.asarray(targets, float).reshape(-1, 4)
+    spheres = np.concatenate([scene.goals.reshape(-1, 4) if goals else np.zeros((0, 4)), own])
     bar = progress_bar(trajectory.n_frames, "render", enabled=progress, unit="frame")
     for k in range(trajectory.n_frames):
         if bar is not None:
@@ -344,12 +360,8 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
         cam = fixed or (following[k] if following is not None else
                         follow_view(trajectory, k, shapes, width, height, scale=insect_scale))
         frame = renderer.render(cam, trajectory.pose(k), trajectory.wing_rotation[k])
-        if goals and len(scene.goals):
-            draw_goals(frame, cam, scene.goals)
-        if targets is not None and len(targets):
-            draw_goals(frame, cam, targets)  # the goal colour, as eval --video draws a target
-        if trails and k > 0:
-            draw_trails(frame, cam, trajectory.position_m[max(0, k + 1 - keep):k + 1])
+        draw_overlays(frame, cam, spheres,  # goals and targets in one colour, as eval --video draws them
+                      trajectory.position_m[max(0, k + 1 - keep):k + 1] if trails and k > 0 else None)
         writer.write(frame.image)
         if write_frames:
             path = out / "frames" / f"frame_{k:05d}.png"
