@@ -19,14 +19,18 @@ from taichi_insect.progress import close, progress_bar
 from taichi_insect.render.poses import MAX_WINGS, InsectShapes, Trajectory
 
 
-def wing_matrices(sim: Simulator, wingbeat=None) -> np.ndarray:
+def wing_matrices(sim: Simulator, wingbeat=None, rows=None) -> np.ndarray:
     """(N, MAX_WINGS, 3, 3) body->wing matrices at the simulator's current wingbeat state, or at
-    `wingbeat` (N, 2, 10), a state of the same layout (for example one recorded earlier)."""
+    `wingbeat` (N, 2, 10), a state of the same layout (for example one recorded earlier). rows
+    (M,) insect indices: the matrices of states of those insects only, `wingbeat` then (M, 2, 10)
+    (an insect may repeat: one row per recorded frame)."""
     wb = (sim.wingbeat if wingbeat is None else torch.as_tensor(wingbeat)).detach().cpu().double().numpy()
     table = sim.table
     sid = sim.species_id.cpu().numpy()
+    if rows is not None:
+        sid = sid[np.asarray(rows)]
     body = table.body[sid]
-    out = np.tile(np.eye(3), (sim.n, MAX_WINGS, 1, 1))
+    out = np.tile(np.eye(3), (len(sid), MAX_WINGS, 1, 1))
     from taichi_insect.kernels import layout as L
 
     scaled = body[:, L.SCALED0:L.SCALED0 + 3] > 0.5

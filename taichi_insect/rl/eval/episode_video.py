@@ -53,7 +53,7 @@ class EpisodeRecorder:
         as_np = lambda t: t.detach().cpu().double().numpy().copy()  # noqa: E731
         self.position.append(as_np(sim.position[:k]))
         self.quaternion.append(as_np(sim.quaternion[:k]))
-        self.wingbeat.append(as_np(sim.wingbeat))
+        self.wingbeat.append(as_np(sim.wingbeat[:k]))
         self.target.append(as_np(env.target_m()[:k]))
         if "depth" in env.obs:
             self.depth.append(env.obs["depth"][:k, 0].detach().cpu().float().numpy().copy())
@@ -101,16 +101,12 @@ def clips(recorder: EpisodeRecorder, fps: float) -> list:
                               wingbeat=wb[:, i:i + 1], period_s=float(period[i]),
                               frozen_at=np.array([end if end > 0 else -1]))
         p, q, w = display_poses(one, times)
-        template = wb[0].copy()  # wing matrices over the env's simulator: insect i's row replaced
-        wings = []
-        for k in range(len(times)):
-            template[i] = w[k, 0]
-            wings.append(wing_matrices(sim, template)[i:i + 1])
+        wings = wing_matrices(sim, w[:, 0], rows=np.full(len(times), i))[:, None]  # (frames, 1, wings, 3, 3)
         step = np.minimum(np.floor(times / period[i] + 1e-9).astype(int), steps - 1)
         target = np.concatenate([tgt[step[-1], i], [radius[i]]])
         caption = f"episode {i + 1}/{recorder.episodes}  t = {{t}} s  {outcome(recorder, i)}"
         out.append(EpisodeClip(InsectShapes.from_species(species[i], 1),
-                               Trajectory(times, p, q, np.stack(wings), np.zeros((len(times), 1), bool)),
+                               Trajectory(times, p, q, wings, np.zeros((len(times), 1), bool)),
                                None if depth is None else depth[step, i], caption, target))
     return out
 
