@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from taichi_insect.kernels import layout as L
+from taichi_insect.rl.env import tasks
 from taichi_insect.rl.env.config import TASKS
 
 
@@ -132,7 +133,8 @@ def test_simulator_park_rests_the_masked_insects_at_the_origin_and_leaves_the_ot
 
 @pytest.mark.parametrize("task", TASKS)
 def test_thousand_steps_of_random_extreme_and_nan_actions(f32, task):
-    env = make(task=task, num_envs=2, species=("hoverfly", "morpho"), image_size=8)
+    shared = {"simulation": {"insects_per_world": 2}} if tasks.get(task).needs_worlds else {}
+    env = make(task=task, num_envs=2, species=("hoverfly", "morpho"), image_size=8, **shared)
     env.reset(seed=1)
     g = torch.Generator().manual_seed(0)
     nan_rows = clipped_rows = 0
@@ -421,7 +423,7 @@ def test_tasks_name_the_terms_they_bring_and_offer():
     """A task names its terms: the image terms it sees (avoid: depth) and the terms only a task
     with one target offers, which are exactly the registries' target-needing terms; a config
     that names one for a task that does not offer it is refused, naming the tasks that do."""
-    from taichi_insect.rl.env import observations, rewards, tasks, terminations
+    from taichi_insect.rl.env import observations, rewards, terminations
     from taichi_insect.rl.env.config import EnvConfig
 
     needing = {n for n, t in rewards.TERMS.items() if t.needs_target}
@@ -431,12 +433,12 @@ def test_tasks_name_the_terms_they_bring_and_offer():
         task = tasks.get(name)
         assert set(task.offers) == (needing if task.reaches_target else set())
         assert all(observations.TERMS[t].image for t in task.sees)
-        assert task.vision == (name == "avoid")
+        assert task.vision == (name in ("avoid", "swarm"))
     assert "depth" in observations.observation_terms(EnvConfig(task="avoid"))
     assert "depth" not in observations.observation_terms(EnvConfig().replace(task="avoid", vision=False))
     assert "depth" in observations.observation_terms(EnvConfig().replace(vision=True))
     with pytest.raises(ValueError, match=r"reward term 'reach' needs a task with one target to reach "
-                                         r"\(goal, avoid\)"):
+                                         r"\(goal, avoid, swarm\)"):
         EnvConfig().replace(task="hover", rewards={"goal": 1.0, "reach": 1.0})
     with pytest.raises(ValueError, match="termination term 'arrival'"):
         EnvConfig().replace(task="forward", end_at_target=True)

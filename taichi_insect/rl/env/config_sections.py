@@ -54,9 +54,12 @@ class SimulationConfig(Section):
     default is {kind = "turbulence"}: integral length scale 0.1 m, intensity 0.3 of a 0.5 m/s mean
     wind in a horizontal direction drawn per episode). None: the scene's [wind] table, else still
     air (world.py)."""
+    insects_per_world: int = 1
+    """Insects that share one world (worlds.py): consecutive insects n // K see and touch each
+    other and fly their episodes together; 1: every insect alone; 0: all of the env's in one."""
 
     def __post_init__(self):
-        check_field_types(self, "env setting")
+        check_field_types(self, "env setting", {"insects_per_world": (0, 1 << 20)})
         if self.wind is not None:
             from taichi_insect.wind import build_wind
 

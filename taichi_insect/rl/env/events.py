@@ -67,6 +67,7 @@ class ResetDraw:
     start: np.ndarray
     yaw: np.ndarray
     clock_offset: bool
+    goals: np.ndarray | None = None
 
 
 def draw_reset(env, mask: torch.Tensor, clock_offset: bool) -> ResetDraw | None:
@@ -81,7 +82,13 @@ def draw_reset(env, mask: torch.Tensor, clock_offset: bool) -> ResetDraw | None:
     lo, hi = boxes[pick, 0], boxes[pick, 1]
     start = lo + u[:, 5:8] * (hi - lo) + np.array([0.0, 0.0, env.task.start_height_m])
     yaw = (u[:, 3] - 0.5) * 0.5 if env.task.random_yaw else np.zeros(len(idx))
-    return ResetDraw(mask, idx, idx.cpu().numpy(), u, start, yaw, clock_offset)
+    sel, goals = idx.cpu().numpy(), None
+    if env.worlds is not None:  # a world's insects share its clock (worlds.py)
+        u[:, 0] = u[np.searchsorted(sel, sel - sel % env.worlds.size), 0]
+        arranged = env.task.arrange(env, sel, u)
+        if arranged is not None:
+            start, yaw, goals = arranged
+    return ResetDraw(mask, idx, sel, u, start, yaw, clock_offset, goals)
 
 
 def spawn(env, d: ResetDraw):
@@ -98,7 +105,7 @@ def targets(env, d: ResetDraw):
     times = np.arange(env.t_max + 1)[None] * env.period.cpu().numpy()[d.sel][:, None]
     names = env._species_names
     draw = tasks.TargetDraw(times, env.speeds[d.sel], d.u, env.scene, env.config, env.task_data,
-                            tuple(names[i] for i in d.sel))
+                            tuple(names[i] for i in d.sel), d.goals)
     tgt = env.task.targets(d.start, draw)
     env.targets[d.idx] = torch.as_tensor(tgt, dtype=env.targets.dtype, device=env.device)
 
@@ -122,15 +129,21 @@ TERMS = {"randomise": randomisation.draw, "spawn": spawn, "targets": targets, "w
          "reset": reset, "push": pushes.draw, "delay": action_delay.draw}
 
 
-def reset_mask(options: dict | None, num_envs: int, device) -> torch.Tensor:
+def reset_mask(options: dict | None, num_envs: int, device, worlds=None) -> torch.Tensor:
     """(N,) bool: the insects a reset(options=...) resets, options["reset_mask"] (a bool tensor
-    of shape (N,)) or all; else a ValueError."""
+    of shape (N,), covering whole worlds where insects share them) or all; else a ValueError."""
     if not (options and "reset_mask" in options):
-        return torch.ones(num_envs, dtype=torch.bool, device=device)
-    mask = torch.as_tensor(options["reset_mask"], device=device)
-    if mask.dtype != torch.bool or tuple(mask.shape) != (num_envs,):
-        raise ValueError(f"options['reset_mask'] must be a bool tensor of shape ({num_envs},); "
-                         f"got {mask.dtype} {tuple(mask.shape)}")
+        mask = torch.ones(num_envs, dtype=torch.bool, device=device)
+    else:
+        mask = torch.as_tensor(options["reset_mask"], device=device)
+        if mask.dtype != torch.bool or tuple(mask.shape) != (num_envs,):
+            raise ValueError(f"options['reset_mask'] must be a bool tensor of shape ({num_envs},); "
+                             f"got {mask.dtype} {tuple(mask.shape)}")
+    if worlds is not None:
+        if not worlds.whole_worlds(mask):
+            raise ValueError(f"options['reset_mask'] must reset whole worlds of {worlds.size} insects "
+                             f"(env setting simulation.insects_per_world)")
+        worlds.reset(mask)
     return mask
 
 

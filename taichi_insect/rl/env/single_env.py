@@ -45,8 +45,11 @@ class InsectEnv(gym.Env):
 
 
 def register_all():
-    """Register TaichiInsect/<Task>-v0 for every task (idempotent)."""
-    for task in TASKS:
+    """Register TaichiInsect/<Task>-v0 for every single-insect task (idempotent; `swarm`'s
+    insects share a world: its multi-agent env is pettingzoo_env.SwarmParallelEnv)."""
+    from taichi_insect.rl.env.tasks import get as get_task
+
+    for task in (t for t in TASKS if not get_task(t).needs_worlds):
         env_id = f"TaichiInsect/{task.capitalize()}-v0"
         if env_id not in gym.registry:
             gym.register(env_id, entry_point="taichi_insect.rl.env.single_env:InsectEnv",

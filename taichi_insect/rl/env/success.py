@@ -46,7 +46,7 @@ class EpisodeTracker:
         the last `step` (transient: not part of the saved state)."""
 
     def step(self, reward, terms, distance, collision, terminated, truncated, arrived=None,
-             reached=None, push=None) -> dict | None:
+             reached=None, push=None, active=None) -> dict | None:
         """All (N,) (terms (N, K)) tensors of one env step; None when no episode ended. arrived
         (N,) bool: episodes that ended at their target (env info["arrived"], `end_at_target`):
         terminated, but ended as the time limit would have ended them (their success rule reads
@@ -54,7 +54,9 @@ class EpisodeTracker:
         the episodes within the reach radius at this step or an earlier one, as the env decided
         on its device (info["reached"]); without it (an env that does not say) the tracker
         compares the distance with the radius itself. push: the env's info["push"] (pushes.record),
-        whose entries join the records as push_<name>."""
+        whose entries join the records as push_<name>. active (N,) bool: the insects in the scene
+        at this step (env info["active"], worlds.py); an inactive one waits for its world's reset,
+        its sums stay clear and it ends no episode."""
         reward, terms, d = reward.double().cpu(), terms.double().cpu(), distance.double().cpu()
         terminated, truncated = terminated.cpu(), truncated.cpu()
         if arrived is not None:
@@ -75,6 +77,10 @@ class EpisodeTracker:
         self.collided |= collision.cpu()
         self.closest = torch.minimum(self.closest, d)
         done = terminated | truncated
+        if active is not None:
+            waiting = ~active.cpu()
+            done &= ~waiting
+            self._clear(waiting)
         if not bool(done.any()):
             return None
         self.push_recovered = push["recovered"].cpu() if push is not None else torch.zeros_like(done)
@@ -90,12 +96,16 @@ class EpisodeTracker:
                "index": torch.nonzero(done).flatten()}
         if push is not None:
             rec.update({f"push_{k}": v.cpu()[done].clone() for k, v in push.items()})
-        self.ret[done], self.terms[done], self.length[done] = 0.0, 0.0, 0
-        self.reached[done], self.first_reach[done], self.hold_ok[done] = False, -1, True
-        self.track_sum[done], self.track_n[done], self.collided[done] = 0.0, 0, False
-        self.track_sq_sum[done] = 0.0
-        self.closest[done] = float("inf")
+        self._clear(done)
         return rec
+
+    def _clear(self, rows: torch.Tensor):
+        """Fresh sums for the rows (N,) bool (their episode ended, or they wait out of the scene)."""
+        self.ret[rows], self.terms[rows], self.length[rows] = 0.0, 0.0, 0
+        self.reached[rows], self.first_reach[rows], self.hold_ok[rows] = False, -1, True
+        self.track_sum[rows], self.track_n[rows], self.collided[rows] = 0.0, 0, False
+        self.track_sq_sum[rows] = 0.0
+        self.closest[rows] = float("inf")
 
     def state_dict(self) -> dict:
         return {k: getattr(self, k).clone() for k in self.FIELDS}

@@ -16,6 +16,8 @@ and the `d` of the observation follow them.
 - turn: a point circling left at 90 deg/s.
 - track: a reference trajectory (CSV, see trajectories.py) from the start point.
 - avoid: the scene's goal region (with depth vision), across its obstacles.
+- swarm: a world's insects swap sides of the scene through its obstacles (swarm_task.py;
+  insects that share worlds, worlds.py); each arrives and leaves, or fails alone.
 
 Success, with L the species' body length and d (m) the distance to the target at each
 control step (EpisodeTracker in success.py keeps the sums):
@@ -75,6 +77,8 @@ class TargetDraw:
     config: object
     data: dict | None = None
     species_names: tuple = ()
+    goals: np.ndarray | None = None
+    """(n, 3) world m: the targets the task's `arrange` gave the reset insects (else None)."""
 
 
 class Task:
@@ -94,6 +98,16 @@ class Task:
     reaches_target = False
     """One fixed target to reach: the reach radius applies, and the task offers the terms that
     need it (TARGET_TERMS)."""
+    needs_worlds = False
+    ends_on: tuple = ()
+    """Termination terms the task always ends episodes by, besides the config's."""
+    """Only for insects that share worlds (worlds.py: `simulation.insects_per_world` not 1)."""
+
+    def arrange(self, env, sel: np.ndarray, u: np.ndarray):
+        """(start (M, 3) world m, yaw (M,) rad, target (M, 3) world m) of the reset insects sel
+        (M,) with their uniforms u (M, 8), where the task places a world's insects together
+        (`swarm`); None: each insect spawns on its own draw and the task's `offsets` give targets."""
+        return None
 
     @property
     def offers(self) -> tuple:
@@ -264,8 +278,10 @@ class Avoid(ReachTask):
         return np.broadcast_to((centre + off)[:, None], d.times.shape + (3,)).copy()
 
 
+from taichi_insect.rl.env.swarm_task import Swarm  # noqa: E402  (it builds on ReachTask above)
+
 _REGISTRY = {t.name: t for t in (Hover(), Forward(), Climb(), Glide(), Turn(), Goal(), Track(), Avoid(),
-                                  Recover())}
+                                  Recover(), Swarm())}
 TASKS = tuple(_REGISTRY)
 LEVELS = {lv: tuple(n for n, t in _REGISTRY.items() if t.level == lv)
           for lv in ("beginner", "intermediate", "expert")}

@@ -79,8 +79,12 @@ DEFAULT_TERMS = ("collision", "out_of_bounds", "divergence")
 
 
 def termination_terms(config) -> tuple:
-    """The terms an env config ends episodes by."""
-    return in_registry_order("termination", config.termination.terms, TERMS)
+    """The terms an env config ends episodes by: its termination section's, and those its task
+    always ends on (Task.ends_on: `swarm` ends an insect's episode at its target)."""
+    from taichi_insect.rl.env.tasks import get as get_task
+
+    names = tuple(config.termination.terms) + tuple(get_task(config.task).ends_on)
+    return in_registry_order("termination", names, TERMS)
 
 
 def split_by_failure(names) -> tuple[tuple, tuple]:

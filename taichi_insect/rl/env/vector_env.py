@@ -27,10 +27,12 @@ import numpy as np
 import torch
 from gymnasium.vector.utils import batch_space
 
+import taichi_insect.rl.env.worlds as worlds
 from taichi_insect.rl.env import actions, events, insect_setup, observations, reward_total, terminations
 from taichi_insect.rl.env import disturbances as disturbed
 from taichi_insect.rl.env.config import EnvConfig
 from taichi_insect.rl.env.env_base import FlightVectorEnv
+from taichi_insect.rl.env.env_queries import EnvQueries
 from taichi_insect.rl.env.env_state import restore, snapshot
 from taichi_insect.rl.env.hashing import check_seed
 from taichi_insect.rl.env.per_insect import per_insect, species_statistics
@@ -41,7 +43,7 @@ from taichi_insect.rl.env.trim_commands import trim_command
 _COUNTS = ("clipped_actions", "nonfinite_actions", "diverged", "collisions", "out_of_bounds", "episodes")
 
 
-class InsectVectorEnv(FlightVectorEnv):
+class InsectVectorEnv(EnvQueries, FlightVectorEnv):
     """See the module docstring. `config`: EnvConfig; overrides: its fields."""
 
     def __init__(self, config: EnvConfig | None = None, **overrides):
@@ -74,6 +76,7 @@ class InsectVectorEnv(FlightVectorEnv):
         self.approach_floor = cfg.reward_settings.approach_floor_body_lengths * self.body_length
         fine = cfg.reward_settings.goal_fine_delta_body_lengths
         self.goal_fine_delta = None if fine <= 0 else fine * self.body_length
+        self.worlds = worlds.build(self)  # insects that share a scene (worlds.py), or None
         self.collider, self.camera = insect_setup.build_sensors(self.scene, sp, idx, cfg)
         self.observation_terms = observations.observation_terms(cfg)
         self.termination_terms = terminations.termination_terms(cfg)
@@ -118,7 +121,7 @@ class InsectVectorEnv(FlightVectorEnv):
             self.seeds = torch.arange(self.num_envs, dtype=torch.int64, device=self.device) + seed
             self.episode.zero_()
         self.has_reset = True
-        mask = events.reset_mask(options, self.num_envs, self.device)
+        mask = events.reset_mask(options, self.num_envs, self.device, self.worlds)
         events.run_reset_events(self, mask, clock_offset=bool(options.get("randomize_clocks", True))
                                 if options else True)
         observations.observe(self, self.observation_terms)
@@ -144,6 +147,7 @@ class InsectVectorEnv(FlightVectorEnv):
         self.prev_vel, self.prev_omega = v.clone(), w.clone()
 
     def step(self, actions):
+        waiting = worlds.waiting(self)
         distance_before = self.distance_m()
         q_before = self.sim.quaternion.double().clone()
         self._apply_actions(actions)
@@ -155,6 +159,7 @@ class InsectVectorEnv(FlightVectorEnv):
         if bool(diverged.any()):  # keep the batch finite
             self.sim.park(diverged)
         contacts = self.collider.check_pose(self.sim.state)
+        contacts, diverged = worlds.outcome_in_scene(self, waiting, contacts, diverged)
         disturbed.after_physics(self)
         observations.observe(self, self.observation_terms)
         d = self._target() - self.sim.position.double()
@@ -178,6 +183,7 @@ class InsectVectorEnv(FlightVectorEnv):
         info = {"reward_terms": self.terms, "counts": dict(self.counts), "diverged": diverged,
                 "collision": contacts.contact, "distance_m": distance.float(), "arrived": arrived,
                 "reached": self.reached.clone()}
+        worlds.quiet_step(self, waiting, info)
         disturbed.record(self, failed, info)
         self._autoreset(info)
         return self.obs, self.rewards, self.terminated, self.truncated, info
@@ -191,55 +197,9 @@ class InsectVectorEnv(FlightVectorEnv):
                 self.final_obs[k].copy_(v)
             info["final_obs"] = self.final_obs
             info["_final_obs"] = done.clone()
-            events.run_reset_events(self, done)
-            observations.observe(self, self.observation_terms, render_mask=done)
-
-    # ------------------------------------------------------------------ the contract's queries
-    def distance_m(self) -> torch.Tensor:
-        """(N,) float64 m: each insect's distance to its current target (|d| of Eq 13), for the
-        current observation (after any reset)."""
-        return (self._target() - self.sim.position.double()).norm(dim=-1)
-
-    def time_left(self) -> torch.Tensor:
-        """(N,) float64: the fraction of each insect's episode left, 1 - step / time limit."""
-        return (1.0 - self.steps.double() / self.max_steps.double()).clamp(0.0, 1.0)
-
-    def top_speed_step_m(self) -> torch.Tensor:
-        """(N,) float64 m: one control period's travel at the species' top speed (the upper end
-        of its measured speed range); the unit of the progress reward (fixed per env)."""
-        return self._top_speed_step
-
-    def target_velocity(self) -> torch.Tensor:
-        """(N, 3) float64 world m/s: the target's velocity over the control interval ahead,
-        (target at step k + 1 - target at k) / period (the last interval's at the time limit;
-        zero for a fixed target)."""
-        k = torch.clamp(self.steps, max=self.t_max - 1)
-        rows = torch.arange(self.num_envs, device=self.device)
-        return (self.targets[rows, k + 1] - self.targets[rows, k]) / self.period.double()[:, None]
-
-    def target_m(self) -> torch.Tensor:
-        """(N, 3) float64 world m: each insect's current target (after any reset)."""
-        return self._target()
-
-    def _target(self) -> torch.Tensor:
-        k = torch.clamp(self.steps, max=self.t_max)
-        return self.targets[torch.arange(self.num_envs, device=self.device), k]
-
-    def body_length_m(self) -> torch.Tensor:
-        return self.body_length
-
-    def control_period_s(self) -> torch.Tensor:
-        return self.period.double()
-
-    def species_names(self) -> list:
-        return list(self._species_names)
-
-    def body_positions_m(self) -> torch.Tensor:
-        return self.sim.position
-
-    def wing_commands(self, actions: torch.Tensor):
-        cmd = self.commands(actions.double())
-        return torch.rad2deg(cmd["amplitude"]), cmd["frequency"]
+            reset = worlds.to_reset(self, done)
+            events.run_reset_events(self, reset)
+            observations.observe(self, self.observation_terms, render_mask=reset)
 
     def get_state(self) -> dict:
         return snapshot(self)

@@ -51,7 +51,8 @@ def unroll(env, act: Callable, steps: int, tracker: EpisodeTracker,
         action = act(t, obs)
         obs, reward, term, trunc, info = env.step(action)
         ended = tracker.step(reward, info["reward_terms"], info["distance_m"], info["collision"], term, trunc,
-                             info.get("arrived"), reached=info.get("reached"), push=info.get("push"))
+                             info.get("arrived"), reached=info.get("reached"), push=info.get("push"),
+                             active=info.get("active"))
         if after_step is not None and after_step(t, Step(obs, reward, term, trunc, info, ended)):
             break
     return obs
@@ -65,7 +66,9 @@ def collect(env, policy, num_steps: int, tracker: EpisodeTracker, update_norm: C
     Returns time-major buffers: "obs" {k: (T, N, ...)} normalised, "actions" (T, N, A),
     "logprobs", "values", "rewards" (T, N), "final_values" (T, N) V(final_obs) where an episode
     ended (0 elsewhere), "terms" (T, N, R) raw reward terms, "terminated", "truncated" (T, N) bool,
-    "last_value" (N,) V of the last observation, "episodes" the tracker's records."""
+    "active" (T, N) bool (the transition counts; False for an insect waiting out of the scene for
+    its world's reset, worlds.py), "last_value" (N,) V of the last observation, "episodes" the
+    tracker's records."""
     model, T, n, dev = policy.model, num_steps, env.num_envs, env.device
     space = env.single_observation_space
     buf = {k: torch.zeros((T, n) + space[k].shape, device=dev) for k in space.spaces}
@@ -73,10 +76,17 @@ def collect(env, policy, num_steps: int, tracker: EpisodeTracker, update_norm: C
     logprobs, values, final_values, rewards = (torch.zeros(T, n, device=dev) for _ in range(4))
     terms = torch.zeros(T, n, len(env.reward_names), device=dev)
     terminated, truncated = (torch.zeros(T, n, dtype=torch.bool, device=dev) for _ in range(2))
+    active = torch.ones(T, n, dtype=torch.bool, device=dev)
     episodes = []
 
     def act(t, obs):
-        update_norm(policy.norm, obs["state"])
+        in_scene = getattr(env, "active", None)  # worlds.py: an insect waiting for its world's reset
+        if in_scene is not None:
+            active[t] = in_scene
+        if in_scene is None or bool(in_scene.all()):
+            update_norm(policy.norm, obs["state"])
+        elif bool(in_scene.any()):
+            update_norm(policy.norm, obs["state"][in_scene])
         o = policy.normalise(obs)
         for k in buf:
             buf[k][t] = o[k]
@@ -98,5 +108,5 @@ def collect(env, policy, num_steps: int, tracker: EpisodeTracker, update_norm: C
         obs = unroll(env, act, T, tracker, after_step)
         last_value = model.get_value(policy.normalise(obs))
     return dict(obs=buf, actions=actions, logprobs=logprobs, values=values, final_values=final_values,
-                rewards=rewards, terms=terms, terminated=terminated, truncated=truncated,
+                rewards=rewards, terms=terms, terminated=terminated, truncated=truncated, active=active,
                 last_value=last_value, episodes=episodes)

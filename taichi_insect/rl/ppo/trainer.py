@@ -94,6 +94,24 @@ def make_env(settings: dict):
     return make(settings["task"], **kw)
 
 
+
+def active_samples(batch: dict, ro) -> dict:
+    """The flat batch without the transitions of insects waiting for their world's reset (the
+    rollout's "active" (T, N) False: worlds.py); the batch itself when every one counts."""
+    active = ro.get("active")
+    if active is None or bool(active.all()):
+        return batch
+    keep = active.reshape(-1)
+    return {k: ({o: x[keep] for o, x in v.items()} if isinstance(v, dict) else v[keep])
+            for k, v in batch.items()}
+
+
+def active_terms(ro) -> torch.Tensor:
+    """The rollout's raw reward terms (T, N, K), or (M, K) of its M active transitions when some
+    insects waited out of the scene (their terms are no rewards earned)."""
+    active = ro.get("active")
+    return ro["terms"] if active is None or bool(active.all()) else ro["terms"][active]
+
 class Trainer:
     """`Trainer(run_dir, ppo, env)` starts a run; `Trainer.resume(run_dir)` continues one.
 
@@ -116,6 +134,9 @@ class Trainer:
         if _resume_data is None:
             seed_everything(ppo.seed + self.rank)  # each rank its own action noise; the networks are rank 0's
         self._build_env(env)
+        if self.world_size > 1 and getattr(self.env, "worlds", None) is not None:
+            raise ValueError("insects that share worlds (env setting simulation.insects_per_world) train in "
+                             "one process: their waiting insects make the ranks' batches differ in size")
         self.rollout_threads, self.update_threads = torch_threads(
             ppo.threads, "depth" in self.env.single_observation_space.spaces, self.world_size)
         _use_threads(self.rollout_threads)
@@ -315,8 +336,8 @@ class Trainer:
             limit_ends = ro["truncated"] & bool(self.env.observes_time)
             nv = next_values(ro["values"], ro["last_value"], ro["final_values"],
                              ro["terminated"] | limit_ends, ro["truncated"] & ~limit_ends)
-            return gae(ro["rewards"], ro["values"], nv, ro["terminated"] | ro["truncated"],
-                       ppo.gamma, ppo.gae_lambda)
+            ends = ro["terminated"] | ro["truncated"] | ~ro.get("active", torch.ones_like(ro["truncated"]))
+            return gae(ro["rewards"], ro["values"], nv, ends, ppo.gamma, ppo.gae_lambda)
 
     def update(self, ro) -> dict:
         _use_threads(self.update_threads)
@@ -325,6 +346,7 @@ class Trainer:
         batch = {k: ro[k].reshape((B,) + ro[k].shape[2:]) for k in ("actions", "logprobs", "values")}
         batch["obs"] = {k: v.reshape((B,) + v.shape[2:]) for k, v in ro["obs"].items()}
         batch["advantages"], batch["returns"] = adv.reshape(B), returns.reshape(B)
+        batch = active_samples(batch, ro)
         with convs_channels_last(self.model):  # the update's conv passes only (networks.py)
             return self.update_batch(batch)
 
@@ -429,7 +451,7 @@ class Trainer:
         ro = self.rollout()
         stats = self.update(ro)
         weights_before = self.reward_weights.as_dict()
-        objective = self.update_weights(ro["terms"])
+        objective = self.update_weights(active_terms(ro))
         return ro, stats, weights_before, objective
 
     def gather_for_log(self, ro) -> tuple[list, torch.Tensor]:
