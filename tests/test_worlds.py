@@ -160,3 +160,11 @@ def test_the_pettingzoo_adapter_passes_the_parallel_api_test(f32):
     assert set(obs) == set(env.possible_agents) and obs["hoverfly_0"]["depth"].shape == (1, 8, 8)
     with pytest.raises(ValueError, match="not in the scene"):
         env.step({"nobody": np.zeros(4)})
+
+
+def test_sb3_refuses_insects_that_share_worlds(f32):
+    pytest.importorskip("stable_baselines3")
+    from taichi_insect.rl.env.sb3_vec_env import SB3VecEnv
+
+    with pytest.raises(ValueError, match="share worlds"):
+        SB3VecEnv(InsectVectorEnv(swarm_config(n=4, k=4)))

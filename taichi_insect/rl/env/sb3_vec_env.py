@@ -54,6 +54,10 @@ class SB3VecEnv(VecEnv):
         if not isinstance(single, gym.spaces.Dict) or "state" not in single.spaces:
             raise TypeError("SB3VecEnv wraps an env whose single_observation_space is a Dict with a "
                             f"'state' entry (InsectVectorEnv); got {single!r}")
+        if getattr(env, "worlds", None) is not None:
+            raise ValueError("SB3VecEnv: the env's insects share worlds (simulation.insects_per_world): "
+                             "SB3's VecEnv cannot skip the steps of an insect waiting for its world's "
+                             "reset; train with `taichi-insect train` or use pettingzoo_env.SwarmParallelEnv")
         self.env = env
         self.device = env.device
         self.keys = tuple(single.spaces)
