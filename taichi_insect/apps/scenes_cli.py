@@ -63,8 +63,9 @@ def run_render(args) -> int:
     if insect_frames > 10**6:
         raise ValueError(f"render: -n x --seconds x --fps = {insect_frames:.3g} insect-frames; allowed: "
                          "at most 10^6")
+    wind = _wind_table(args.wind)
     if args.policy:
-        return _render_policy(args)
+        return _render_policy(args, wind)
     scene = load_scene(args.scene or "pillars")
     species = load_species(args.species or "hoverfly")
     motion = args.motion or "physics"
@@ -75,19 +76,51 @@ def run_render(args) -> int:
         from taichi_insect.render.flight import simulated_flight
 
         shapes, traj, flight = simulated_flight(scene, species, args.n, args.seconds, args.fps,
-                                                seed=args.seed, progress=not args.no_progress)
+                                                seed=args.seed, progress=not args.no_progress, wind=wind)
     else:
+        if wind is not None:
+            raise ValueError("render: --motion kinematic draws straight lines, which no wind moves; "
+                             "leave --wind out or use --motion physics")
         shapes, traj = straight_flight(scene, species, args.n, args.seconds, args.fps, seed=args.seed)
         flight = {"flight": "open-loop straight line at the species' mean speed (kinematic stand-in)"}
+    field = flight.pop("wind_field", None)
+    probe = _probe(wind, field)
     result = render_trajectory(scene, shapes, traj, Path(args.out), width=args.width, height=args.height,
                                fps=args.fps, view=args.view, trails=not args.no_trails,
-                               insect_scale=args.insect_scale, progress=not args.no_progress)
+                               insect_scale=args.insect_scale, progress=not args.no_progress, wind=probe)
+    flight["wind"] = wind
     result.update({"scene": scene.name, "species": species.name, "n": args.n, "seconds": args.seconds,
                    **flight})
     return _report_render(args, result)
 
 
-def _render_policy(args) -> int:
+def _wind_table(text):
+    """The --wind table (a dict), checked by building it; None without --wind."""
+    if text is None:
+        return None
+    import json
+
+    from taichi_insect.wind import build_wind
+
+    try:
+        table = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"render: --wind must be a JSON table such as '{{\"kind\": \"turbulence\"}}'; "
+                         f"{e}") from None
+    build_wind(table, 1)  # refuses a bad table, naming the field
+    return table
+
+
+def _probe(table, field):
+    """A WindProbe of insect 0's air (None in still air): the arrows the frames draw."""
+    if table is None or field is None or not field.nonzero:
+        return None
+    from taichi_insect.wind.probe import WindProbe
+
+    return WindProbe(table, field, 0)
+
+
+def _render_policy(args, wind=None) -> int:
     """`render --policy CKPT`: the insects flown by a trained policy in its own env, task and
     scene (`fly_policy`, the demo's swarm flight), each one episode, then frozen where it ended."""
     from pathlib import Path
@@ -105,14 +138,19 @@ def _render_policy(args) -> int:
     _init()
     _log(f"render: {args.n} insects flown by {path} for {args.seconds} s -> {args.out}/")
     res = fly_policy(path, scene=args.scene, insects=args.n, seconds=args.seconds, seed=args.seed,
-                     species=expected, frame_period_s=1.0 / args.fps, progress=not args.no_progress)
+                     species=expected, frame_period_s=1.0 / args.fps, progress=not args.no_progress,
+                     env_overrides=None if wind is None else {"simulation": {"wind": wind}})
     flight = res["flights"][0]
     shapes, traj = swarm_trajectory(res)
+    from taichi_insect.rl.env.world import wind_config
+
+    flown = wind_config(flight.env.config, flight.env.scene)
     result = render_trajectory(flight.env.scene, shapes, traj, Path(args.out), width=args.width,
                                height=args.height, fps=args.fps, view=args.view, trails=not args.no_trails,
                                insect_scale=args.insect_scale, goals=flight.env.task.absolute,
                                targets=target_markers(flight),
-                               progress=not args.no_progress)
+                               progress=not args.no_progress, wind=_probe(flown, flight.env.wind))
+    result["wind"] = flown
     result.update({"scene": flight.env.scene.name, "species": flight.name, "n": args.n,
                    "seconds": args.seconds, "flight": "simulated, policy", "policy": str(path),
                    "task": flight.task, "scene_from": "--scene" if args.scene else "policy",
@@ -239,6 +277,10 @@ def add_commands(subparsers) -> None:
     rp.add_argument("--motion", choices=("physics", "kinematic"), default=None,
                     help="physics (default): the simulator flies them open-loop at trim; kinematic: "
                          "straight lines (not with --policy)")
+    rp.add_argument("--wind", metavar="TABLE", default=None,
+                    help='the insects fly in this wind table (JSON, docs/wind.md), e.g. \'{"kind": '
+                         '"turbulence"}\'; with --policy it replaces the policy env\'s wind. The air '
+                         'is drawn as arrows (with --policy, the env\'s own wind is drawn too)')
     rp.add_argument("--out", default="out/render")
     rp.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     rp.add_argument("--json", action="store_true")

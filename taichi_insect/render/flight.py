@@ -42,9 +42,11 @@ def wing_matrices(sim: Simulator, wingbeat=None, rows=None) -> np.ndarray:
 
 
 def simulated_flight(scene, species, n: int, seconds: float, fps: float, seed: int = 0, policy=None,
-                     model: str = "full", progress: bool = False):
+                     model: str = "full", progress: bool = False, wind: dict | None = None):
     """(InsectShapes, Trajectory, info) of n insects flown by the simulator in `scene`;
-    progress: a bar over the frames flown (progress.py)."""
+    progress: a bar over the frames flown (progress.py); wind: a wind table (docs/wind.md) the
+    insects fly in, insect i's draw keyed by (seed + i, episode 0); info["wind_field"] is then the
+    field (None in still air)."""
     from taichi_insect.physics.plausibility import trim_frequency
     from taichi_insect.scenes.collision import SceneCollider
 
@@ -59,6 +61,12 @@ def simulated_flight(scene, species, n: int, seconds: float, fps: float, seed: i
     sim.reset(position=start, yaw=yaw, phase=rng.uniform(0, 1, n),
               frequency=torch.full((n, 2), trim_f, dtype=sim.dtype))
     collider = SceneCollider(scene, shapes.semi_axes_m, n, margin_m=0.0)
+    field = None
+    if wind is not None:
+        from taichi_insect.wind import build_wind
+
+        field = build_wind(wind, n)
+        field.redraw(torch.arange(n), torch.arange(n) + int(seed), torch.zeros(n, dtype=torch.int64))
     count = max(int(round(seconds * fps)), 1)
     pos = np.zeros((count, n, 3))
     quat = np.zeros((count, n, 4))
@@ -79,10 +87,14 @@ def simulated_flight(scene, species, n: int, seconds: float, fps: float, seed: i
             wings[k][stopped] = wings[k - 1][stopped]
         if policy is not None:
             sim.set_commands(*policy(sim, k))
+        if field is not None and field.nonzero:
+            air = field.sample(sim.position.detach().double().cpu(), sim.time.detach().double().cpu())
+            sim.set_air(air.velocity, air.gradient, air.rate)
         sim.advance()
         if bar is not None:
             bar.update(1)
     close(bar)
     info = {"trim_frequency_hz": trim_f, "stopped": int(stopped.sum()),
-            "flight": "simulated, open-loop at trim" if policy is None else "simulated, policy"}
+            "flight": "simulated, open-loop at trim" if policy is None else "simulated, policy",
+            "wind_field": field}
     return shapes, Trajectory(np.arange(count) / fps, pos, quat, wings, contact), info

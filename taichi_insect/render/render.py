@@ -289,6 +289,39 @@ def draw_overlays(frame: Frame, view: ViewCamera, goals: np.ndarray, trail: np.n
         draw_trails(frame, view, trail)
 
 
+WIND_ARROW_S = 0.5
+"""An arrow of the wind overlay is the distance the air travels in this time (s): 0.25 m at 0.5 m/s."""
+
+
+def wind_lattice(lo, hi, counts=(6, 6, 3)) -> np.ndarray:
+    """(P, 3) world m: a lattice of counts points per axis spanning the box [lo, hi]."""
+    axes = [np.linspace(a, b, n) if n > 1 else np.array([(a + b) / 2]) for a, b, n in zip(lo, hi, counts)]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+
+
+def draw_wind(frame: Frame, view: ViewCamera, points: np.ndarray, velocity: np.ndarray,
+              colour=(200, 140, 30)) -> int:
+    """Arrows of the air velocity (P, 3) world m/s at points (P, 3) world m, each the air's travel
+    in WIND_ARROW_S, in frame.image, in place; arrows hidden behind a surface (the z-buffer) or
+    behind the camera are left out. Returns the number drawn."""
+    import cv2
+
+    h, w = frame.zbuf.shape
+    tips = points + velocity * WIND_ARROW_S
+    (p0, d0), (p1, _) = view.project(points), view.project(tips)
+    drawn = 0
+    for a, b, d in zip(p0, p1, d0):
+        if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+            continue
+        x, y = int(round(a[0])), int(round(a[1]))
+        if not (0 <= x < w and 0 <= y < h) or frame.zbuf[y, x] < d:
+            continue
+        cv2.arrowedLine(frame.image, (x, y), (int(round(b[0])), int(round(b[1]))), colour, 1, cv2.LINE_AA,
+                        tipLength=0.3)
+        drawn += 1
+    return drawn
+
+
 def draw_goals(frame: Frame, view: ViewCamera, goals: np.ndarray, colour=(60, 200, 60)) -> None:
     """Outline each goal sphere (G, 4: centre xyz, radius, world m) in frame.image, in place."""
     import cv2
@@ -328,13 +361,15 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
                       fps: float | None = None, view: str = "follow", trails: bool = True,
                       insect_scale: float = 1.0, write_frames: bool = True, camera_resolution: int = 64,
                       camera_range_m: float = 5.0, progress: bool = False, trail_s: float | None = None,
-                      goals: bool = False, targets: np.ndarray | None = None) -> dict:
+                      goals: bool = False, targets: np.ndarray | None = None, wind=None) -> dict:
     """Render every frame of a trajectory: frames/frame_00000.png..., video.mp4 (H.264; see
     render/video.py), depth_mosaic.png (the insects' eyes at the last frame). view: follow
     (insect 0), overview, swarm (one fixed view of the whole flight) or swarm_follow (a camera
     that follows the swarm); trail_s: trails of the last seconds only (None: the whole
     flight); goals: draw the scene's goal spheres; targets (G, 4) world m: more spheres to
-    outline (centre xyz, radius: the insects' own targets). Returns the written paths."""
+    outline (centre xyz, radius: the insects' own targets); wind: a `WindProbe` of the air the
+    insects fly in, drawn as arrows on a lattice over the flight's box (draw_wind). Returns the
+    written paths."""
     from taichi_insect.render.video import VideoWriter
     from taichi_insect.scenes.camera import DepthCamera
 
@@ -353,6 +388,13 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     keep = trajectory.n_frames if trail_s is None else max(2, int(round(trail_s * fps)))
     own = np.zeros((0, 4)) if targets is None else np.asarray(targets, float).reshape(-1, 4)
     spheres = np.concatenate([scene.goals.reshape(-1, 4) if goals else np.zeros((0, 4)), own])
+    if wind is not None:
+        flown = trajectory.position_m.reshape(-1, 3)
+        flown = flown[np.isfinite(flown).all(1)]
+        lo = np.maximum(flown.min(0) - 0.3, scene.bounds_min)
+        hi = np.minimum(flown.max(0) + 0.3, scene.bounds_max)
+        lattice = wind_lattice(lo, hi)
+        wind_arrows = 0
     bar = progress_bar(trajectory.n_frames, "render", enabled=progress, unit="frame")
     for k in range(trajectory.n_frames):
         if bar is not None:
@@ -362,6 +404,8 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
         frame = renderer.render(cam, trajectory.pose(k), trajectory.wing_rotation[k])
         draw_overlays(frame, cam, spheres,  # goals and targets in one colour, as eval --video draws them
                       trajectory.position_m[max(0, k + 1 - keep):k + 1] if trails and k > 0 else None)
+        if wind is not None:
+            wind_arrows += draw_wind(frame, cam, lattice, wind.velocity(lattice, trajectory.time_s[k]))
         writer.write(frame.image)
         if write_frames:
             path = out / "frames" / f"frame_{k:05d}.png"
@@ -377,6 +421,7 @@ def render_trajectory(scene, shapes, trajectory, out_dir, width: int = 640, heig
     return {"frames": frames, "n_frames": trajectory.n_frames, "video": str(video_path),
             "video_codec": writer.codec, "fps": fps, "targets_drawn": 0 if targets is None else len(targets),
             "size": [width, height], "depth_mosaic": mosaic["png"], "view": view,
+            "wind_arrows_per_frame": None if wind is None else wind_arrows / max(trajectory.n_frames, 1),
             "contacts": int(trajectory.contact[-1].sum()), "pix_classes": {
                 name: int(np.sum(frame.pix_class == code)) for name, code in
                 (("sky", L.PIX_SKY), ("ground", L.PIX_GROUND), ("obstacle", L.PIX_OBSTACLE),

@@ -54,10 +54,12 @@ class SpeciesFlight:
     targets_m: np.ndarray | None = None  # (n, 3) world m: each insect's target at its first step
 
 
-def _build(name, checkpoint, n, scene, seed):
+def _build(name, checkpoint, n, scene, seed, env_overrides=None):
     """The SpeciesFlight of a checkpoint; name None: whatever one species it flies; scene None:
-    the scene of the checkpoint's own env settings."""
-    env, data = load_env(checkpoint, num_envs=n, seed=seed, **({} if scene is None else {"scene": scene}))
+    the scene of the checkpoint's own env settings; env_overrides: env settings (a section's
+    table merges into the checkpoint's)."""
+    env, data = load_env(checkpoint, num_envs=n, seed=seed, **({} if scene is None else {"scene": scene}),
+                         **(env_overrides or {}))
     flies = sorted(set(env.species_names())) if env.sim is not None else []
     if len(flies) != 1:
         raise ValueError(f"{checkpoint}: a policy flying one species was expected, the checkpoint flies "
@@ -93,13 +95,14 @@ def fly_swarm(policies: dict, scene="pillars", insects: int = 256, seconds: floa
 
 def fly_policy(checkpoint, scene=None, insects: int = 4, seconds: float = 1.0, seed: int = 0,
                species: str | None = None, frame_period_s: float | None = None,
-               progress: bool = True) -> dict:
+               progress: bool = True, env_overrides: dict | None = None) -> dict:
     """Fly `insects` insects of one checkpoint (file or run dir) in its own env and task, each
     one episode, as `fly_swarm` does. scene None: the scene the checkpoint's env settings give
     (a `goal` policy's `empty`, an `avoid` policy's stage scene); species: the species expected
     (a ValueError when the checkpoint flies another). Returns `fly_swarm`'s record; its one
-    flight's env holds the scene flown (`result["flights"][0].env.scene`)."""
-    flight = _build(species, checkpoint, int(insects), scene, seed)
+    flight's env holds the scene flown (`result["flights"][0].env.scene`). env_overrides: env
+    settings over the checkpoint's (`render --wind`: {"simulation": {"wind": table}})."""
+    flight = _build(species, checkpoint, int(insects), scene, seed, env_overrides)
     return _fly([flight], flight.env.scene.name, insects, seconds, seed, frame_period_s, progress)
 
 
