@@ -95,6 +95,7 @@ class EnvConfig:
         object.__setattr__(self, "species", tuple(self.species))
         self._check_species_tables()
         self._check_task_terms()
+        self._check_worlds()
 
     def _check_species_tables(self):
         known = set(self.species) | set(DEFAULT_EPISODE_S)
@@ -125,6 +126,16 @@ class EnvConfig:
         if self.rewards.get("finish", 0) > 0 and "arrival" not in ends:
             raise ValueError("reward term 'finish' pays the steps an arrival leaves unflown; it needs "
                              "env setting end_at_target = true (termination term 'arrival')")
+
+    def _check_worlds(self):
+        """insects_per_world divides num_envs; the insect_collision term needs shared worlds."""
+        w = self.simulation.insects_per_world
+        if w > 1 and self.num_envs % w:
+            raise ValueError(f"env setting simulation.insects_per_world = {w} must divide num_envs = "
+                             f"{self.num_envs} (or be 0: all insects in one world, 1: each alone)")
+        if "insect_collision" in self.termination.terms and w == 1:
+            raise ValueError("termination term 'insect_collision' needs insects sharing a world: set "
+                             "env setting simulation.insects_per_world to 0 (all in one) or > 1")
 
     @property
     def task_object(self):

@@ -20,6 +20,10 @@ from taichi_insect.rl.env.term_order import in_registry_order
 # (control_wingbeats 0.5) with latches_per_wingbeat 2 and the phase observed (policies README).
 DEFAULT_CONTROL_WINGBEATS = {"hoverfly": 4.0, "morpho": 1.0, "bumblebee": 4.0, "drosophila": 4.0}
 DEFAULT_EPISODE_S = {"hoverfly": 2.0, "morpho": 6.0, "bumblebee": 2.0, "drosophila": 2.0}
+MAX_INSECTS_PER_WORLD = 2**18
+"""The most insects simulation.insects_per_world may name (the env's largest batch)."""
+MAX_NEIGHBOURS, MAX_NEIGHBOUR_RANGE_M = 64, 100.0
+"""The bounds of observation.neighbours and observation.neighbour_range_m (m)."""
 MAX_EPISODE_S = 3600.0
 """The longest episode time limit (s): an hour of flight, over 10^5 control steps for every species."""
 
@@ -54,9 +58,13 @@ class SimulationConfig(Section):
     default is {kind = "turbulence"}: integral length scale 0.1 m, intensity 0.3 of a 0.5 m/s mean
     wind in a horizontal direction drawn per episode). None: the scene's [wind] table, else still
     air (world.py)."""
+    insects_per_world: int = 1
+    """Insects that share a world (insect_world.py): insect n is in world n // insects_per_world and
+    meets (touches, sees as a neighbour) only the insects of its own; 1: every insect alone (no
+    insect grid, nothing computed); 0: all num_envs insects in one world; else it divides num_envs."""
 
     def __post_init__(self):
-        check_field_types(self, "env setting")
+        check_field_types(self, "env setting", {"insects_per_world": (0, MAX_INSECTS_PER_WORLD)})
         if self.wind is not None:
             from taichi_insect.wind import build_wind
 
@@ -119,9 +127,14 @@ class ObservationConfig(Section):
     goals lie within goal_radius_m, so a policy trained there sees every farther target
     (`avoid`: about 7 m away) as a waypoint 0.5 m ahead in its direction instead of an input far
     outside its training range. Our addition, not in the paper."""
+    neighbours: int = 4
+    """K of the `neighbours` term: the nearest other insects of the world observed (7 numbers each)."""
+    neighbour_range_m: float = 1.0
+    """R of the `neighbours` term (m): insects farther than this (centre to centre) are not seen."""
 
     def __post_init__(self):
-        check_field_types(self, "env setting")
+        check_field_types(self, "env setting", {"neighbours": (1, MAX_NEIGHBOURS),
+                                                "neighbour_range_m": (1e-3, MAX_NEIGHBOUR_RANGE_M)})
         state_terms = {n: t for n, t in observations.TERMS.items() if not t.image}
         object.__setattr__(self, "state", in_registry_order("observation", self.state, state_terms))
         if not self.target_max_m >= 0:

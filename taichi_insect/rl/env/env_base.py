@@ -5,10 +5,11 @@ A gymnasium 1.x `VectorEnv` on torch tensors with same-step autoreset: `step` re
 (obs, reward (N,), terminated (N,), truncated (N,), info) where obs is a dict with "state"
 (N, S) float32 (and "depth" (N, 1, H, W) with vision), the reward is the env's own total of
 its named terms, and info holds "reward_terms" (N, K) raw terms in `reward_names` order,
-"distance_m" (N,) to the target, "collision" (N,) bool, optionally "reached" (N,) bool (within
-the reach radius at this step or an earlier one of the episode; the episode tracker otherwise
-compares "distance_m" with the radius), and for episodes that ended in the step "final_obs"
-(their last observation) with the mask "_final_obs" (N,).
+"distance_m" (N,) to the target, "collision" (N,) bool (with the scene or, where insects share a
+world, another insect; "insect_collision" (N,) bool, optional, the latter alone), optionally
+"reached" (N,) bool (within the reach radius at this step or an earlier one of the episode; the
+episode tracker otherwise compares "distance_m" with the radius), and for episodes that ended in
+the step "final_obs" (their last observation) with the mask "_final_obs" (N,).
 """
 
 from __future__ import annotations

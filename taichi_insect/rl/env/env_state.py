@@ -1,10 +1,12 @@
 """The snapshot of an `InsectVectorEnv` for exact resume: the simulator's tensors, the env's
 episode tensors (the push buffers among them), the wind field's per-insect parameters and its
-counters (what `get_state` returns and `set_state` continues from). Snapshots from before the
-pushes and the wind lack those: a restore leaves them as they are (no push, the field's draw)."""
+counters (what `get_state` returns and `set_state` continues from), and which insects are in their
+worlds. Snapshots from before the pushes, the wind and the shared worlds lack those: a restore leaves
+them as they are (no push, the field's draw, every insect present)."""
 
 from __future__ import annotations
 
+from taichi_insect.rl.env import insect_world
 from taichi_insect.rl.env.action_delay import BUFFERS as DELAY_TENSORS
 from taichi_insect.rl.env.pushes import BUFFERS as PUSH_TENSORS
 
@@ -20,6 +22,7 @@ def snapshot(env) -> dict:
     out.update({f"env.{k}": getattr(env, k).clone() for k in PUSH_TENSORS + DELAY_TENSORS})
     out["world.wind"] = {k: v.clone() for k, v in env.wind.state_dict().items()}
     out["sim.body_variation"] = env.sim.body_variation.clone()
+    out["env.insect_present"] = env.insect_present.clone()
     out["counts"] = {k: int(v) for k, v in env.counts.items()}
     return out
 
@@ -48,5 +51,8 @@ def restore(env, state: dict):
         env.sim.restore_body_variation(state["sim.body_variation"])
     if "world.wind" in state:
         env.wind.load_state_dict(state["world.wind"])
+    if "env.insect_present" in state:
+        env.insect_present.copy_(state["env.insect_present"])
+    insect_world.rebuild(env)
     env.counts = dict(state["counts"])
     env.has_reset = True  # a restored env continues where the saved one was

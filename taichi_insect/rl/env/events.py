@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from taichi_insect.rl.env import action_delay, hashing, pushes, randomisation, tasks, world
+from taichi_insect.rl.env import action_delay, hashing, insect_world, pushes, randomisation, tasks, world
 from taichi_insect.rl.env.trim_commands import in_range_hz, trim_command
 
 
@@ -135,9 +135,11 @@ def reset_mask(options: dict | None, num_envs: int, device) -> torch.Tensor:
 
 
 def run_reset_events(env, mask: torch.Tensor, clock_offset: bool = False):
-    """Reset the insects where mask (N,) bool: one draw, then every reset event in order."""
+    """Reset the insects where mask (N,) bool: one draw, then every reset event in order; the
+    insects' grid then lists them where they are (insect_world.py)."""
     d = draw_reset(env, mask, clock_offset)
     if d is not None:
         for name, fn in TERMS.items():
             if name in env.config.events.reset:
                 fn(env, d)
+        insect_world.rebuild(env)

@@ -23,6 +23,11 @@ own key. The terms (frames: body = the insect's, world = the scene's):
   2024). Ours; on `drosophila-track` it did not help (docs/training.md).
 - attitude_error (3, rad): the rotation from the reference attitude (the spawn's, replaced by the
   one before a push: pushes.py) as a rotation vector in its body axes. Ours (the `recover` task).
+- neighbours (7 K): the K = `neighbours` nearest other insects of the insect's world within
+  R = `neighbour_range_m` (centre to centre), nearest first: relative position in the body frame
+  / R, relative velocity (world, in body axes) / the species' top speed, and a flag 1; a slot
+  without one reads (1, 0, 0, 0, 0, 0, 0), R ahead at rest with flag 0, as does every slot of an
+  insect alone (simulation.insects_per_world = 1). Ours (insect_world.py).
 - depth (image, (N, 1, H, W) in [0, 1], 1 = nothing within range): the depth camera's
   image, rendered in place; on when the env's vision is.
 The paper's state is (target, body_angles, velocity, acceleration). Adding a term: a function
@@ -40,7 +45,7 @@ import numpy as np
 import torch
 
 from taichi_insect.physics.kinematics import AMP_CMD, FEATHER_CMD, FREQ_CMD, OFF_CMD, PHASE, PLANE_CMD
-from taichi_insect.rl.env import sensor_noise
+from taichi_insect.rl.env import insect_world, sensor_noise
 from taichi_insect.rl.env.body_frame import euler_angles, rotate_into_body, rotation_matrices
 from taichi_insect.rl.env.term_order import in_registry_order
 
@@ -111,6 +116,10 @@ def attitude_error(env, f: BodyFrame) -> torch.Tensor:
     return rotation_vector_body(env)
 
 
+def neighbours(env, f: BodyFrame) -> torch.Tensor:
+    return insect_world.neighbour_features(env)
+
+
 def depth(env, f: BodyFrame) -> None:
     env.camera.render_pose(env.sim.state, mask=f.render_mask)
 
@@ -138,6 +147,7 @@ TERMS = {t.name: t for t in (
     ObservationTerm("time_left", lambda env: 1, time_left),
     ObservationTerm("target_velocity", lambda env: 3, target_velocity),
     ObservationTerm("attitude_error", lambda env: 3, attitude_error),
+    ObservationTerm("neighbours", lambda env: 7 * env.config.observation.neighbours, neighbours),
     ObservationTerm("depth", lambda env: 0, depth, image=True),
 )}
 PAPER_STATE = tuple(n for n, t in TERMS.items() if t.paper)

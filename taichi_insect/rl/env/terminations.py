@@ -2,6 +2,8 @@
 
 Each term of `TERMS` is a function of the step's `StepOutcome` giving (N,) bool:
 - collision: the body touched an obstacle or the ground (failure).
+- insect_collision: the body touched another insect of its world (failure; insect_world.py, only
+  with simulation.insects_per_world != 1).
 - out_of_bounds: the body left the scene's bounds (failure).
 - divergence: a non-finite state, |v| > max_speed_m_s or |omega| > max_rate_rad_s (failure;
   the insect is parked at the origin until its reset, `Simulator.park`).
@@ -34,16 +36,22 @@ def diverged(sim, config) -> torch.Tensor:
 class StepOutcome:
     """What the terms read after the physics of a step: contacts (scenes.collision's, .contact
     and .out_of_bounds (N,) bool), diverged (N,) bool, first_reach (N,) bool (the first step of
-    the episode within the reach radius) and failed (N,) bool (the failures, once known)."""
+    the episode within the reach radius), insect_contact (N,) bool (touching another insect of
+    its world; None: every insect alone) and failed (N,) bool (the failures, once known)."""
 
     contacts: object
     diverged: torch.Tensor
     first_reach: torch.Tensor | None = None
+    insect_contact: torch.Tensor | None = None
     failed: torch.Tensor | None = None
 
 
 def collision(o: StepOutcome) -> torch.Tensor:
     return o.contacts.contact
+
+
+def insect_collision(o: StepOutcome) -> torch.Tensor:
+    return torch.zeros_like(o.diverged) if o.insect_contact is None else o.insect_contact
 
 
 def out_of_bounds(o: StepOutcome) -> torch.Tensor:
@@ -71,6 +79,7 @@ class TerminationTerm:
 
 TERMS = {t.name: t for t in (
     TerminationTerm("collision", collision),
+    TerminationTerm("insect_collision", insect_collision),
     TerminationTerm("out_of_bounds", out_of_bounds),
     TerminationTerm("divergence", divergence),
     TerminationTerm("arrival", arrival, failure=False, needs_target=True),
@@ -95,3 +104,30 @@ def any_of(names, outcome: StepOutcome) -> torch.Tensor:
         hit = TERMS[n].fn(outcome)
         out = hit if out is None else out | hit
     return torch.zeros_like(outcome.diverged) if out is None else out
+
+
+COUNTS = ("clipped_actions", "nonfinite_actions", "diverged", "collisions", "insect_collisions",
+          "out_of_bounds", "episodes")
+"""The env's counters, info["counts"]: actions clipped and non-finite (actions.sanitise), and
+through `count` the divergences, collisions with the scene and with other insects, exits from the
+bounds; the episodes ended."""
+
+
+def count(counts: dict, contacts, diverged: torch.Tensor, insect_contact: torch.Tensor | None):
+    """Add a step's divergences, collisions with the scene and with other insects (those of
+    insects that did not diverge) and exits from the bounds to the env's counts."""
+    counts["diverged"] += int(diverged.sum())
+    counts["collisions"] += int((contacts.contact & ~diverged).sum())
+    counts["out_of_bounds"] += int((contacts.out_of_bounds & ~diverged).sum())
+    if insect_contact is not None:
+        hits = int((insect_contact & ~diverged).sum())
+        counts["insect_collisions"] = counts.get("insect_collisions", 0) + hits
+
+
+def collision_flags(contacts, insect_contact: torch.Tensor | None) -> dict:
+    """The step's info entries: "collision" (N,) bool, touching the scene or another insect (what
+    the episode records count as a collision), and "insect_collision" (N,) bool, another insect
+    alone (all False when every insect is alone)."""
+    if insect_contact is None:
+        return {"collision": contacts.contact, "insect_collision": torch.zeros_like(contacts.contact)}
+    return {"collision": contacts.contact | insect_contact, "insect_collision": insect_contact}

@@ -5,7 +5,7 @@ The env is the composition of its terms, each kind in its own registry:
 - observations (observations.py): the parts of "state" (N, S) float32 and the depth image;
 - rewards (rewards.py, reward_total.py): sum_i sign_i w_i r_i of the named terms, the raw
   terms (N, K) in info["reward_terms"];
-- terminations (terminations.py): collision, out of bounds, divergence, arrival;
+- terminations (terminations.py): collision, insect_collision, out of bounds, divergence, arrival;
 - events (events.py): spawn, targets, the wind's draw, the episode's reset and its push, by mask;
 - disturbances (disturbances.py): the wind and the push before the physics, the recovery after.
 The task (tasks.py) owns spawn heights, targets, the time limit (truncation), the scene,
@@ -29,6 +29,7 @@ from gymnasium.vector.utils import batch_space
 
 from taichi_insect.rl.env import actions, events, insect_setup, observations, reward_total, terminations
 from taichi_insect.rl.env import disturbances as disturbed
+from taichi_insect.rl.env import insect_world as worlds
 from taichi_insect.rl.env.config import EnvConfig
 from taichi_insect.rl.env.env_base import FlightVectorEnv
 from taichi_insect.rl.env.env_state import restore, snapshot
@@ -37,8 +38,6 @@ from taichi_insect.rl.env.per_insect import per_insect, species_statistics
 from taichi_insect.rl.env.tasks import REACH_RADIUS_BODY_LENGTHS, cruise_speed
 from taichi_insect.rl.env.tasks import get as get_task
 from taichi_insect.rl.env.trim_commands import trim_command
-
-_COUNTS = ("clipped_actions", "nonfinite_actions", "diverged", "collisions", "out_of_bounds", "episodes")
 
 
 class InsectVectorEnv(FlightVectorEnv):
@@ -79,6 +78,7 @@ class InsectVectorEnv(FlightVectorEnv):
         self.termination_terms = terminations.termination_terms(cfg)
         self.failure_terms, self.ending_terms = terminations.split_by_failure(self.termination_terms)
         self.observes_time = "time_left" in self.observation_terms
+        worlds.build(self)
         disturbed.build(self)
         self.reward_setup = reward_total.reward_setup(cfg.rewards, cfg.reward_settings.clip, dev)
         self.reward_names, self.reward_signs = self.reward_setup.names, self.reward_setup.signs
@@ -108,7 +108,7 @@ class InsectVectorEnv(FlightVectorEnv):
         self.prev_vel, self.prev_omega = torch.zeros(n, 3, **f64), torch.zeros(n, 3, **f64)
         self.accel, self.omega_dot = torch.zeros(n, 3, **f64), torch.zeros(n, 3, **f64)
         self.has_reset = False
-        self.counts = dict.fromkeys(_COUNTS, 0)
+        self.counts = dict.fromkeys(terminations.COUNTS, 0)
         self.final_obs = {k: torch.zeros_like(v) for k, v in self.obs.items()}
 
     def reset(self, *, seed=None, options=None):
@@ -155,6 +155,7 @@ class InsectVectorEnv(FlightVectorEnv):
         if bool(diverged.any()):  # keep the batch finite
             self.sim.park(diverged)
         contacts = self.collider.check_pose(self.sim.state)
+        insect_hits = worlds.after_physics(self, diverged)
         disturbed.after_physics(self)
         observations.observe(self, self.observation_terms)
         d = self._target() - self.sim.position.double()
@@ -162,7 +163,7 @@ class InsectVectorEnv(FlightVectorEnv):
         held = self.reached.clone()  # arrived at an earlier step
         first_reach = ~self.reached & (distance < self.reach_radius)
         self.reached |= first_reach
-        outcome = terminations.StepOutcome(contacts, diverged, first_reach)
+        outcome = terminations.StepOutcome(contacts, diverged, first_reach, insect_hits)
         failed = terminations.any_of(self.failure_terms, outcome)
         quantities = reward_total.step_quantities(self, d, distance_before, distance, q_before, failed,
                                                   first_reach, held)
@@ -172,12 +173,10 @@ class InsectVectorEnv(FlightVectorEnv):
         arrived = terminations.any_of(self.ending_terms, dataclasses.replace(outcome, failed=failed))
         self.terminated.copy_(failed | arrived)
         self.truncated.copy_((self.steps >= self.max_steps) & ~self.terminated)
-        self.counts["diverged"] += int(diverged.sum())
-        self.counts["collisions"] += int((contacts.contact & ~diverged).sum())
-        self.counts["out_of_bounds"] += int((contacts.out_of_bounds & ~diverged).sum())
+        terminations.count(self.counts, contacts, diverged, insect_hits)
         info = {"reward_terms": self.terms, "counts": dict(self.counts), "diverged": diverged,
-                "collision": contacts.contact, "distance_m": distance.float(), "arrived": arrived,
-                "reached": self.reached.clone()}
+                **terminations.collision_flags(contacts, insect_hits), "distance_m": distance.float(),
+                "arrived": arrived, "reached": self.reached.clone()}
         disturbed.record(self, failed, info)
         self._autoreset(info)
         return self.obs, self.rewards, self.terminated, self.truncated, info

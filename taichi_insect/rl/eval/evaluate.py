@@ -8,7 +8,9 @@ reward weights (the ones it was trained with at the checkpoint) and under the co
 initial weights. Commanded amplitude (deg, both sides) and frequency (Hz) are averaged over
 every control step of every episode, per species, next to the species' measured mean and
 SD; so is the body motion (body_motion.py: angular speed, roll, net heading turn rate), which
-tells a policy that flies level from one that reaches its goals spinning.
+tells a policy that flies level from one that reaches its goals spinning. Where insects share
+worlds (simulation.insects_per_world), `insect_collision_rate` is the share of episodes that
+touched another insect; `collision_rate` counts those with the scene's collisions.
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ def _outcomes(cat: dict, env, rw, ended: torch.Tensor) -> dict:
     lengths_m = env.body_length_m().cpu()[ended]
     return {"success_rate": float(cat["success"].double().mean()),
             "collision_rate": float(cat["collision"].double().mean()),
+            "insect_collision_rate": float(cat["insect_collision"].double().mean()),
             "termination_rate": float(cat["terminated"].double().mean()),
             "time_to_goal_s": float(ttg.mean()) if len(ttg) else float("nan"),
             "closest_approach_m": _quantiles(cat["closest_m"]),

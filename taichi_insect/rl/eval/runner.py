@@ -5,7 +5,9 @@ is scored with its task's success rule (env/success.py, env/tasks.py).
 `run_first_episodes(env, policy, steps, ...)` returns a `FirstEpisodes` record: per
 sub-environment, the step at which its first episode ended (-1: still flying at the end) and
 that episode's record (return, raw terms, length, success, collision, termination, time to
-goal, closest approach), plus the policy's action counts. `on_step(k, actions, flying)` is
+goal, closest approach; and insect_collision, whether it touched another insect of its world, from
+the env's info["insect_collision"] where it gives one: its `collision` counts those too), plus the
+policy's action counts. `on_step(k, actions, flying)` is
 called before each env step with the clipped actions (N, A) and the (N,) bool mask of the
 sub-environments still in their first episode. The steps are ppo/rollout.py's `unroll`, the
 loop the trainer's rollout runs.
@@ -44,6 +46,7 @@ def run_first_episodes(env, policy, steps: int, stochastic: bool = False, seed: 
     tracker = episode_tracker(env)
     gen = torch.Generator().manual_seed(int(seed))
     flying = torch.ones(n, dtype=torch.bool)
+    insect_hit = torch.zeros(n, dtype=torch.bool)
     out = FirstEpisodes(torch.full((n,), -1, dtype=torch.int64), tracker=tracker,
                         actions={"count": 0, "nonfinite": 0, "clipped": 0})
 
@@ -59,8 +62,13 @@ def run_first_episodes(env, policy, steps: int, stochastic: bool = False, seed: 
         return action
 
     def after_step(k, step):
+        if "insect_collision" in step.info:
+            insect_hit.logical_or_(step.info["insect_collision"].cpu())
         if step.ended is not None:
-            _keep_first(out, flying, step.ended, k + 1)
+            index = step.ended["index"]
+            rec = {**step.ended, "insect_collision": insect_hit[index].clone()}
+            insect_hit[index] = False
+            _keep_first(out, flying, rec, k + 1)
         return stop_when_done and not bool(flying.any())
 
     unroll(env, act, steps, tracker, after_step)
