@@ -143,3 +143,15 @@ def test_presence_survives_a_snapshot_and_eval_reports_insect_collisions(shared)
     assert ended[:2].all()
     assert run.records["insect_collision"][:2].all() and run.records["collision"][:2].all()
     assert not run.records["insect_collision"][2:][ended[2:]].any()
+
+
+def test_the_swarm_bench_runs_at_a_quick_size(f32):
+    from taichi_insect.apps.bench_env import swarm_only
+
+    res = swarm_only(n=64)
+    parts = ("grid_rebuild_s", "contacts_s", "neighbours_s", "physics_s", "env_step_s")
+    assert all(res[k] > 0 for k in parts) and res["n"] == 64 and res["worlds"] == 1
+    total = res["grid_rebuild_s"] + res["contacts_s"] + res["neighbours_s"]
+    assert res["insect_s_per_step"] == pytest.approx(total)
+    assert res["insect_over_physics"] == pytest.approx(total / res["physics_s"])
+    assert res["grid"]["entries"] >= 64

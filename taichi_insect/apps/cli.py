@@ -321,9 +321,14 @@ def cmd_bench_train(args):
 def cmd_bench_env(args):
     from taichi_insect.apps import bench_env
 
-    sizes = (1, 64) if args.quick else bench_env.GPU_SIZES if args.large else bench_env.SIZES
-    result = bench_env.run(sizes=sizes, sync_envs=8 if args.quick else 64,
-                           min_seconds=0.3 if args.quick else 1.0, progress=not args.no_progress)
+    swarm_n = 256 if args.quick else 4096
+    if args.swarm:
+        result = bench_env.swarm_only(swarm_n)
+    else:
+        sizes = (1, 64) if args.quick else bench_env.GPU_SIZES if args.large else bench_env.SIZES
+        result = bench_env.run(sizes=sizes, sync_envs=8 if args.quick else 64,
+                               min_seconds=0.3 if args.quick else 1.0, progress=not args.no_progress,
+                               swarm_n=swarm_n)
     _print_bench(args, result)
     return 0
 
@@ -455,6 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
     be = bsub.add_parser("env", help="environment steps/s: native vector env vs SyncVectorEnv")
     be.add_argument("--quick", action="store_true", help="small sizes (smoke test)")
     be.add_argument("--large", action="store_true", help="up to 65,536 insects (for a GPU)")
+    be.add_argument("--swarm", action="store_true", help="only the swarm part: the insect-insect work of a "
+                    "step (grid, contacts, neighbours) at 4,096 insects in one world against its physics")
     be.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
     be.add_argument("--json", action="store_true")
     be.set_defaults(func=cmd_bench_env)

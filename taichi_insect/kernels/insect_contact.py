@@ -108,7 +108,11 @@ def insect_contacts(pose: ti.types.ndarray(), semi_axes: ti.types.ndarray(), gri
                 lin = insect_cell_index(groups[n], c, grid_n)
                 for k in range(cell_start[lin], cell_start[lin + 1]):
                     j = cell_items[k]
-                    if j != n and present[j] != 0:
+                    reach = radius[n] + radius[j]
+                    sphere_gap = (ti.Vector([pose[j, 0], pose[j, 1], pose[j, 2]]) - centre).norm() - reach
+                    # the spheres bound the capsules: a body whose sphere lies beyond `best` cannot
+                    # come nearer (the slack covers the rounding of a sphere-shaped body)
+                    if j != n and present[j] != 0 and sphere_gap <= best + 1e-5 * reach:
                         p2, v, r2 = capsule_of(pose, semi_axes, j)
                         g = segment_distance(p1, u, p2, v) - r1 - r2
                         if g < best or (g == best and best_id >= 0 and j < best_id):
