@@ -208,3 +208,18 @@ def test_neighbour_in_the_body_frame(ti64):
         InsectNeighbours(3, k=0)
     with pytest.raises(ValueError, match="range_m"):
         InsectNeighbours(3, range_m=0.0)
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_the_nearest_just_across_a_cell_face_is_found(ti64, axis, sign):
+    """Insect 0 sits 1 cm inside its cell's face; insect 1 lies 1.5 cm away across the face, insect
+    2 2 cm away inside the cell: the scan must go on past the first shell to find insect 1."""
+    start = np.array([0.0, 0.0, 0.5])[axis]
+    pos = np.tile([0.05, 0.05, 0.55], (3, 1))
+    pos[:, axis] = start + sign * np.array([0.09, 0.105, 0.07])
+    grid = grid_for(pos, np.full(3, 0.001), np.zeros(3, int), np.ones(3, bool), cell_m=0.1)
+    near = InsectNeighbours(3, k=1, range_m=0.5)
+    got = near.query_parts(pos, np.tile(LEVEL, (3, 1)), np.zeros((3, 3)), grid)
+    assert got.ids[0].tolist() == [1]
+    np.testing.assert_allclose(got.distance_m[0].numpy(), [0.015], atol=1e-12)

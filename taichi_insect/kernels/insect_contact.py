@@ -17,8 +17,10 @@ edge, where it is a point-to-segment distance (a clamped projection). `segment_d
 least of the five candidates, so parallel and zero-length segments need no special case.
 
 Neighbours: nearest by centre distance, within range_m, scanned in cubic shells of cells around
-the insect's own cell, and stopped once no farther shell can hold a nearer insect (a centre listed
-in a cell at Chebyshev cell distance s + 1 is more than s x (smallest cell side) - r_max away).
+the insect's own cell, and stopped once no farther shell can hold a nearer insect: a centre listed
+in a cell outside the box of shells 0..s lies beyond one of the box's faces less r_max (`shell_reach`;
+a face at the lattice's border has no cells beyond it, where the insects outside the bounds are
+listed in the border cells).
 Ties in distance go to the smaller index, so the result does not depend on the scan order.
 """
 
@@ -179,6 +181,19 @@ def scan_shell(n, p, own, s, range_m, grid_n: ti.template(), cell_start: ti.temp
                                 insert_neighbour(n, j, d, dist, ids)
 
 
+@ti.func
+def shell_reach(p, own, s, max_radius, grid_f: ti.template(), grid_n: ti.template()):
+    """A lower bound (m) on the distance from p to the centre of any insect listed in a cell outside
+    the box of cells within Chebyshev distance s of cell `own` (BIG when the box holds the lattice)."""
+    reach = BIG
+    for k in ti.static(range(3)):
+        if own[k] - s > 0:
+            reach = ti.min(reach, p[k] - (grid_f[k] + (own[k] - s) * grid_f[3 + k]))
+        if own[k] + s < grid_n[k] - 1:
+            reach = ti.min(reach, grid_f[k] + (own[k] + s + 1) * grid_f[3 + k] - p[k])
+    return reach - max_radius - 1e-3 * ti.min(grid_f[3], ti.min(grid_f[4], grid_f[5]))
+
+
 @ti.kernel
 def insect_neighbours(pose: ti.types.ndarray(), vel_col: ti.i32, grid_f: ti.types.ndarray(),
                       grid_n: ti.types.ndarray(), cell_start: ti.types.ndarray(),
@@ -195,7 +210,6 @@ def insect_neighbours(pose: ti.types.ndarray(), vel_col: ti.i32, grid_f: ti.type
     R^T (v_j - v_i) (m/s, the world relative velocity in body axes), 1; a slot without a
     neighbour reads (range_m, 0, 0, 0, 0, 0, 0). Absent insects get no neighbours.
     """
-    side = ti.min(grid_f[3], ti.min(grid_f[4], grid_f[5]))
     top = ti.max(grid_n[0], ti.max(grid_n[1], grid_n[2]))
     last = ids.shape[1] - 1
     for n in range(pose.shape[0]):
@@ -209,7 +223,7 @@ def insect_neighbours(pose: ti.types.ndarray(), vel_col: ti.i32, grid_f: ti.type
             while s <= top:
                 scan_shell(n, pos, own, s, range_m, grid_n, cell_start, cell_items, groups, present, pose,
                            dist, ids)
-                reach = s * side - max_radius - 1e-3 * side  # nearest possible centre beyond shell s
+                reach = shell_reach(pos, own, s, max_radius, grid_f, grid_n)
                 if reach >= range_m or (ids[n, last] != NO_ID and dist[n, last] <= reach):
                     break
                 s += 1
