@@ -198,15 +198,15 @@ def shell_reach(p, own, s, max_radius, grid_f: ti.template(), grid_n: ti.templat
 def insect_neighbours(pose: ti.types.ndarray(), vel_col: ti.i32, grid_f: ti.types.ndarray(),
                       grid_n: ti.types.ndarray(), cell_start: ti.types.ndarray(),
                       cell_items: ti.types.ndarray(), groups: ti.types.ndarray(), radius: ti.types.ndarray(),
-                    present: ti.types.ndarray(),
-                      range_m: float, max_radius: float, features: ti.types.ndarray(),
-                      dist: ti.types.ndarray(), ids: ti.types.ndarray()):
+                      present: ti.types.ndarray(), range_m: float, max_radius: float,
+                      features: ti.types.ndarray(), dist: ti.types.ndarray(), ids: ti.types.ndarray()):
     """Each present insect's K nearest other present insects of its group within range_m (m).
 
     pose: (N, >= vel_col + 3) world centre of mass (m), body->world quaternion (w, x, y, z) in
     columns 3:7 and world velocity (m/s) in columns vel_col:vel_col + 3; max_radius: the grid's
-    largest radius (m). Writes, nearest first: ids (N, K) int32 (-1: no neighbour), dist (N, K) m
-    (centre distance; range_m where none), features (N, K, 7): R^T (p_j - p_i) (m, body frame),
+    largest radius (m); radius is not read (the grid's arguments keep their order). Writes, nearest
+    first: ids (N, K) int32 (-1: no neighbour), dist (N, K) m (centre distance; range_m where
+    none), features (N, K, 7): R^T (p_j - p_i) (m, body frame),
     R^T (v_j - v_i) (m/s, the world relative velocity in body axes), 1; a slot without a
     neighbour reads (range_m, 0, 0, 0, 0, 0, 0). Absent insects get no neighbours.
     """

@@ -11,7 +11,8 @@ alone: no insect grid is built and nothing here costs anything. Otherwise `build
   the obstacle collider's capsule model and margin);
 - `insect_neighbours`: the `neighbours` observation's query, when the term is observed.
 Every env has `insect_present` (N,) bool, all True: the insects that are in their worlds. A task
-clears it for insects that have left the scene; the grid, the contacts and the neighbours honour it.
+clears it for insects that have left the scene and sets it again when it brings them back (the env
+itself never changes it; snapshots keep it); the grid, the contacts and the neighbours honour it.
 
 The grid is rebuilt after the physics of each step (the insects that diverged, parked at the origin
 until their reset, left out) and after every reset (events.run_reset_events, env_state.restore).
