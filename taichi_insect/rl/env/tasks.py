@@ -101,6 +101,8 @@ class Task:
     needs_worlds = False
     ends_on: tuple = ()
     """Termination terms the task always ends episodes by, besides the config's."""
+    observes: tuple = ()
+    """State observation terms the task always observes, besides the config's."""
     """Only for insects that share worlds (worlds.py: `simulation.insects_per_world` not 1)."""
 
     def arrange(self, env, sel: np.ndarray, u: np.ndarray):
