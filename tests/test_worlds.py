@@ -98,7 +98,7 @@ def test_an_insect_that_ends_waits_out_of_the_scene_until_its_world_resets(f32):
 def test_bad_world_settings_are_refused():
     with pytest.raises(ValueError, match="insects_per_world"):
         InsectVectorEnv(EnvConfig().replace(task="swarm", num_envs=4))
-    with pytest.raises(ValueError, match="divisor|split"):
+    with pytest.raises(ValueError, match="must divide num_envs"):
         InsectVectorEnv(swarm_config(n=10, k=4))
     with pytest.raises(ValueError, match="insects_per_world"):
         EnvConfig().replace(simulation={"insects_per_world": -1})
