@@ -14,7 +14,8 @@ the obstacles. sigma, tau, rho are permutations of the S slots drawn per world a
 The target is the slot itself (absolute, fixed over the episode); success is `reach` with the
 `arrival` termination: an insect ends its episode at its target and leaves the scene (worlds.py).
 Touching another insect (`insect_collision`) ends it as a failure, as an obstacle does. It sees the
-depth image (the other insects of its world included) and observes its `neighbours`. Slots closer
+depth image (the other insects of its world included); the `neighbours` observation term is the
+config's choice (the swarm presets observe it; an `avoid` policy, which has none, can fly the task). Slots closer
 than MIN_SLOT_SPACING_BODY_LENGTHS body lengths are refused (too many insects for the box).
 """
 
@@ -63,7 +64,6 @@ class Swarm(ReachTask):
     random_yaw, absolute = False, True
     needs_worlds = True
     ends_on = ("arrival", "insect_collision")
-    observes = ("neighbours",)
     """Refused unless the env's insects share worlds of more than one (worlds.py)."""
 
     def scene(self, config):

@@ -109,8 +109,17 @@ def check_finite(data: dict, path) -> None:
                                     "NaN or infinite; allowed: finite numbers (a diverged or corrupt run)")
 
 
+SHIPPED_PREFIX = "shipped:"
+SHIPPED_DIR = Path(__file__).resolve().parents[2] / "data" / "policies"
+"""`shipped:NAME` names the package's policy data/policies/NAME.pt (a preset's warm start from a
+shipped policy, wherever the package is installed)."""
+
+
 def resolve(path) -> Path:
-    """A checkpoint file, or a run directory (its checkpoints/latest.pt)."""
+    """A checkpoint file, a run directory (its checkpoints/latest.pt), or `shipped:NAME` (the
+    package's data/policies/NAME.pt)."""
+    if isinstance(path, str) and path.startswith(SHIPPED_PREFIX):
+        path = SHIPPED_DIR / f"{path[len(SHIPPED_PREFIX):]}.pt"
     p = Path(path)
     if p.is_dir():
         p = p / "checkpoints" / "latest.pt"
