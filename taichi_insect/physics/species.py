@@ -102,6 +102,20 @@ def ellipsoid_inertia(mass_kg, length_m, width_m, depth_m) -> np.ndarray:
     return np.diag([m / 5 * (b * b + c * c), m / 5 * (a * a + c * c), m / 5 * (a * a + b * b)])
 
 
+def body_semi_axes_m(species, species_index=None) -> np.ndarray:
+    """The body ellipsoids' semi-axes along body x, y, z (m): L/2, W/2, D/2 of each species, (S, 3)
+    for a sequence of S species (or (3,) for one), then rows species_index (N,) when given.
+
+    The one source of the body's shape for everything that sees or touches it: the depth camera's
+    view of other insects, the contact checker and the third-person renderer."""
+    one = isinstance(species, Species)
+    table = np.array([[s.body_length_m / 2, s.body_width_m / 2, s.body_depth_m / 2]
+                      for s in ([species] if one else species)], float).reshape(-1, 3)
+    if species_index is not None:
+        return table[np.asarray(species_index)]
+    return table[0] if one else table
+
+
 @dataclass(frozen=True)
 class BodySegment:
     """A solid ellipsoid part of the body (thorax, abdomen...): its share of the body's mass

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from taichi_insect.physics.species import body_semi_axes_m
+
 MAX_WINGS = 4
 EDGE_STATIONS = 16
 
@@ -76,7 +78,7 @@ class InsectShapes:
 
     @classmethod
     def from_species(cls, species, n: int) -> InsectShapes:
-        axes = np.array([species.body_length_m, species.body_width_m, species.body_depth_m]) / 2
+        axes = body_semi_axes_m(species)
         hinge = np.zeros((MAX_WINGS, 3))
         span = np.zeros((MAX_WINGS, 2))
         edges = np.zeros((MAX_WINGS, EDGE_STATIONS, 2))
