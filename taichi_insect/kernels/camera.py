@@ -5,12 +5,21 @@ length) and aligned with the body: it looks along body +x, image rows run from b
 +z (top row) to -z, columns from body +y (left column) to -y. Pinhole, square image,
 tan_half = tan(field of view / 2) for both axes. Depth is the distance along each ray
 (not the planar z-depth) divided by the range t_max, in [0, 1]; 1 means nothing within
-range. The instance-id image holds the obstacle index hit, GROUND or MISS.
+range. The instance-id image holds the obstacle index hit, GROUND, MISS, or for a hit on
+another insect's body the code INSECT_ID0 - m of insect m (`sdf_layout.insect_id`).
+
+Other insects: with use_insects != 0 each ray first walks the insects' grid
+(`insect_trace.nearest_insect`) for the nearest body ellipsoid of the other present insects of the
+camera insect's group, then sphere-traces the scene only up to that hit: the nearer of the two
+wins. Bodies only (no wings). With use_insects = 0 the insect code is compiled out, the insect
+arguments are not read (any arrays of their dtypes) and the image is the scene's alone, as before.
 """
 
 import taichi as ti
 
+from taichi_insect.kernels.insect_trace import nearest_insect
 from taichi_insect.kernels.raymarch import pose_of, trace
+from taichi_insect.kernels.sdf_layout import INSECT_ID0, MISS
 
 
 @ti.kernel
@@ -18,15 +27,21 @@ def render_depth(pose: ti.types.ndarray(), mount: ti.types.ndarray(), kinds: ti.
                  params: ti.types.ndarray(), m_count: ti.i32, cell_start: ti.types.ndarray(),
                  cell_items: ti.types.ndarray(), grid_f: ti.types.ndarray(), grid_n: ti.types.ndarray(),
                  use_grid: ti.i32, ground_z: float, tan_half: float, t_min: float, t_max: float,
-                 tol: float, max_steps: ti.i32, active: ti.types.ndarray(), depth: ti.types.ndarray(),
-                 ids: ti.types.ndarray()):
+                 tol: float, max_steps: ti.i32, active: ti.types.ndarray(), semi_axes: ti.types.ndarray(),
+                 ins_f: ti.types.ndarray(), ins_n: ti.types.ndarray(), ins_start: ti.types.ndarray(),
+                 ins_items: ti.types.ndarray(), ins_groups: ti.types.ndarray(), use_insects: ti.template(),
+                 depth: ti.types.ndarray(), ids: ti.types.ndarray()):
     """Depth and instance-id images of N insects (only those with active[n] != 0; the others'
     images are left as they are).
 
     pose: (N, >= 7) world centre of mass (m) and body->world quaternion (w, x, y, z);
     mount: (N, 3) camera position in the body frame (m); scene arguments as in
     `taichi_insect.kernels.raymarch`; t_min, t_max: near and far range (m); tol: hit
-    tolerance (m). Writes depth: (N, 1, H, W) float32 in [0, 1] and ids: (N, H, W) int32.
+    tolerance (m). Insects, compiled in only with the compile-time flag use_insects = 1 (each
+    variant is built the first time it is launched): semi_axes (N, 3) body m; ins_f
+    (6,) float, ins_n (4,) int32, ins_start (G C + 1,) int32, ins_items (K,) int32, ins_groups
+    (N,) int32: the insects' grid rebuilt at pose's positions (`InsectGrid.args()`; its radius
+    is not needed here). Writes depth: (N, 1, H, W) float32 in [0, 1] and ids: (N, H, W) int32.
     """
     for n, i, j in ti.ndrange(depth.shape[0], depth.shape[2], depth.shape[3]):
         if active[n] != 0:
@@ -38,16 +53,27 @@ def render_depth(pose: ti.types.ndarray(), mount: ti.types.ndarray(), kinds: ti.
             sy = (1.0 - (i + 0.5) / h * 2.0) * tan_half
             u = rot @ ti.Vector([1.0, -sx, sy])
             u = u / u.norm()
-            t, oid = trace(o, u, t_min, t_max, kinds, params, m_count, cell_start, cell_items, grid_f,
-                           grid_n, use_grid, ground_z, max_steps, tol)
-            depth[n, 0, i, j] = ti.cast(ti.min(t, t_max) / t_max, ti.f32)
-            ids[n, i, j] = oid
+            if ti.static(use_insects):
+                t_far, hit_m = nearest_insect(o, u, n, t_min, t_max, pose, semi_axes, ins_f, ins_n, ins_start,
+                                              ins_items, ins_groups)
+                t, oid = trace(o, u, t_min, t_far, kinds, params, m_count, cell_start, cell_items, grid_f,
+                               grid_n, use_grid, ground_z, max_steps, tol)
+                if hit_m >= 0 and oid == MISS and t >= t_far:
+                    oid = INSECT_ID0 - hit_m
+                depth[n, 0, i, j] = ti.cast(ti.min(t, t_max) / t_max, ti.f32)
+                ids[n, i, j] = oid
+            else:
+                t, oid = trace(o, u, t_min, t_max, kinds, params, m_count, cell_start, cell_items, grid_f,
+                               grid_n, use_grid, ground_z, max_steps, tol)
+                depth[n, 0, i, j] = ti.cast(ti.min(t, t_max) / t_max, ti.f32)
+                ids[n, i, j] = oid
 
 
 @ti.kernel
 def nearest_instances(depth: ti.types.ndarray(), ids: ti.types.ndarray(), near_ids: ti.types.ndarray(),
                       near_depth: ti.types.ndarray()):
-    """Per insect, the O obstacle instances seen nearest and their minimum depths.
+    """Per insect, the O obstacle instances seen nearest and their minimum depths (obstacles only:
+    ground, misses and other insects' bodies, the codes below 0, are no instances here).
 
     depth: (N, 1, H, W) normalised depth; ids: (N, H, W) int32. Writes near_ids: (N, O)
     int32 (obstacle indices, MISS padding) and near_depth: (N, O) float32 (normalised

@@ -14,6 +14,7 @@ with sx = ((j + 0.5) / W * 2 - 1) tan_half W / H and sy = (1 - (i + 0.5) / H * 2
 
 import taichi as ti
 
+from taichi_insect.kernels.insect_trace import ray_unit_sphere
 from taichi_insect.kernels.raymarch import pose_of, scene_normal, trace
 from taichi_insect.kernels.sdf_layout import (
     BIG,
@@ -52,18 +53,12 @@ def sky(u):
 
 @ti.func
 def ray_ellipsoid(o, u, axes):
-    """Smallest t > 0 where o + t u meets the ellipsoid x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 (BIG if none)."""
-    oo = o / axes
-    uu = u / axes
-    a = uu.dot(uu)
-    b = oo.dot(uu)
-    c = oo.dot(oo) - 1.0
-    disc = b * b - a * c
+    """Smallest t > 0 where o + t u meets the ellipsoid x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 (BIG if none,
+    or if o is inside it): the depth camera's body intersection (`insect_trace.ray_unit_sphere`)."""
+    t1, t2 = ray_unit_sphere(o / axes, u / axes)
     t = BIG
-    if disc > 0.0:
-        t1 = (-b - ti.sqrt(disc)) / a
-        if t1 > 0.0:
-            t = t1
+    if t1 < t2 and t1 > 0.0:
+        t = t1
     return t
 
 

@@ -1,4 +1,5 @@
-"""Column layout of the obstacle table and the id codes of the vision kernels (constants only).
+"""Column layout of the obstacle table and the id codes of the vision kernels (constants, and the
+insect-code helpers).
 
 Shared by the Taichi kernels (`sdf`, `raymarch`, `camera`, `render`) and the NumPy side
 (`taichi_insect.scenes`); imports nothing, so the scene loader does not pull in Taichi.
@@ -35,6 +36,20 @@ PETAL_ELEVATION = 0.2617993877991494    # rad (15 deg) above horizontal
 # Instance-id codes written by the depth camera and the renderer (obstacles are 0..M-1).
 MISS = -1
 GROUND = -2
+# The depth camera writes a hit on insect m's body as INSECT_ID0 - m (<= INSECT_ID0): every code
+# below 0 is no obstacle, so whatever reads obstacle instances (ids >= 0) never indexes the obstacle
+# table with an insect.
+INSECT_ID0 = -3
+
+
+def insect_id(m):
+    """The id-image code of a hit on insect m (int or integer array)."""
+    return INSECT_ID0 - m
+
+
+def insect_of_id(code):
+    """The insect index of an insect code (<= INSECT_ID0; int or integer array)."""
+    return INSECT_ID0 - code
 
 # Pixel classes of the third-person renderer's class image.
 PIX_SKY, PIX_GROUND, PIX_OBSTACLE, PIX_BODY, PIX_WING = range(5)

@@ -12,6 +12,13 @@ Or `cam.render_pose(state)` with a physics state (N, >= 7) whose first columns a
 px, py, pz, qw, qx, qy, qz (no copy when it is contiguous). Camera geometry and id
 codes: `taichi_insect.kernels.camera`. `accelerated=False` traces every ray against every
 obstacle (the reference the grid is tested against).
+
+Other insects: a camera given its insects' body semi-axes (`body_semi_axes_m`, (N, 3) body m,
+`physics.species.body_semi_axes_m`) sees them when `render_pose(pose, insects=grid)` is given the
+insects' grid (`scenes.insect_grid.InsectGrid` of the same N insects, rebuilt at pose[:, :3] with
+their presence): every insect's image shows the body ellipsoids of the other present insects of
+its group, with the codes `sdf_layout.insect_id(m)` in `ids` (never obstacle indices: `nearest()`
+keeps listing obstacles only).
 """
 
 from __future__ import annotations
@@ -73,13 +80,14 @@ class DepthCamera:
     axes (deg); range_m: far range (depth 1); near_m: rays start this far from the
     camera (m); hit_tolerance_m: sphere-tracing hit distance (m); max_steps: step limit
     per ray; nearest: O, the instances kept per insect; mount_m: (3,) or (N, 3) camera
-    position in the body frame (m); accelerated: use the uniform grid.
+    position in the body frame (m); accelerated: use the uniform grid; body_semi_axes_m: (3,) or
+    (N, 3) the insects' body ellipsoids (body frame, m), needed to see other insects.
     """
 
     def __init__(self, scene, n_insects: int, resolution: int = 64, fov_deg: float = 90.0,
                  range_m: float = 5.0, near_m: float = 0.0, hit_tolerance_m: float = 1e-4,
                  max_steps: int = 192, nearest: int = 8, mount_m=(0.0, 0.0, 0.0), accelerated: bool = True,
-                 scene_arrays: SceneArrays | None = None):
+                 scene_arrays: SceneArrays | None = None, body_semi_axes_m=None):
         if not 0.0 < fov_deg < 180.0:
             raise ValueError(f"fov_deg must be in (0, 180), got {fov_deg}")
         if not 0.0 <= near_m < range_m:
@@ -104,22 +112,56 @@ class DepthCamera:
         self.near_ids = torch.full((self.n, nearest), L.MISS, dtype=torch.int32, device=dev)
         self.near_depth = torch.ones((self.n, nearest), dtype=torch.float32, device=dev)
         self._all = torch.ones(self.n, dtype=torch.int32, device=dev)
+        self.semi_axes = None
+        """(N, 3) body ellipsoid semi-axes (body frame, m), or None: other insects cannot be seen."""
+        if body_semi_axes_m is not None:
+            axes = np.broadcast_to(np.asarray(body_semi_axes_m, float), (self.n, 3))
+            if not np.all(np.isfinite(axes)) or np.any(axes <= 0):
+                raise ValueError("body_semi_axes_m must be finite and > 0, (3,) or (N, 3)")
+            self.semi_axes = torch.as_tensor(axes.copy(), dtype=dt, device=dev)
+        # the insect arguments when no insect is seen (not read by the kernel; their dtypes only)
+        i32 = dict(dtype=torch.int32, device=dev)
+        self._no_insects = (torch.zeros((1, 3), dtype=dt, device=dev), torch.zeros(6, dtype=dt, device=dev),
+                            torch.ones(4, **i32), torch.zeros(2, **i32), torch.zeros(1, **i32),
+                            torch.zeros(1, **i32), 0)
+        self._grid_checked = None
 
     def render_pose(self, pose: torch.Tensor, out: torch.Tensor | None = None,
-                    mask: torch.Tensor | None = None) -> torch.Tensor:
+                    mask: torch.Tensor | None = None, insects=None) -> torch.Tensor:
         """Render from pose (N, >= 7) [px, py, pz, qw, qx, qy, qz, ...]; returns the depth.
-        mask: (N,) bool, render only these insects (the others' images stay as they are)."""
+        mask: (N,) bool, render only these insects (the others' images stay as they are);
+        insects: an `InsectGrid` of these N insects rebuilt at pose[:, :3] (None: the scene alone),
+        to see the other present insects of each one's group (see the module docstring)."""
         from taichi_insect.kernels.camera import render_depth
 
         if pose.shape[0] != self.n or pose.shape[1] < 7:
             raise ValueError(f"pose must be ({self.n}, >= 7), got {tuple(pose.shape)}")
         depth = self.depth if out is None else out
         active = self._all if mask is None else mask.to(device=self._all.device, dtype=torch.int32)
+        seen = self._no_insects if insects is None else self._insect_args(insects)
         render_depth(pose.contiguous(), self.mount, *self.arrays.args(self.accelerated), self.tan_half,
-                     self.near_m, self.range_m, self.tol, self.max_steps, active.contiguous(), depth,
-                     self.ids)
+                     self.near_m, self.range_m, self.tol, self.max_steps, active.contiguous(), *seen,
+                     depth, self.ids)
         self._last = depth
         return depth
+
+    def _insect_args(self, grid) -> tuple:
+        """The kernel's insect arguments from an InsectGrid, checked once per grid object."""
+        if self._grid_checked is not grid:
+            if self.semi_axes is None:
+                raise ValueError("DepthCamera: seeing insects needs body_semi_axes_m")
+            if grid.n != self.n:
+                raise ValueError(f"DepthCamera: the insect grid holds {grid.n} insects, the camera {self.n}")
+            if torch.device(grid.device) != torch.device(self.semi_axes.device):
+                raise ValueError(f"DepthCamera: the insect grid is on {grid.device}, "
+                                 f"the camera on {self.semi_axes.device}")
+            if self.n and bool((grid.radius.to(self.semi_axes.dtype) < self.semi_axes.max(1).values
+                                * (1 - 1e-6)).any()):
+                raise ValueError("DepthCamera: the insect grid's radius is below a body's largest semi-axis "
+                                 "(a body could stick out of the cells listing it)")
+            self._grid_checked = grid
+            self._grid_f = grid.grid_f.to(self.semi_axes.dtype)  # fixed at the grid's construction
+        return (self.semi_axes, self._grid_f, grid.grid_n, grid.cell_start, grid.cell_items, grid.groups, 1)
 
     def render(self, position, quaternion, out: torch.Tensor | None = None) -> torch.Tensor:
         """Render from position (N, 3) world m and quaternion (N, 4); returns the depth."""

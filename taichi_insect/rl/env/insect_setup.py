@@ -7,7 +7,7 @@ import numpy as np
 import torch
 
 from taichi_insect.physics.simulator import Simulator
-from taichi_insect.physics.species import species_for_physics
+from taichi_insect.physics.species import body_semi_axes_m, species_for_physics
 
 
 def build_simulator(config) -> tuple[Simulator, np.ndarray]:
@@ -28,21 +28,22 @@ def build_simulator(config) -> tuple[Simulator, np.ndarray]:
 
 def build_sensors(scene, species, species_index, config):
     """(SceneCollider of the insects' body ellipsoids, DepthCamera mounted at the head or None
-    without vision)."""
+    without vision; the camera sees the other insects as the same ellipsoids when it is given
+    the env's insect grid)."""
     from taichi_insect.scenes.camera import DepthCamera, SceneArrays
     from taichi_insect.scenes.collision import SceneCollider
 
     n = len(species_index)
     arrays = SceneArrays(scene)
-    semi = np.array([[s.body_length_m / 2, s.body_width_m / 2, s.body_depth_m / 2] for s in species])
-    collider = SceneCollider(scene, semi[species_index], n, scene_arrays=arrays)
+    semi = body_semi_axes_m(species, species_index)
+    collider = SceneCollider(scene, semi, n, scene_arrays=arrays)
     if not config.vision_on:
         return collider, None
     mounts = np.array([[s.body_length_m / 2, 0.0, 0.0] for s in species])[species_index]
     cam = config.sensors
     camera = DepthCamera(scene, n, resolution=cam.image_size, fov_deg=cam.fov_deg,
                          range_m=cam.depth_range_m, nearest=cam.nearest_obstacles,
-                         mount_m=mounts, scene_arrays=arrays)
+                         mount_m=mounts, scene_arrays=arrays, body_semi_axes_m=semi)
     return collider, camera
 
 
