@@ -223,3 +223,29 @@ def test_bad_insect_arguments_are_refused(ti64):
             pose, insects=grid)
     with pytest.raises(ValueError, match="finite and > 0"):
         DepthCamera(scene, 3, resolution=4, body_semi_axes_m=[0.05, 0.0, 0.02])
+
+
+def test_an_env_with_an_insect_grid_shows_its_insects_in_the_depth_image(f32):
+    """(Last in this module: envs run in float32.) The env's depth term passes `env.insect_grid` (when
+    it has one) to the camera: insect 1 put just ahead of insect 0's head appears in insect 0's
+    image; without the grid it does not."""
+    from taichi_insect.rl import make
+    from taichi_insect.rl.env import observations
+
+    env = make("avoid", num_envs=2, species=("hoverfly",), image_size=9)
+    env.reset(seed=0)
+    state = env.sim.state
+    ahead = torch.zeros(3, dtype=state.dtype, device=state.device)
+    ahead[0] = 0.1
+    q = state[0, 3:7].double().cpu().numpy()
+    state[1, :3] = state[0, :3] + torch.as_tensor(ref.quat_matrix(q) @ ahead.double().cpu().numpy(),
+                                                  dtype=state.dtype, device=state.device)
+    before = env.camera.render_pose(state).clone()
+    assert bool((env.camera.ids[0] > L.INSECT_ID0).all())
+    lo, hi = env.scene.bounds_min, env.scene.bounds_max
+    axes = env.camera.semi_axes
+    env.insect_grid = InsectGrid(lo, hi, axes.max(1).values, 2, device=state.device, dtype=axes.dtype)
+    env.insect_grid.rebuild(state[:, :3])
+    observations.observe(env, env.observation_terms)    # as a step ends: the depth term renders
+    assert int(env.camera.ids[0, 4, 4]) == L.insect_id(1)
+    assert float(env.obs["depth"][0, 0, 4, 4]) < float(before[0, 0, 4, 4])

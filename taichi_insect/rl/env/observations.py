@@ -24,7 +24,9 @@ own key. The terms (frames: body = the insect's, world = the scene's):
 - attitude_error (3, rad): the rotation from the reference attitude (the spawn's, replaced by the
   one before a push: pushes.py) as a rotation vector in its body axes. Ours (the `recover` task).
 - depth (image, (N, 1, H, W) in [0, 1], 1 = nothing within range): the depth camera's
-  image, rendered in place; on when the env's vision is.
+  image, rendered in place; on when the env's vision is. When insects share worlds (the env's
+  `insect_grid`, rebuilt at the insects' current positions) it shows the other present insects
+  of each one's world as their body ellipsoids.
 The paper's state is (target, body_angles, velocity, acceleration). Adding a term: a function
 (env, frame) -> (N, size) float64 and a line in TERMS.
 """
@@ -112,7 +114,8 @@ def attitude_error(env, f: BodyFrame) -> torch.Tensor:
 
 
 def depth(env, f: BodyFrame) -> None:
-    env.camera.render_pose(env.sim.state, mask=f.render_mask)
+    """Renders the image; with an insect grid (insects sharing worlds) the other insects show too."""
+    env.camera.render_pose(env.sim.state, mask=f.render_mask, insects=getattr(env, "insect_grid", None))
 
 
 @dataclass(frozen=True)
