@@ -8,18 +8,20 @@ tan_half = tan(field of view / 2) for both axes. Depth is the distance along eac
 range. The instance-id image holds the obstacle index hit, GROUND, MISS, or for a hit on
 another insect's body the code INSECT_ID0 - m of insect m (`sdf_layout.insect_id`).
 
-Other insects: with use_insects != 0 each ray first walks the insects' grid
-(`insect_trace.nearest_insect`) for the nearest body ellipsoid of the other present insects of the
-camera insect's group, then sphere-traces the scene only up to that hit: the nearer of the two
-wins. Bodies only (no wings). With use_insects = 0 the insect code is compiled out, the insect
-arguments are not read (any arrays of their dtypes) and the image is the scene's alone, as before.
+Other insects: with use_insects != 0 each ray, once it has sphere-traced the scene, walks the
+insects' grid (`insect_trace.nearest_insect`) up to the scene's hit only, for the nearest body
+ellipsoid of the other present insects of the camera insect's group: the nearer of the two wins.
+(The scene first: in a cluttered world most rays stop early on a surface or the ground, which
+bounds the walk; hits on bodies are rare, and would bound the trace far less.) Bodies only (no
+wings). With use_insects = 0 the insect code is compiled out, the insect arguments are not read
+(any arrays of their dtypes) and the image is the scene's alone, as before.
 """
 
 import taichi as ti
 
 from taichi_insect.kernels.insect_trace import nearest_insect
 from taichi_insect.kernels.raymarch import pose_of, trace
-from taichi_insect.kernels.sdf_layout import INSECT_ID0, MISS
+from taichi_insect.kernels.sdf_layout import INSECT_ID0
 
 
 @ti.kernel
@@ -53,20 +55,16 @@ def render_depth(pose: ti.types.ndarray(), mount: ti.types.ndarray(), kinds: ti.
             sy = (1.0 - (i + 0.5) / h * 2.0) * tan_half
             u = rot @ ti.Vector([1.0, -sx, sy])
             u = u / u.norm()
+            t, oid = trace(o, u, t_min, t_max, kinds, params, m_count, cell_start, cell_items, grid_f,
+                           grid_n, use_grid, ground_z, max_steps, tol)
             if ti.static(use_insects):
-                t_far, hit_m = nearest_insect(o, u, n, t_min, t_max, pose, semi_axes, ins_f, ins_n, ins_start,
-                                              ins_items, ins_groups)
-                t, oid = trace(o, u, t_min, t_far, kinds, params, m_count, cell_start, cell_items, grid_f,
-                               grid_n, use_grid, ground_z, max_steps, tol)
-                if hit_m >= 0 and oid == MISS and t >= t_far:
+                t_body, hit_m = nearest_insect(o, u, n, t_min, ti.min(t, t_max), pose, semi_axes, ins_f,
+                                               ins_n, ins_start, ins_items, ins_groups)
+                if hit_m >= 0 and t_body < t:
+                    t = t_body
                     oid = INSECT_ID0 - hit_m
-                depth[n, 0, i, j] = ti.cast(ti.min(t, t_max) / t_max, ti.f32)
-                ids[n, i, j] = oid
-            else:
-                t, oid = trace(o, u, t_min, t_max, kinds, params, m_count, cell_start, cell_items, grid_f,
-                               grid_n, use_grid, ground_z, max_steps, tol)
-                depth[n, 0, i, j] = ti.cast(ti.min(t, t_max) / t_max, ti.f32)
-                ids[n, i, j] = oid
+            depth[n, 0, i, j] = ti.cast(ti.min(t, t_max) / t_max, ti.f32)
+            ids[n, i, j] = oid
 
 
 @ti.kernel

@@ -70,17 +70,24 @@ def nearest_insect(o, u, n, t_lo, t_hi, pose: ti.template(), semi_axes: ti.templ
     groups: the insects' grid (`InsectGrid.args()` order)."""
     best_t = t_hi
     best_m = -1
-    g = groups[n]
     c = insect_cell(o + t_lo * u, grid_f, grid_n)
+    stride = ti.Vector([grid_n[1] * grid_n[2], grid_n[2], 1])
+    lin = insect_cell_index(groups[n], c, grid_n)
+    inv = ti.Vector([0.0, 0.0, 0.0])
     step = ti.Vector([0, 0, 0])
+    left = ti.Vector([0, 0, 0])                  # planes between cells still ahead, per axis
+    t_next = ti.Vector([BIG, BIG, BIG])          # t of the next of them, per axis
     for k in ti.static(range(3)):
         if u[k] > 1e-12:
             step[k] = 1
+            left[k] = grid_n[k] - 1 - c[k]
         elif u[k] < -1e-12:
             step[k] = -1
-    visits = 0
-    while visits <= grid_n[0] + grid_n[1] + grid_n[2]:
-        lin = insect_cell_index(g, c, grid_n)
+            left[k] = c[k]
+        if left[k] > 0:
+            inv[k] = 1.0 / u[k]
+            t_next[k] = (grid_f[k] + (c[k] + ti.max(step[k], 0)) * grid_f[3 + k] - o[k]) * inv[k]
+    while True:
         for item in range(cell_start[lin], cell_start[lin + 1]):
             m = cell_items[item]
             if m != n:
@@ -88,21 +95,19 @@ def nearest_insect(o, u, n, t_lo, t_hi, pose: ti.template(), semi_axes: ti.templ
                 if t < best_t:
                     best_t = t
                     best_m = m
-        # the next plane between cells ahead on each axis (none past the border cells)
-        t_exit = BIG
-        axis = -1
-        for k in ti.static(range(3)):
-            nxt = c[k] + step[k]
-            if step[k] != 0 and nxt >= 0 and nxt < grid_n[k]:
-                plane = grid_f[k] + (c[k] + ti.max(step[k], 0)) * grid_f[3 + k]
-                tk = (plane - o[k]) / u[k]
-                if tk < t_exit:
-                    t_exit = tk
-                    axis = k
-        if axis < 0 or t_exit >= best_t:
+        axis = 0
+        if t_next[1] < t_next[axis]:
+            axis = 1
+        if t_next[2] < t_next[axis]:
+            axis = 2
+        if t_next[axis] >= best_t:               # the next cell starts past the best hit, or none is left
             break
         for k in ti.static(range(3)):
             if k == axis:
                 c[k] += step[k]
-        visits += 1
+                lin += step[k] * stride[k]
+                left[k] -= 1
+                t_next[k] = BIG
+                if left[k] > 0:
+                    t_next[k] = (grid_f[k] + (c[k] + ti.max(step[k], 0)) * grid_f[3 + k] - o[k]) * inv[k]
     return best_t, best_m
