@@ -101,10 +101,19 @@ def test_straight_flight_stops_on_contact(ti64, hoverfly):
 def test_camera_bench_tiny(ti64):
     from taichi_insect.apps.bench_scenes import camera_bench
 
-    result = camera_bench(counts=(10, 40), insects=(2,), resolution=8, min_time_s=0.0)
+    result = camera_bench(counts=(10, 40), insects=(2,), resolution=8, min_time_s=0.0, swarm=(8, 24),
+                          swarm_repeats=2)
     text = json.dumps(result)
     assert "brute_force_rays_per_s" in text
     assert all(r["accelerated_rays_per_s"]["2"] > 0 for r in result["rows"])
+    seen = result["insects_in_view"]
+    assert [(r["box"], r["insects"]) for r in seen["rows"]] == [("spread", 8), ("spread", 24), ("dense", 8),
+                                                                 ("dense", 24)]
+    for r in seen["rows"]:
+        assert r["with_over_without"] == pytest.approx(r["with_insects_s"] / r["without_insects_s"])
+        assert len(r["with_over_without_repeats"]) == 2 and r["rebuild_s"] >= 0
+        assert 0 <= r["insect_pixel_fraction"] <= r["images_seeing_insects"] <= 1
+    assert seen["target"]["insects"] == 24 and set(seen["target"]["ratio"]) == {"spread", "dense"}
 
 
 def test_insect_tiles_give_the_same_picture_as_testing_every_insect(ti64):

@@ -6,6 +6,12 @@ grows with the count, so that a ray meets statistically the same surroundings at
 count; insects fly at 0.5-2.5 m with random yaw and pitch within +-0.3 rad, inside the
 region. What changes with the count is how many obstacles a brute-force ray evaluates.
 
+Insects in view (`insect_camera_bench`): N hoverflies in one world (one group) spread at random
+over a box of the `pillars` scene (the spread box: its whole obstacle region at 0.5-2.5 m; the
+dense box: 2 x 2 x 1 m at its centre), each camera seeing the others' bodies through the insects'
+grid; timed against the same camera, scene and poses without insects, alternating renders in one
+run (the figure is the ratio of the medians).
+
 Brute force costs O(M) per step: it is measured on `brute_insects(M)` insects (fewer as
 M grows) at the same resolution, once per M; rays/s is a rate, independent of N for
 the brute-force loop, and the output says how many insects each figure used.
@@ -80,8 +86,9 @@ def _rate(cam, pose, min_time_s: float, warm_up: bool = True) -> tuple[float, in
 
 def camera_bench(counts=(10, 100, 1000, 10000), insects=(64, 1024), resolution: int = 64,
                  range_m: float = 5.0, min_time_s: float = 0.5, brute: bool = True, log=None,
-                 progress: bool = False) -> dict:
-    """Run the benchmark; return a JSON-able dict (rates in rays/s, ratios, targets)."""
+                 progress: bool = False, swarm=(), swarm_repeats: int = 3) -> dict:
+    """Run the benchmark; return a JSON-able dict (rates in rays/s, ratios, targets); with swarm
+    sizes, "insects_in_view": `insect_camera_bench` at those sizes (empty: not run)."""
     from taichi_insect.scenes.camera import DepthCamera, SceneArrays
 
     cfg = backend.ensure()
@@ -121,7 +128,80 @@ def camera_bench(counts=(10, 100, 1000, 10000), insects=(64, 1024), resolution: 
                 speed = by[1000]["speedup_vs_brute"][n]
                 targets[n].update({"speedup_vs_brute_at_1000": speed, "speedup_target_met": speed >= 20.0})
         out["targets"] = targets
+    if swarm:
+        out["insects_in_view"] = insect_camera_bench(swarm, resolution=resolution, range_m=range_m,
+                                                     repeats=swarm_repeats, log=log, progress=progress)
     return out
+
+
+SWARM_BOXES = {"spread": ([-3.5, -3.5, 0.5], [3.5, 3.5, 2.5]), "dense": ([-1.0, -1.0, 1.0], [1.0, 1.0, 2.0])}
+"""The swarm boxes of `insect_camera_bench` (world m, in the pillars scene)."""
+
+
+def swarm_poses(n: int, box_min, box_max, seed: int = 2) -> np.ndarray:
+    """(n, 7) poses uniform in the box (world m), random yaw, pitch within +-0.3 rad."""
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(box_min, box_max, (n, 3))
+    yaw = rng.uniform(-math.pi, math.pi, n)
+    pitch = rng.uniform(-0.3, 0.3, n)
+    quat = np.column_stack([np.cos(yaw / 2) * np.cos(-pitch / 2), -np.sin(yaw / 2) * np.sin(-pitch / 2),
+                            np.cos(yaw / 2) * np.sin(-pitch / 2), np.sin(yaw / 2) * np.cos(-pitch / 2)])
+    return np.column_stack([pos, quat])
+
+
+def insect_camera_bench(insects=(256, 1024, 4096), boxes=("spread", "dense"), resolution: int = 64,
+                        range_m: float = 5.0, repeats: int = 3, cell_m: float | None = None, log=None,
+                        progress: bool = False) -> dict:
+    """Camera cost with the other insects visible over the cost without them (see the module
+    docstring): per box and N, the median seconds per render of each, their ratio, the grid's
+    rebuild time, and how much of the images the bodies cover."""
+    from taichi_insect.kernels.sdf_layout import INSECT_ID0
+    from taichi_insect.physics.species import body_semi_axes_m, load_species
+    from taichi_insect.scenes.camera import DepthCamera, SceneArrays
+    from taichi_insect.scenes.insect_grid import InsectGrid
+    from taichi_insect.scenes.scene import load_scene
+
+    cfg = backend.ensure()
+    scene = load_scene("pillars")
+    arrays = SceneArrays(scene)
+    axes = body_semi_axes_m(load_species("hoverfly"))
+    rows = []
+    for box in boxes:
+        for n in track(insects, f"bench camera insects ({box})", enabled=progress, unit="swarm"):
+            pose = torch.as_tensor(swarm_poses(n, *SWARM_BOXES[box]), dtype=cfg.torch_dtype,
+                                   device=cfg.torch_device)
+            cam = DepthCamera(scene, n, resolution=resolution, range_m=range_m, mount_m=[axes[0], 0.0, 0.0],
+                              body_semi_axes_m=axes, scene_arrays=arrays)
+            grid = InsectGrid(scene.bounds_min, scene.bounds_max, float(axes.max()), n, cell_m=cell_m,
+                              device=cfg.torch_device, dtype=cfg.torch_dtype)
+            t0 = time.perf_counter()
+            grid.rebuild(pose[:, :3])
+            rebuild_s = time.perf_counter() - t0
+            cam.render_pose(pose)                    # compile both variants, warm the caches
+            cam.render_pose(pose, insects=grid)
+            seen = cam.ids <= INSECT_ID0
+            with_s, without_s = [], []
+            for _ in range(repeats):
+                for grid_or_none, times in ((None, without_s), (grid, with_s)):
+                    t0 = time.perf_counter()
+                    cam.render_pose(pose, insects=grid_or_none)
+                    times.append(time.perf_counter() - t0)
+            ratio = float(np.median(with_s) / np.median(without_s))
+            rows.append({"box": box, "box_m": SWARM_BOXES[box], "insects": n, "grid": grid.stats(),
+                         "rebuild_s": rebuild_s, "without_insects_s": float(np.median(without_s)),
+                         "with_insects_s": float(np.median(with_s)), "with_over_without": ratio,
+                         "with_over_without_repeats": [a / b for a, b in zip(with_s, without_s)],
+                         "insect_pixel_fraction": float(seen.float().mean()),
+                         "images_seeing_insects": float(seen.flatten(1).any(1).float().mean())})
+            if log:
+                log(f"camera bench: {n} insects ({box}): with insects {ratio:.3g} x the camera without "
+                    f"({np.median(with_s):.3g} s against {np.median(without_s):.3g} s per render)")
+    at = [r for r in rows if r["insects"] == max(insects)]
+    return {"scene": "pillars", "species": "hoverfly", "resolution": [resolution, resolution],
+            "range_m": range_m, "repeats": repeats, "rows": rows,
+            "target": {"insects": max(insects), "max_ratio": 1.5,
+                       "ratio": {r["box"]: r["with_over_without"] for r in at},
+                       "met": all(r["with_over_without"] <= 1.5 for r in at)}}
 
 
 def render_bench(sizes=((640, 360), (1280, 720)), insects=(256, 4096), brute_max: int = 256,

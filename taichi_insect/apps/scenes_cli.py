@@ -131,7 +131,8 @@ def _report_render(args, result: dict) -> int:
     return 0
 
 
-QUICK_CAMERA_BENCH = {"insects": [4], "obstacles": [10, 100], "resolution": 16, "min_time": 0.05}
+QUICK_CAMERA_BENCH = {"insects": [4], "obstacles": [10, 100], "resolution": 16, "min_time": 0.05,
+                      "swarm": [64], "swarm_repeats": 1}
 """`bench camera --quick` (a smoke test, as the other benchmarks' --quick): the settings it uses
 for every option not given on the command line."""
 
@@ -144,6 +145,10 @@ def add_bench_arguments(p):
     p.add_argument("--resolution", type=int, help="pixels per image side (default 64)")
     p.add_argument("--min-time", type=float, help="seconds timed per configuration (default 0.5)")
     p.add_argument("--no-brute", action="store_true", help="skip the brute-force reference")
+    p.add_argument("--swarm", type=int, nargs="*",
+                   help="insects in one world seeing each other, timed against the camera without them "
+                        "(default 256 1024 4096; none given: skip)")
+    p.add_argument("--swarm-repeats", type=int, help="alternating renders timed per swarm (default 3)")
     p.add_argument("--quick", action="store_true",
                    help="small sizes (smoke test): 4 insects, 10 and 100 obstacles, 16 x 16 pixels")
     p.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
@@ -153,20 +158,25 @@ def add_bench_arguments(p):
 def run_camera_bench(args) -> int:
     from taichi_insect.apps.bench_scenes import camera_bench
 
-    full = {"insects": [64, 1024], "obstacles": [10, 100, 1000, 10000], "resolution": 64, "min_time": 0.5}
+    full = {"insects": [64, 1024], "obstacles": [10, 100, 1000, 10000], "resolution": 64, "min_time": 0.5,
+            "swarm": [256, 1024, 4096], "swarm_repeats": 3}
     defaults = QUICK_CAMERA_BENCH if args.quick else full
     chosen = {k: getattr(args, k) if getattr(args, k) is not None else v for k, v in defaults.items()}
     _init("f32")
     result = camera_bench(counts=tuple(chosen["obstacles"]), insects=tuple(chosen["insects"]),
                           resolution=chosen["resolution"],
                           min_time_s=chosen["min_time"], brute=not args.no_brute, log=_log,
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, swarm=tuple(chosen["swarm"]),
+                          swarm_repeats=chosen["swarm_repeats"])
     lines = []
     for r in result["rows"]:
         acc = ", ".join(f"N={n}: {v:.3g}" for n, v in r["accelerated_rays_per_s"].items())
         bf = (f"; brute {r['brute_force_rays_per_s']:.3g} on {r['brute_force_insects']} insects"
               if "brute_force_rays_per_s" in r else "")
         lines.append(f"{r['obstacles']:6d} obstacles: accelerated rays/s {acc}{bf}")
+    for r in result.get("insects_in_view", {}).get("rows", []):
+        lines.append(f"{r['insects']:6d} insects in view ({r['box']}): {r['with_over_without']:.3g} x the "
+                     f"camera without them")
     _emit(args, result, "\n".join(lines))
     return 0
 
