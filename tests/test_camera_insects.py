@@ -208,6 +208,24 @@ def test_the_renderer_draws_the_bodies_the_camera_sees(ti64):
     np.testing.assert_allclose(depth[body], frame.zbuf[body], rtol=1e-6)
 
 
+def test_group_boxes_bound_each_groups_listed_bodies(ti64):
+    """The walk's per-group boxes: min and max of the listed (present) insects' centres -+ their
+    radius, each group alone; a group with none listed is put far away."""
+    from taichi_insect.scenes.camera import FAR_M, group_boxes
+
+    pose, axes, g, present = swarm(4, n=90, groups=4)
+    present[g == 3] = False
+    radius = axes.max(1) * 1.5
+    grid = InsectGrid(LO, HI, radius, 90, groups=g, dtype=torch.float64)
+    grid.rebuild(torch.as_tensor(pose[:, :3]), torch.as_tensor(present))
+    box = group_boxes(grid, torch.as_tensor(pose[:, :3])).numpy()
+    for k in range(3):
+        sel = present & (g == k)
+        np.testing.assert_allclose(box[k, :3], (pose[sel, :3] - radius[sel, None]).min(0), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(box[k, 3:], (pose[sel, :3] + radius[sel, None]).max(0), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(box[3], np.full(6, FAR_M))
+
+
 def test_bad_insect_arguments_are_refused(ti64):
     scene = make_scene([], LO, HI)
     pose = torch.zeros((3, 7), dtype=torch.float64)

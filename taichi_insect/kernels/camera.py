@@ -31,7 +31,8 @@ def render_depth(pose: ti.types.ndarray(), mount: ti.types.ndarray(), kinds: ti.
                  use_grid: ti.i32, ground_z: float, tan_half: float, t_min: float, t_max: float,
                  tol: float, max_steps: ti.i32, active: ti.types.ndarray(), semi_axes: ti.types.ndarray(),
                  ins_f: ti.types.ndarray(), ins_n: ti.types.ndarray(), ins_start: ti.types.ndarray(),
-                 ins_items: ti.types.ndarray(), ins_groups: ti.types.ndarray(), use_insects: ti.template(),
+                 ins_items: ti.types.ndarray(), ins_groups: ti.types.ndarray(), ins_box: ti.types.ndarray(),
+                 use_insects: ti.template(),
                  depth: ti.types.ndarray(), ids: ti.types.ndarray()):
     """Depth and instance-id images of N insects (only those with active[n] != 0; the others'
     images are left as they are).
@@ -43,7 +44,9 @@ def render_depth(pose: ti.types.ndarray(), mount: ti.types.ndarray(), kinds: ti.
     variant is built the first time it is launched): semi_axes (N, 3) body m; ins_f
     (6,) float, ins_n (4,) int32, ins_start (G C + 1,) int32, ins_items (K,) int32, ins_groups
     (N,) int32: the insects' grid rebuilt at pose's positions (`InsectGrid.args()`; its radius
-    is not needed here). Writes depth: (N, 1, H, W) float32 in [0, 1] and ids: (N, H, W) int32.
+    is not needed here); ins_box (G, 6) float: per group, min xyz and max xyz (world m) of its
+    listed insects' bounding spheres (a far point for a group with none). Writes depth: (N, 1, H, W)
+    float32 in [0, 1] and ids: (N, H, W) int32.
     """
     for n, i, j in ti.ndrange(depth.shape[0], depth.shape[2], depth.shape[3]):
         if active[n] != 0:
@@ -59,7 +62,7 @@ def render_depth(pose: ti.types.ndarray(), mount: ti.types.ndarray(), kinds: ti.
                            grid_n, use_grid, ground_z, max_steps, tol)
             if ti.static(use_insects):
                 t_body, hit_m = nearest_insect(o, u, n, t_min, ti.min(t, t_max), pose, semi_axes, ins_f,
-                                               ins_n, ins_start, ins_items, ins_groups)
+                                               ins_n, ins_start, ins_items, ins_groups, ins_box)
                 if hit_m >= 0 and t_body < t:
                     t = t_body
                     oid = INSECT_ID0 - hit_m

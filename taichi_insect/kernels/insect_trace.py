@@ -6,7 +6,8 @@ centre of mass, oriented by the body->world quaternion of its pose row (px, py, 
 
 The walk (`nearest_insect`) visits the cells of one group of the insects' grid
 (`taichi_insect.scenes.insect_grid`, cell arithmetic in `insect_cells`) in the order the ray
-crosses them (3-D DDA), from the ray's start to the nearest body hit found so far. It walks the
+crosses them (3-D DDA), over the ray's stretch inside the box of the group's listed bodies, up to
+the nearest body hit found so far. It walks the
 clamped lattice the grid is built on: a point outside the grid's box belongs to the border cell it
 clamps to, as an insect outside it is listed there, so the border cells reach to infinity and a
 body poking out of the box is still found. Only the planes between cells change the cell; the walk
@@ -16,7 +17,7 @@ ends once the next cell starts beyond the best hit, or no plane is left ahead.
 import taichi as ti
 
 from taichi_insect.kernels.insect_cells import insect_cell, insect_cell_index
-from taichi_insect.kernels.raymarch import quat_matrix
+from taichi_insect.kernels.raymarch import box_interval, quat_matrix
 from taichi_insect.kernels.sdf_layout import BIG
 
 
@@ -62,17 +63,38 @@ def ray_body(o, u, m, t_lo, t_hi, pose: ti.template(), semi_axes: ti.template())
 @ti.func
 def nearest_insect(o, u, n, t_lo, t_hi, pose: ti.template(), semi_axes: ti.template(),
                    grid_f: ti.template(), grid_n: ti.template(), cell_start: ti.template(),
-                   cell_items: ti.template(), groups: ti.template()):
+                   cell_items: ti.template(), groups: ti.template(), group_box: ti.template()):
     """(t, m): the nearest body hit in [t_lo, t_hi] of the ray o + t u (world m, u unit) among the
     insects listed in the cells of insect n's group, n itself excepted; (t_hi, -1) if none.
 
     pose (N, >= 7) and semi_axes (N, 3) as in `ray_body`; grid_f, grid_n, cell_start, cell_items,
-    groups: the insects' grid (`InsectGrid.args()` order)."""
+    groups: the insects' grid (`InsectGrid.args()` order); group_box (G, 6): min xyz, max xyz
+    (world m) of the listed insects' bodies per group: the walk covers only the ray's stretch
+    inside its group's box."""
     best_t = t_hi
     best_m = -1
-    c = insect_cell(o + t_lo * u, grid_f, grid_n)
+    g = groups[n]
+    t_in, t_out = box_interval(o, u, ti.Vector([group_box[g, 0], group_box[g, 1], group_box[g, 2]]),
+                               ti.Vector([group_box[g, 3], group_box[g, 4], group_box[g, 5]]))
+    t_start = ti.max(t_lo, t_in)
+    t_stop = ti.min(t_hi, t_out)
+    if t_start <= t_stop:
+        best_t, best_m = walk_cells(o, u, n, g, t_lo, t_start, t_stop, t_hi, pose, semi_axes, grid_f, grid_n,
+                                    cell_start, cell_items)
+    return best_t, best_m
+
+
+@ti.func
+def walk_cells(o, u, n, g, t_lo, t_start, t_stop, t_hi, pose: ti.template(), semi_axes: ti.template(),
+               grid_f: ti.template(), grid_n: ti.template(), cell_start: ti.template(),
+               cell_items: ti.template()):
+    """The walk of `nearest_insect` through group g's cells from t_start to t_stop (bodies hit in
+    [t_lo, t_hi]; (t_hi, -1) if none)."""
+    best_t = t_hi
+    best_m = -1
+    c = insect_cell(o + t_start * u, grid_f, grid_n)
     stride = ti.Vector([grid_n[1] * grid_n[2], grid_n[2], 1])
-    lin = insect_cell_index(groups[n], c, grid_n)
+    lin = insect_cell_index(g, c, grid_n)
     inv = ti.Vector([0.0, 0.0, 0.0])
     step = ti.Vector([0, 0, 0])
     left = ti.Vector([0, 0, 0])                  # planes between cells still ahead, per axis
@@ -100,7 +122,7 @@ def nearest_insect(o, u, n, t_lo, t_hi, pose: ti.template(), semi_axes: ti.templ
             axis = 1
         if t_next[2] < t_next[axis]:
             axis = 2
-        if t_next[axis] >= best_t:               # the next cell starts past the best hit, or none is left
+        if t_next[axis] >= ti.min(best_t, t_stop):   # the next cell starts past the best hit, or none is left
             break
         for k in ti.static(range(3)):
             if k == axis:

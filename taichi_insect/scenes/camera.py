@@ -73,6 +73,28 @@ def pose_tensor(position, quaternion, dtype, device) -> torch.Tensor:
     return torch.cat([p, q], dim=1).contiguous()
 
 
+FAR_M = 1.0e6
+"""Where the box of a group without listed insects is put (world m): beyond every ray's range."""
+
+
+def group_boxes(grid, position: torch.Tensor) -> torch.Tensor:
+    """(G, 6) min xyz, max xyz (world m) of the bounding spheres of each group's insects listed in
+    `grid` (an InsectGrid rebuilt at position (N, 3) world m); a point FAR_M away for a group with
+    none. On the grid's device, without a host sync (a few O(N) tensor operations)."""
+    n_items = grid.cell_items.shape[0]
+    valid = (torch.arange(n_items, device=grid.cell_items.device) < grid.cell_start[-1]).to(torch.int32)
+    listed = torch.zeros(grid.n, dtype=torch.int32, device=valid.device)
+    listed.index_add_(0, grid.cell_items.long(), valid)
+    keep = (listed > 0)[:, None]
+    r = grid.radius.to(position.dtype)[:, None]
+    far = torch.full((grid.n_groups, 3), FAR_M, dtype=position.dtype, device=position.device)
+    idx = grid.groups.long()[:, None].expand(grid.n, 3)
+    lo = far.scatter_reduce(0, idx, torch.where(keep, position - r, far[:1]), "amin")
+    hi = (-far).scatter_reduce(0, idx, torch.where(keep, position + r, -far[:1]), "amax")
+    empty = (lo > hi).any(1, keepdim=True)
+    return torch.cat([torch.where(empty, far, lo), torch.where(empty, far, hi)], 1).contiguous()
+
+
 class DepthCamera:
     """Per-insect depth camera over one scene (see the module docstring).
 
@@ -123,7 +145,7 @@ class DepthCamera:
         i32 = dict(dtype=torch.int32, device=dev)
         self._no_insects = (torch.zeros((1, 3), dtype=dt, device=dev), torch.zeros(6, dtype=dt, device=dev),
                             torch.ones(4, **i32), torch.zeros(2, **i32), torch.zeros(1, **i32),
-                            torch.zeros(1, **i32), 0)
+                            torch.zeros(1, **i32), torch.zeros((1, 6), dtype=dt, device=dev), 0)
         self._grid_checked = None
 
     def render_pose(self, pose: torch.Tensor, out: torch.Tensor | None = None,
@@ -138,15 +160,16 @@ class DepthCamera:
             raise ValueError(f"pose must be ({self.n}, >= 7), got {tuple(pose.shape)}")
         depth = self.depth if out is None else out
         active = self._all if mask is None else mask.to(device=self._all.device, dtype=torch.int32)
-        seen = self._no_insects if insects is None else self._insect_args(insects)
+        seen = self._no_insects if insects is None else self._insect_args(insects, pose)
         render_depth(pose.contiguous(), self.mount, *self.arrays.args(self.accelerated), self.tan_half,
                      self.near_m, self.range_m, self.tol, self.max_steps, active.contiguous(), *seen,
                      depth, self.ids)
         self._last = depth
         return depth
 
-    def _insect_args(self, grid) -> tuple:
-        """The kernel's insect arguments from an InsectGrid, checked once per grid object."""
+    def _insect_args(self, grid, pose: torch.Tensor) -> tuple:
+        """The kernel's insect arguments from an InsectGrid (checked once per grid object) and the
+        poses, with the box of each group's listed insects."""
         if self._grid_checked is not grid:
             if self.semi_axes is None:
                 raise ValueError("DepthCamera: seeing insects needs body_semi_axes_m")
@@ -161,7 +184,9 @@ class DepthCamera:
                                  "(a body could stick out of the cells listing it)")
             self._grid_checked = grid
             self._grid_f = grid.grid_f.to(self.semi_axes.dtype)  # fixed at the grid's construction
-        return (self.semi_axes, self._grid_f, grid.grid_n, grid.cell_start, grid.cell_items, grid.groups, 1)
+        box = group_boxes(grid, pose[:, :3].to(self.semi_axes.dtype))
+        return (self.semi_axes, self._grid_f, grid.grid_n, grid.cell_start, grid.cell_items, grid.groups, box,
+                1)
 
     def render(self, position, quaternion, out: torch.Tensor | None = None) -> torch.Tensor:
         """Render from position (N, 3) world m and quaternion (N, 4); returns the depth."""
