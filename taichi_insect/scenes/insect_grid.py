@@ -41,11 +41,18 @@ MAX_CELLS = 1 << 22
 _CORNERS = torch.tensor([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], dtype=torch.int64)
 
 
+CELLS_PER_INSECT = 6
+"""Cells per insect of a group over the bounds of the default cell side. Measured on the depth camera
+(`bench camera`, 4,096 hoverflies in pillars, with the walk clipped to the swarm's box): 2 cost
+1.4x the camera without insects spread over the scene and 1.7x in a dense 2 x 2 x 1 m swarm, 6
+about 1.45x in both."""
+
+
 def default_cell_side_m(extent_m, insects_per_group: int, max_radius_m: float) -> float:
-    """A cell side (m) giving about two cells per insect of a group over the bounds' extent (3,),
-    never below twice the largest bounding radius and within MAX_CELLS_PER_AXIS per axis."""
+    """A cell side (m) giving about CELLS_PER_INSECT cells per insect of a group over the bounds'
+    extent (3,), never below twice the largest bounding radius and within MAX_CELLS_PER_AXIS per axis."""
     extent = np.asarray(extent_m, float)
-    side = float(np.cbrt(np.prod(extent) / max(2 * insects_per_group, 1)))
+    side = float(np.cbrt(np.prod(extent) / max(CELLS_PER_INSECT * insects_per_group, 1)))
     side = max(side, float(extent.max()) / MAX_CELLS_PER_AXIS, 2.0 * max_radius_m)
     return side
 
