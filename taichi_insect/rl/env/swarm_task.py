@@ -15,8 +15,9 @@ The target is the slot itself (absolute, fixed over the episode); success is `re
 `arrival` termination: an insect ends its episode at its target and leaves the scene (worlds.py).
 Touching another insect (`insect_collision`) ends it as a failure, as an obstacle does. It sees the
 depth image (the other insects of its world included); the `neighbours` observation term is the
-config's choice (the swarm presets observe it; an `avoid` policy, which has none, can fly the task). Slots closer
-than MIN_SLOT_SPACING_BODY_LENGTHS body lengths are refused (too many insects for the box).
+config's choice (the swarm presets observe it; an `avoid` policy, which has none, can fly the
+task). Slots closer than MIN_SLOT_SPACING_BODY_LENGTHS body lengths are refused (too many insects
+for the box).
 """
 
 from __future__ import annotations
