@@ -1,7 +1,8 @@
 """Actor-critic of Lu et al. Fig 9 and the running observation normaliser.
 
 Actor and critic are separate networks of the same architecture: an optional visual
-encoder (depth image (B, 1, H, W) in [0, 1] -> three conv layers -> dense, ReLU) whose
+encoder (depth image (B, 1, H, W) in [0, 1] -> three conv layers (strides
+NetworkConfig.conv_strides) -> dense, ReLU) whose
 features are concatenated AFTER the normalised state vector (B, S), then a tanh MLP trunk;
 the actor ends in the Gaussian mean (B, A) with a state-independent log-SD parameter (A,),
 the critic in one linear output. Without a depth image the encoder is absent. Orthogonal
@@ -26,6 +27,11 @@ SQRT2 = math.sqrt(2.0)
 MAX_WIDTH = 16384
 """The widest layer a NetworkConfig takes (a 16384-wide square layer is 1 GiB of float32 weights)."""
 MAX_LAYERS = 16
+CONV_STRIDES = (4, 2, 1)
+"""The encoder's conv strides of a new run (NetworkConfig.conv_strides)."""
+LEGACY_CONV_STRIDES = (2, 2, 2)
+"""The strides of every network saved before conv_strides was a setting (its checkpoints lack the
+field, and NetworkConfig.from_saved gives them these)."""
 
 
 @dataclass(frozen=True)
@@ -36,6 +42,11 @@ class NetworkConfig:
     """Widths of the fully connected trunk (tanh) of the actor and of the critic."""
     conv_channels: tuple = (16, 32, 32)
     """Channels of the encoder's three conv layers (Fig 9); used only with a depth image."""
+    conv_strides: tuple = CONV_STRIDES
+    """Strides of the encoder's 5x5, 3x3 and 3x3 conv layers. (4, 2, 1) takes a 32x32 image to
+    the same 4x4 x channels[2] features (and the same dense layer) as the (2, 2, 2) of the
+    networks before it, with a third of the update's arithmetic (docs/training.md, Speed);
+    checkpoints from before the setting keep (2, 2, 2) (from_saved)."""
     encoder_dim: int = 64
     """Width of the encoder's dense layer (its output, concatenated after the state)."""
     init_log_std: float = -0.5
@@ -53,11 +64,22 @@ class NetworkConfig:
                              f"{self.conv_channels}")
         if len(self.conv_channels) != 3:
             raise ValueError("network setting conv_channels must give the three conv layers' channels")
+        if len(self.conv_strides) != 3 or any(not 1 <= int(s) <= 8 for s in self.conv_strides):
+            raise ValueError(f"network setting conv_strides must be three integers in [1, 8] (the three "
+                             f"conv layers' strides); got {self.conv_strides}")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "conv_channels", tuple(int(c) for c in self.conv_channels))
+        object.__setattr__(self, "conv_strides", tuple(int(s) for s in self.conv_strides))
 
     def replace(self, **overrides) -> NetworkConfig:
         return checked_replace(self, "network setting", overrides)
+
+    @classmethod
+    def from_saved(cls, saved: dict) -> NetworkConfig:
+        """The network of a checkpoint's "network" settings: a field it lacks takes the value the
+        networks had before the field existed (conv_strides LEGACY_CONV_STRIDES), not today's
+        default, so an older checkpoint builds the architecture it was trained with."""
+        return cls().replace(**{"conv_strides": LEGACY_CONV_STRIDES, **saved})
 
 
 def layer_init(layer, std=SQRT2, bias=0.0):
@@ -109,15 +131,17 @@ class RunningNorm(nn.Module):
 
 
 class DepthEncoder(nn.Module):
-    """(B, 1, H, W) -> (B, out_dim): conv 5x5/2, conv 3x3/2, conv 3x3/2 (ReLU), flatten, dense."""
+    """(B, 1, H, W) -> (B, out_dim): conv 5x5/s1, conv 3x3/s2, conv 3x3/s3 (ReLU; strides
+    (s1, s2, s3), padding 2, 1, 1), flatten, dense."""
 
-    def __init__(self, image_size: int, channels=(16, 32, 32), out_dim: int = 64):
+    def __init__(self, image_size: int, channels=(16, 32, 32), out_dim: int = 64, strides=CONV_STRIDES):
         super().__init__()
         c1, c2, c3 = channels
+        s1, s2, s3 = strides
         self.conv = nn.Sequential(
-            layer_init(nn.Conv2d(1, c1, 5, stride=2, padding=2)), nn.ReLU(),
-            layer_init(nn.Conv2d(c1, c2, 3, stride=2, padding=1)), nn.ReLU(),
-            layer_init(nn.Conv2d(c2, c3, 3, stride=2, padding=1)), nn.ReLU(), nn.Flatten())
+            layer_init(nn.Conv2d(1, c1, 5, stride=s1, padding=2)), nn.ReLU(),
+            layer_init(nn.Conv2d(c1, c2, 3, stride=s2, padding=1)), nn.ReLU(),
+            layer_init(nn.Conv2d(c2, c3, 3, stride=s3, padding=1)), nn.ReLU(), nn.Flatten())
         with torch.no_grad():
             flat = self.conv(torch.zeros(1, 1, image_size, image_size)).shape[1]
         self.dense = nn.Sequential(layer_init(nn.Linear(flat, out_dim)), nn.ReLU())
@@ -130,9 +154,9 @@ class Tower(nn.Module):
     """Encoder (optional) + trunk + linear head: one actor or critic network."""
 
     def __init__(self, state_dim, out_dim, hidden, image_size=None, channels=(16, 32, 32),
-                 encoder_dim=64, head_std=1.0):
+                 encoder_dim=64, head_std=1.0, strides=CONV_STRIDES):
         super().__init__()
-        self.encoder = DepthEncoder(image_size, channels, encoder_dim) if image_size else None
+        self.encoder = DepthEncoder(image_size, channels, encoder_dim, strides) if image_size else None
         width = state_dim + (encoder_dim if self.encoder is not None else 0)
         layers = []
         for h in hidden:
@@ -151,9 +175,10 @@ class ActorCritic(nn.Module):
     entropy, value. obs: dict with "state" (B, S) already normalised and optional "depth"."""
 
     def __init__(self, state_dim: int, action_dim: int, hidden=(128, 128), image_size=None,
-                 channels=(16, 32, 32), encoder_dim=64, init_log_std=-0.5):
+                 channels=(16, 32, 32), encoder_dim=64, init_log_std=-0.5, strides=CONV_STRIDES):
         super().__init__()
-        kw = dict(hidden=hidden, image_size=image_size, channels=channels, encoder_dim=encoder_dim)
+        kw = dict(hidden=hidden, image_size=image_size, channels=channels, encoder_dim=encoder_dim,
+                  strides=strides)
         self.critic = Tower(state_dim, 1, head_std=1.0, **kw)
         self.actor = Tower(state_dim, action_dim, head_std=0.01, **kw)
         self.actor_logstd = nn.Parameter(torch.full((action_dim,), float(init_log_std)))
@@ -190,6 +215,15 @@ def convs_channels_last(model: nn.Module):
     finally:
         for m in convs:
             m.to(memory_format=torch.contiguous_format)
+
+
+def encoder_strides(model: nn.Module) -> tuple | None:
+    """The conv strides of a model's depth encoder (the actor's; the critic's are the same), None
+    without one."""
+    encoder = getattr(getattr(model, "actor", None), "encoder", None)
+    if encoder is None:
+        return None
+    return tuple(int(m.stride[0]) for m in encoder.conv if isinstance(m, nn.Conv2d))
 
 
 def action_bound_loss(mean: torch.Tensor) -> torch.Tensor:

@@ -29,7 +29,8 @@ class Policy:
         state_dim = space["state"].shape[0]
         image = space["depth"].shape[-1] if "depth" in space.spaces else None
         model = ActorCritic(state_dim, env.single_action_space.shape[0], network.hidden, image,
-                            network.conv_channels, network.encoder_dim, network.init_log_std).to(env.device)
+                            network.conv_channels, network.encoder_dim, network.init_log_std,
+                            network.conv_strides).to(env.device)
         return cls(model, RunningNorm(state_dim, network.obs_clip).to(env.device))
 
     @classmethod
@@ -39,7 +40,7 @@ class Policy:
         data = ckpt.load(path) if data is None else data
         ckpt.check_finite(data, path)
         try:
-            network = NetworkConfig().replace(**data.get("network", {}))
+            network = NetworkConfig.from_saved(data.get("network", {}))
         except (ValueError, TypeError) as exc:
             raise DataFileError(ckpt.resolve(path), "network", str(exc)) from None
         policy = cls.build(env, network)

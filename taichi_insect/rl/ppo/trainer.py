@@ -289,7 +289,7 @@ class Trainer:
             ppo = PPOConfig.from_dict(data["ppo_config"])
             if total_timesteps is not None:
                 ppo = ppo.replace(total_timesteps=int(total_timesteps))
-            network = NetworkConfig().replace(**data.get("network", {}))
+            network = NetworkConfig.from_saved(data.get("network", {}))
             weights = WeightLearning().replace(**data.get("weight_learning", {}))
             warm_start = WarmStart().replace(**data.get("warm_start", {}))
         except (ValueError, TypeError) as exc:

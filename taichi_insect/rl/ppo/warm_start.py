@@ -14,6 +14,7 @@ import torch
 
 from taichi_insect.rl.env.config_checks import check_field_types, checked_replace
 from taichi_insect.rl.ppo import checkpoint as ckpt
+from taichi_insect.rl.ppo.networks import NetworkConfig, encoder_strides
 from taichi_insect.rl.ppo.networks import warm_start as copy_matching
 
 
@@ -42,10 +43,23 @@ class WarmStart:
         return checked_replace(self, "warm-start setting", overrides)
 
 
+def check_encoder(data: dict, model, source) -> None:
+    """Refuse a warm start whose source has a depth encoder of other conv strides than the model's:
+    its conv weights have the same shapes and would copy, but compute other features."""
+    if not any(k.startswith("actor.encoder.") for k in data["model"]):
+        return
+    theirs, ours = NetworkConfig.from_saved(data.get("network", {})).conv_strides, encoder_strides(model)
+    if ours is not None and theirs != ours:
+        raise ValueError(f"warm start from {source}: its depth encoder has conv strides {list(theirs)} and "
+                         f"this run's {list(ours)}; set network.conv_strides={list(theirs)} "
+                         "(--set network.conv_strides=[...]) to start from it")
+
+
 def apply(policy, spec: WarmStart) -> str:
     """Copy spec.init_from's networks and normaliser into `policy` (policy.Policy); returns the
     resolved checkpoint path."""
     data = ckpt.load(spec.init_from)
+    check_encoder(data, policy.model, spec.init_from)
     old_dim, dim = int(data["normalizer"]["mean"].shape[0]), int(policy.norm.mean.shape[0])
     fresh = copy_matching(policy.model, data["model"], state_dims=(old_dim, dim) if old_dim < dim else None)
     if spec.log_std is not None:
