@@ -116,3 +116,44 @@ def test_bench_train_splits_an_iteration_into_its_parts(capsys, f32):
     assert all(v >= 0 for v in parts.values()) and parts["physics"] > 0 and parts["update"] > 0
     assert sum(row["fraction_of_iteration"].values()) == pytest.approx(1.0, abs=1e-9)
     assert row["bare_env_steps_per_s"] > row["training_sps"] > 0
+
+
+def test_bench_train_of_the_avoid_task_times_its_camera_and_compares_the_encoder_settings(capsys, f32):
+    """`bench train --task avoid --compare --quick`: the camera is one of the timed parts, and each
+    size runs the settings of before (conv strides 2,2,2) and the defaults, with their ratio."""
+    from taichi_insect.apps import bench_train
+    from taichi_insect.apps.cli import main as top
+
+    capsys.readouterr()
+    assert top(["bench", "train", "--task", "avoid", "--species", "hoverfly", "--sizes", "3", "--quick",
+                "--compare", "--json", "--no-progress"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["task"] == "avoid" and result["species"] == ["hoverfly"]
+    assert result["before_settings"] == bench_train.BEFORE_SETTINGS
+    assert [(r["setting"], r["num_envs"]) for r in result["rows"]] == [("before", 3), ("after", 3)]
+    for row in result["rows"]:
+        parts = row["seconds_per_iteration"]
+        assert parts["camera"] > 0 and parts["physics"] > 0 and parts["update"] > 0
+        assert all(v >= 0 for v in parts.values())
+        assert sum(row["fraction_of_iteration"].values()) == pytest.approx(1.0, abs=1e-9)
+    (cmp,) = result["comparison"]
+    before, after = result["rows"]
+    assert cmp["num_envs"] == 3 and cmp["rounds"] == 1
+    assert cmp["after_over_before"] == pytest.approx(after["training_sps"] / before["training_sps"])
+    assert bench_train.default_sizes("avoid") == bench_train.VISION_SIZES
+    assert bench_train.default_sizes("goal") == bench_train.SIZES
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--task", "fly"], "--task 'fly' unknown; allowed: hover"),
+    (["--species", "dragon"], "--species 'dragon'"),
+    (["--species", ","], "--species ','"),
+    (["--sizes", "64,x"], "--sizes '64,x': give env counts"),
+    (["--sizes", "0"], "--sizes '0'"),
+    (["--world-size", "1,2", "--sizes", "8,16"], "--sizes with --world-size takes one env count"),
+])
+def test_bench_train_refuses_bad_options_naming_them(argv, message, capsys):
+    from taichi_insect.apps.cli import main as top
+
+    assert top(["bench", "train", "--quick", *argv]) == 2
+    assert message in capsys.readouterr().err

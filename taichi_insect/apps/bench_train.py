@@ -10,6 +10,11 @@ trainer's (rollout buffers, normalisation, episode tracking). An iteration here 
 of `Trainer.train`'s loop: rollout, update, reward-weight step (no logging or checkpoints).
 In the same run the bare env is stepped with random actions for the same number of steps
 (env-steps/s), one rollout's worth after each timed iteration.
+
+Any task (`goal`, `avoid`, ...) and species; with `compare`, each size trains the settings of
+before the vision speed work (BEFORE_SETTINGS) and today's defaults in turns, in the same
+process, and reports their SPS ratio (these 2-core machines drift by tens of percent within
+minutes: only the figures of one run compare).
 """
 
 from __future__ import annotations
@@ -23,6 +28,11 @@ import torch
 from taichi_insect.progress import track
 
 SIZES = (64, 1024)
+VISION_SIZES = (64,)
+"""The default sizes of a task with a depth camera (the vision presets train 64-128 envs)."""
+BEFORE_SETTINGS = {"network": {"conv_strides": [2, 2, 2]}}
+"""`compare`'s "before": the depth encoder's strides of every network before they were a setting
+(networks.LEGACY_CONV_STRIDES); "after" is the defaults."""
 
 
 def _timed(store: dict, key: str, fn, inside: str | None = None):
@@ -44,15 +54,21 @@ def _timed(store: dict, key: str, fn, inside: str | None = None):
 
 
 def train_breakdown(num_envs: int, task: str = "goal", species=("hoverfly",), num_steps: int = 64,
-                    iterations: int = 2, seed: int = 0) -> dict:
-    """Seconds per iteration by part, training SPS and the bare env's env-steps/s (one size)."""
+                    iterations: int = 2, seed: int = 0, settings: dict | None = None) -> dict:
+    """Seconds per iteration by part, training SPS and the bare env's env-steps/s (one size).
+    settings: {"network": {...}, "ppo": {...}} overrides of NetworkConfig and PPOConfig (None: the
+    defaults)."""
+    from taichi_insect.rl.ppo.networks import NetworkConfig
     from taichi_insect.rl.ppo.ppo_config import PPOConfig
     from taichi_insect.rl.ppo.trainer import Trainer
 
-    ppo = PPOConfig(total_timesteps=num_envs * num_steps * (iterations + 1), num_steps=num_steps, seed=seed)
+    settings = settings or {}
+    ppo = PPOConfig(total_timesteps=num_envs * num_steps * (iterations + 1), num_steps=num_steps,
+                    seed=seed).replace(**settings.get("ppo", {}))
+    network = NetworkConfig().replace(**settings.get("network", {}))
     env_cfg = {"num_envs": num_envs, "species": tuple(species), "seed": seed}
     with tempfile.TemporaryDirectory() as run:
-        trainer = Trainer(f"{run}/r", ppo, {"task": task, **env_cfg}, progress=False)
+        trainer = Trainer(f"{run}/r", ppo, {"task": task, **env_cfg}, network, progress=False)
         env, model = trainer.env, trainer.model
         def iteration():  # the core of Trainer.train's loop (no logging or checkpoints)
             ro = trainer.rollout()
@@ -151,16 +167,59 @@ def world_size_rows(world_sizes, num_envs: int = 1024, task: str = "goal", speci
     return rows
 
 
-def run(sizes=SIZES, task: str = "goal", num_steps: int = 64, iterations: int = 3, log=None,
-        progress: bool = False) -> dict:
+def default_sizes(task: str) -> tuple:
+    """VISION_SIZES for a task whose env has a depth camera, else SIZES."""
+    from taichi_insect.rl.env.config import EnvConfig
+    from taichi_insect.rl.env.tasks import TASKS
+
+    return VISION_SIZES if task in TASKS and EnvConfig(task=task).vision_on else SIZES
+
+
+def _mean_sps(rows: list, key: str) -> float:
+    """The SPS of rows of equal steps taken together (total steps over total time)."""
+    return len(rows) / sum(1.0 / r[key] for r in rows)
+
+
+def comparison(rows: list) -> list:
+    """Per size, the before and after settings' training SPS and bare env-steps/s over their
+    rounds, and after / before."""
+    out = []
+    for n in dict.fromkeys(r["num_envs"] for r in rows):
+        by = {label: [r for r in rows if r["num_envs"] == n and r["setting"] == label]
+              for label in ("before", "after")}
+        sps = {label: _mean_sps(rs, "training_sps") for label, rs in by.items()}
+        bare = {label: _mean_sps(rs, "bare_env_steps_per_s") for label, rs in by.items()}
+        out.append({"num_envs": n, "rounds": len(by["after"]), "before_training_sps": sps["before"],
+                    "after_training_sps": sps["after"], "after_over_before": sps["after"] / sps["before"],
+                    "before_bare_env_steps_per_s": bare["before"],
+                    "after_bare_env_steps_per_s": bare["after"]})
+    return out
+
+
+def run(sizes=None, task: str = "goal", species=("hoverfly",), num_steps: int = 64, iterations: int = 3,
+        log=None, progress: bool = False, compare: bool = False, rounds: int = 2) -> dict:
+    """The breakdown of each size (None: default_sizes(task)); with compare, `rounds` turns of
+    BEFORE_SETTINGS and the defaults per size, each row marked with its "setting", and their
+    ratios under "comparison"."""
     from taichi_insect import backend
 
     cfg = backend.ensure(precision="f32")
+    sizes = default_sizes(task) if sizes is None else tuple(sizes)
+    plan = [(n, label, rnd) for n in sizes for rnd in range(rounds) for label in ("before", "after")] \
+        if compare else [(n, None, 0) for n in sizes]
     rows = []
-    for n in track(sizes, "bench train", enabled=progress, unit="size"):
-        row = train_breakdown(n, task, num_steps=num_steps, iterations=iterations)
+    for n, label, rnd in track(plan, "bench train", enabled=progress, unit="run"):
+        row = train_breakdown(n, task, tuple(species), num_steps=num_steps, iterations=iterations,
+                              settings=BEFORE_SETTINGS if label == "before" else None)
+        if label:
+            row = {"setting": label, "round": rnd, **row}
         rows.append(row)
         if log:
-            log(f"bench train: {n} envs: {row['training_sps']:.0f} training SPS, bare env "
-                f"{row['bare_env_steps_per_s']:.0f} env-steps/s")
-    return {"benchmark": "train", "task": task, "arch": cfg.arch, "threads": cfg.threads, "rows": rows}
+            log(f"bench train {task}: {n} envs{' ' + label if label else ''}: {row['training_sps']:.0f} "
+                f"training SPS, bare env {row['bare_env_steps_per_s']:.0f} env-steps/s")
+    result = {"benchmark": "train", "task": task, "species": list(species), "arch": cfg.arch,
+              "threads": cfg.threads, "rows": rows}
+    if compare:
+        result["before_settings"] = BEFORE_SETTINGS
+        result["comparison"] = comparison(rows)
+    return result

@@ -303,19 +303,56 @@ def cmd_bench_render(args):
 def cmd_bench_train(args):
     from taichi_insect.apps import bench_train
 
+    task, species, sizes = _bench_train_options(args)
     if args.world_size:
-        sizes = [int(k) for k in args.world_size.split(",")]
-        n = 8 if args.quick else 1024
-        result = {"benchmark": "train_world_size", "cpu_cores": os.cpu_count(),
-                  "rows": bench_train.world_size_rows(sizes, num_envs=n, num_steps=4 if args.quick else 64,
+        if sizes is not None and len(sizes) != 1:
+            raise ValueError("bench train --sizes with --world-size takes one env count (the total over the "
+                             f"processes); got {args.sizes!r}")
+        ks = [int(k) for k in args.world_size.split(",")]
+        n = sizes[0] if sizes else 8 if args.quick else 1024
+        result = {"benchmark": "train_world_size", "task": task, "species": list(species),
+                  "cpu_cores": os.cpu_count(),
+                  "rows": bench_train.world_size_rows(ks, num_envs=n, task=task, species=species,
+                                                      num_steps=4 if args.quick else 64,
                                                       iterations=2 if args.quick else 3, log=_log,
                                                       progress=not args.no_progress)}
     else:
-        result = bench_train.run(sizes=(4,) if args.quick else bench_train.SIZES,
+        result = bench_train.run(sizes=sizes or ((4,) if args.quick else None), task=task, species=species,
                                  num_steps=4 if args.quick else 64, iterations=1 if args.quick else 2,
-                                 log=_log, progress=not args.no_progress)
+                                 log=_log, progress=not args.no_progress, compare=args.compare,
+                                 rounds=1 if args.quick else 2)
     _print_bench(args, result)
     return 0
+
+
+def _bench_train_options(args) -> tuple:
+    """(task, species tuple, sizes tuple or None) of `bench train`, checked (ValueError naming the
+    option and what it allows)."""
+    from taichi_insect.physics.species import load_species
+    from taichi_insect.rl import registered
+    from taichi_insect.rl.env.tasks import TASKS
+
+    allowed = (*TASKS, *registered())
+    if args.task not in allowed:
+        raise ValueError(f"bench train --task {args.task!r} unknown; allowed: {', '.join(allowed)}")
+    species = tuple(s.strip() for s in args.species.split(",") if s.strip())
+    if not species:
+        raise ValueError(f"bench train --species {args.species!r}: give one or more species, comma-separated")
+    for name in species:
+        try:
+            load_species(name)
+        except ValueError as exc:
+            raise ValueError(f"bench train --species {name!r}: {exc}") from None
+    sizes = None
+    if args.sizes is not None:
+        try:
+            sizes = tuple(int(k) for k in args.sizes.split(","))
+        except ValueError:
+            sizes = ()
+        if not sizes or any(not 1 <= k <= 1 << 20 for k in sizes):
+            raise ValueError(f"bench train --sizes {args.sizes!r}: give env counts in 1..{1 << 20}, "
+                             "comma-separated (e.g. 64,1024)")
+    return args.task, species, sizes
 
 
 def cmd_bench_env(args):
@@ -447,6 +484,15 @@ def build_parser() -> argparse.ArgumentParser:
     bt = bsub.add_parser("train", help="a PPO iteration's time by part (physics, camera, policy, update, "
                          "bookkeeping) next to the bare env's steps/s")
     bt.add_argument("--quick", action="store_true", help="one tiny size (smoke test)")
+    bt.add_argument("--task", default="goal", help="the task trained (goal, avoid, ...: any task `train` "
+                    "takes); default goal")
+    bt.add_argument("--species", default="hoverfly", help="comma-separated species (env i flies "
+                    "species[i %% n]); default hoverfly")
+    bt.add_argument("--sizes", help="comma-separated env counts (default 64,1024; 64 for a task with "
+                    "depth vision, such as avoid)")
+    bt.add_argument("--compare", action="store_true", help="each size with the settings of before the "
+                    "vision speed work (the depth encoder's conv strides 2,2,2) and with the defaults, in "
+                    "turns in this process, and their SPS ratio")
     bt.add_argument("--world-size", help="comma-separated process counts (e.g. 1,2): the same total envs "
                     "(1,024) trained over that many processes with torchrun")
     bt.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
