@@ -84,7 +84,7 @@ def test_auto_threads_one_in_the_rollout_and_the_cores_in_the_update(tmp_path, m
     monkeypatch.setattr(os, "cpu_count", lambda: 4)
     assert torch_threads(0, vision=False) == (1, 4)
     assert torch_threads(0, vision=False, world_size=2) == (1, 2)  # the cores shared over the ranks
-    assert torch_threads(0, vision=True) == (2, 2)
+    assert torch_threads(0, vision=True) == (1, 2)
     assert torch_threads(3, vision=False) == (3, 3)
     assert torch_threads(None, vision=True) == (None, None)
     monkeypatch.setattr(os, "cpu_count", lambda: 2)

@@ -63,15 +63,16 @@ class PPOConfig:
     save_every: int = 10
     """Checkpoint every this many iterations (and at the end): a killed run loses at most this."""
     threads: int | None = 0
-    """torch CPU threads: 0 (auto) = without a depth image 1 in the rollout and the cores in the
-    update, with one min(2, cores) in both, the cores shared over the ranks; None = torch's
-    default; N = N in both. The rollout's small state-only batches are fastest on 1 thread
-    (measured: a (2048, 128) tanh takes 0.2 ms on 1 thread, 6 ms on 2), which leaves the cores
-    to Taichi's physics; the update's 16,384-sample minibatches gain from 2 when the physics is
-    idle (measured on this 2-core CPU, the 1,024-env hoverfly update, 6 alternations: 1.64 s on
-    1 thread, 1.30 s on 2, from no gain to 1.9 against 1.25 s); so does the conv encoder (a
-    Morpho `avoid` iteration of 64 x 64 steps with 32x32 depth: update 1.9 s on 2 threads
-    against 3.3 s on 1, rollout 2.6-2.9 s on either; 700 training SPS against 520)."""
+    """torch CPU threads: 0 (auto) = 1 in the rollout and in the update the cores (at most 2 with
+    a depth image), the cores shared over the ranks; None = torch's default; N = N in both. The
+    rollout's small batches are fastest on 1 thread (measured: a (2048, 128) tanh takes 0.2 ms
+    on 1 thread, 6 ms on 2), which leaves the cores to Taichi's physics and camera (a hoverfly
+    `avoid` rollout of 64 x 64 steps, alternated in one process on a loaded 2-core CPU: 2.0-2.3 s
+    on 1 thread, 10.6-18.9 s on 2); the update's 16,384-sample minibatches gain from 2 when the
+    physics is idle (measured on this 2-core CPU, the 1,024-env hoverfly update, 6 alternations:
+    1.64 s on 1 thread, 1.30 s on 2, from no gain to 1.9 against 1.25 s); so does the conv
+    encoder (a Morpho `avoid` update of 64 x 64 steps with 32x32 depth: 1.9 s on 2 threads
+    against 3.3 s on 1)."""
 
     def __post_init__(self):
         check_field_types(self, "PPO setting", {

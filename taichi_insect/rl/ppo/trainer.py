@@ -54,12 +54,12 @@ def _jsonable(x):
 
 def torch_threads(setting: int | None, vision: bool, world_size: int = 1) -> tuple:
     """torch's CPU thread counts (rollout, update) for PPOConfig.threads (see there); None: leave
-    torch's. Auto (0) without a depth image: 1 in the rollout, whose small batches are fastest on
-    one thread and which leaves the cores to Taichi's physics, and the cores (over the ranks) in
-    the update, when the physics is idle."""
+    torch's. Auto (0): 1 in the rollout, whose small batches are fastest on one thread and which
+    leaves the cores to Taichi's physics and camera, and in the update the cores (over the
+    ranks), at most 2 with a depth image."""
     cores = max(1, (os.cpu_count() or 1) // max(1, world_size))
     if setting == 0:
-        return (min(2, cores), min(2, cores)) if vision else (1, cores)
+        return (1, min(2, cores)) if vision else (1, cores)
     return setting, setting
 
 
