@@ -126,20 +126,22 @@ def test_bench_train_of_the_avoid_task_times_its_camera_and_compares_the_encoder
 
     capsys.readouterr()
     assert top(["bench", "train", "--task", "avoid", "--species", "hoverfly", "--sizes", "3", "--quick",
-                "--compare", "--json", "--no-progress"]) == 0
+                "--compare", "--rounds", "2", "--json", "--no-progress"]) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["task"] == "avoid" and result["species"] == ["hoverfly"]
     assert result["before_settings"] == bench_train.BEFORE_SETTINGS
-    assert [(r["setting"], r["num_envs"]) for r in result["rows"]] == [("before", 3), ("after", 3)]
+    turns = [(r["setting"], r["round"]) for r in result["rows"]]
+    assert turns == [("before", 0), ("after", 0), ("before", 1), ("after", 1)]
     for row in result["rows"]:
         parts = row["seconds_per_iteration"]
         assert parts["camera"] > 0 and parts["physics"] > 0 and parts["update"] > 0
         assert all(v >= 0 for v in parts.values())
         assert sum(row["fraction_of_iteration"].values()) == pytest.approx(1.0, abs=1e-9)
     (cmp,) = result["comparison"]
-    before, after = result["rows"]
-    assert cmp["num_envs"] == 3 and cmp["rounds"] == 1
-    assert cmp["after_over_before"] == pytest.approx(after["training_sps"] / before["training_sps"])
+    sps = {label: [r["training_sps"] for r in result["rows"] if r["setting"] == label]
+           for label in ("before", "after")}
+    assert cmp["num_envs"] == 3 and cmp["rounds"] == 2
+    assert cmp["after_over_before"] == pytest.approx(sum(sps["after"]) / sum(sps["before"]))  # medians of 2
     assert bench_train.default_sizes("avoid") == bench_train.VISION_SIZES
     assert bench_train.default_sizes("goal") == bench_train.SIZES
 
@@ -151,6 +153,8 @@ def test_bench_train_of_the_avoid_task_times_its_camera_and_compares_the_encoder
     (["--sizes", "64,x"], "--sizes '64,x': give env counts"),
     (["--sizes", "0"], "--sizes '0'"),
     (["--world-size", "1,2", "--sizes", "8,16"], "--sizes with --world-size takes one env count"),
+    (["--rounds", "2"], "--rounds 2: give 1..100 rounds, with --compare"),
+    (["--compare", "--rounds", "0"], "--rounds 0"),
 ])
 def test_bench_train_refuses_bad_options_naming_them(argv, message, capsys):
     from taichi_insect.apps.cli import main as top

@@ -9,7 +9,7 @@ step is its bookkeeping (rewards, observations, resets), what is left of the ite
 trainer's (rollout buffers, normalisation, episode tracking). An iteration here is the core
 of `Trainer.train`'s loop: rollout, update, reward-weight step (no logging or checkpoints).
 In the same run the bare env is stepped with random actions for the same number of steps
-(env-steps/s), one rollout's worth after each timed iteration.
+(env-steps/s), one rollout's worth after each timed iteration, on the rollout's torch threads.
 
 Any task (`goal`, `avoid`, ...) and species; with `compare`, each size trains the settings of
 before the vision speed work (BEFORE_SETTINGS) and today's defaults in turns, in the same
@@ -30,9 +30,11 @@ from taichi_insect.progress import track
 SIZES = (64, 1024)
 VISION_SIZES = (64,)
 """The default sizes of a task with a depth camera (the vision presets train 64-128 envs)."""
-BEFORE_SETTINGS = {"network": {"conv_strides": [2, 2, 2]}}
+BEFORE_SETTINGS = {"network": {"conv_strides": [2, 2, 2]}, "ppo": {"threads": 2}}
 """`compare`'s "before": the depth encoder's strides of every network before they were a setting
-(networks.LEGACY_CONV_STRIDES); "after" is the defaults."""
+(networks.LEGACY_CONV_STRIDES) and torch on 2 threads in the rollout and the update (what the
+auto threads gave a vision run on 2 or more cores before the rollout took 1); "after" is the
+defaults."""
 
 
 def _timed(store: dict, key: str, fn, inside: str | None = None):
@@ -93,12 +95,15 @@ def train_breakdown(num_envs: int, task: str = "goal", species=("hoverfly",), nu
         gen = torch.Generator().manual_seed(seed)
         actions = [torch.rand((num_envs, env.n_actions), generator=gen) * 2 - 1 for _ in range(8)]
         bare_step = type(env).step.__get__(env)
+        bare_threads = trainer.rollout_threads  # the bare env steps as the rollout does
         wall = bare = 0.0
         for _ in range(iterations):
             t0 = time.perf_counter()
             iteration()
             wall += time.perf_counter() - t0
             before = spent["physics"], spent["camera"]  # the bare steps' own are not the iteration's
+            if bare_threads and torch.get_num_threads() != bare_threads:
+                torch.set_num_threads(bare_threads)
             b0 = time.perf_counter()
             for k in range(num_steps):
                 bare_step(actions[k % len(actions)])
@@ -175,20 +180,21 @@ def default_sizes(task: str) -> tuple:
     return VISION_SIZES if task in TASKS and EnvConfig(task=task).vision_on else SIZES
 
 
-def _mean_sps(rows: list, key: str) -> float:
-    """The SPS of rows of equal steps taken together (total steps over total time)."""
-    return len(rows) / sum(1.0 / r[key] for r in rows)
+def _median(values: list) -> float:
+    v = sorted(values)
+    return (v[(len(v) - 1) // 2] + v[len(v) // 2]) / 2
 
 
 def comparison(rows: list) -> list:
-    """Per size, the before and after settings' training SPS and bare env-steps/s over their
-    rounds, and after / before."""
+    """Per size, the before and after settings' median training SPS and bare env-steps/s over
+    their rounds, and the after / before ratio of the medians (the median, because another
+    process on these 2 cores can slow one round several times over)."""
     out = []
     for n in dict.fromkeys(r["num_envs"] for r in rows):
         by = {label: [r for r in rows if r["num_envs"] == n and r["setting"] == label]
               for label in ("before", "after")}
-        sps = {label: _mean_sps(rs, "training_sps") for label, rs in by.items()}
-        bare = {label: _mean_sps(rs, "bare_env_steps_per_s") for label, rs in by.items()}
+        sps = {label: _median([r["training_sps"] for r in rs]) for label, rs in by.items()}
+        bare = {label: _median([r["bare_env_steps_per_s"] for r in rs]) for label, rs in by.items()}
         out.append({"num_envs": n, "rounds": len(by["after"]), "before_training_sps": sps["before"],
                     "after_training_sps": sps["after"], "after_over_before": sps["after"] / sps["before"],
                     "before_bare_env_steps_per_s": bare["before"],

@@ -320,7 +320,7 @@ def cmd_bench_train(args):
         result = bench_train.run(sizes=sizes or ((4,) if args.quick else None), task=task, species=species,
                                  num_steps=4 if args.quick else 64, iterations=1 if args.quick else 2,
                                  log=_log, progress=not args.no_progress, compare=args.compare,
-                                 rounds=1 if args.quick else 2)
+                                 rounds=args.rounds or (1 if args.quick else 3))
     _print_bench(args, result)
     return 0
 
@@ -352,6 +352,8 @@ def _bench_train_options(args) -> tuple:
         if not sizes or any(not 1 <= k <= 1 << 20 for k in sizes):
             raise ValueError(f"bench train --sizes {args.sizes!r}: give env counts in 1..{1 << 20}, "
                              "comma-separated (e.g. 64,1024)")
+    if args.rounds is not None and not (args.compare and 1 <= args.rounds <= 100):
+        raise ValueError(f"bench train --rounds {args.rounds}: give 1..100 rounds, with --compare")
     return args.task, species, sizes
 
 
@@ -491,8 +493,10 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--sizes", help="comma-separated env counts (default 64,1024; 64 for a task with "
                     "depth vision, such as avoid)")
     bt.add_argument("--compare", action="store_true", help="each size with the settings of before the "
-                    "vision speed work (the depth encoder's conv strides 2,2,2) and with the defaults, in "
-                    "turns in this process, and their SPS ratio")
+                    "vision speed work (the depth encoder's conv strides 2,2,2, torch on 2 threads in the "
+                    "rollout) and with the defaults, in turns in this process, and their SPS ratio")
+    bt.add_argument("--rounds", type=int, help="--compare: turns of before and after per size (default 3; "
+                    "the medians compare)")
     bt.add_argument("--world-size", help="comma-separated process counts (e.g. 1,2): the same total envs "
                     "(1,024) trained over that many processes with torchrun")
     bt.add_argument("--no-progress", action="store_true", help=NO_PROGRESS_HELP)
