@@ -1,6 +1,7 @@
-"""The depth encoder's conv strides: new runs take the cheaper (4, 2, 1), checkpoints from before
-the setting keep the (2, 2, 2) they were trained with (resume, Policy.load, the shipped vision
-policies), and a warm start across the two is refused."""
+"""The depth encoder's conv strides: (2, 2, 2) by default, the cheaper (4, 2, 1) opt-in; a
+checkpoint builds the strides it records, one from before the setting the (2, 2, 2) it was
+trained with (resume, Policy.load, the shipped vision policies), and a warm start across two
+strides is refused."""
 
 import pytest
 import torch
@@ -8,6 +9,7 @@ import torch
 from taichi_insect.rl.ppo import checkpoint as ckpt
 from taichi_insect.rl.ppo.networks import (
     CONV_STRIDES,
+    FAST_CONV_STRIDES,
     LEGACY_CONV_STRIDES,
     ActorCritic,
     DepthEncoder,
@@ -24,8 +26,8 @@ PPO = PPOConfig(seed=5, total_timesteps=2 * 2 * 4, num_steps=4, save_every=1, nu
 VISION = {"task": "avoid", "species": ["hoverfly"], "num_envs": 2, "image_size": 8}
 
 
-def test_new_networks_take_the_new_strides_and_saved_ones_without_the_field_the_old():
-    assert NetworkConfig().conv_strides == CONV_STRIDES == (4, 2, 1)
+def test_new_networks_take_the_default_strides_and_saved_ones_without_the_field_the_old():
+    assert NetworkConfig().conv_strides == CONV_STRIDES == (2, 2, 2) and FAST_CONV_STRIDES == (4, 2, 1)
     assert NetworkConfig.from_saved({"hidden": [64]}).conv_strides == LEGACY_CONV_STRIDES == (2, 2, 2)
     assert NetworkConfig.from_saved({"conv_strides": [4, 2, 1]}).conv_strides == (4, 2, 1)
     with pytest.raises(ValueError, match="conv_strides must be three integers in \\[1, 8\\]"):
@@ -61,8 +63,17 @@ def test_a_checkpoint_saved_before_the_setting_resumes_and_loads_with_the_old_st
         assert torch.equal(v, resumed.model.state_dict()[k]), k
     policy = Policy.load(path, resumed.env)
     assert encoder_strides(policy.model) == (2, 2, 2)
-    fresh = Trainer(tmp_path / "new", PPO, VISION, progress=False)
-    assert encoder_strides(fresh.model) == (4, 2, 1)
+
+
+def test_a_checkpoint_of_the_fast_strides_resumes_and_loads_with_them(tmp_path, f32):
+    run = tmp_path / "fast"
+    trainer = Trainer(run, PPO, VISION, NetworkConfig(conv_strides=FAST_CONV_STRIDES), progress=False)
+    assert encoder_strides(trainer.model) == (4, 2, 1)
+    trainer.train(until_iteration=1)
+    resumed = Trainer.resume(run, progress=False)
+    assert resumed.network.conv_strides == (4, 2, 1) and encoder_strides(resumed.model) == (4, 2, 1)
+    assert encoder_strides(Policy.load(run, resumed.env).model) == (4, 2, 1)
+    assert encoder_strides(Trainer(tmp_path / "new", PPO, VISION, progress=False).model) == (2, 2, 2)
 
 
 def test_the_shipped_vision_policies_keep_the_strides_they_were_trained_with():
@@ -90,5 +101,19 @@ def test_a_vision_run_warm_starts_from_one_of_its_own_strides(tmp_path, f32):
     Trainer(tmp_path / "dst", PPO, VISION, progress=False,
             warm_start=WarmStart(init_from=str(tmp_path / "src")))
     with pytest.raises(ValueError, match="conv strides"):
-        Trainer(tmp_path / "legacy", PPO, VISION, NetworkConfig(conv_strides=(2, 2, 2)), progress=False,
+        Trainer(tmp_path / "fast", PPO, VISION, NetworkConfig(conv_strides=FAST_CONV_STRIDES), progress=False,
                 warm_start=WarmStart(init_from=str(tmp_path / "src")))
+
+
+def test_the_learning_check_tool_trains_each_setting_from_the_goal_policy(f32):
+    """tools/encoder_learning_check.py at a tiny size: the run builds the strides it names."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "tools" / "encoder_learning_check.py"
+    spec = importlib.util.spec_from_file_location("encoder_learning_check", path)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    row = tool.one_run((4, 2, 1), seed=3, iterations=1, tail=1, num_envs=2, num_steps=4)
+    assert row["conv_strides"] == [4, 2, 1] and row["iterations"] == 1 and row["global_step"] == 8
+    assert set(row) >= {"episodic_return", "success_rate", "collision_rate", "sps"}

@@ -27,11 +27,14 @@ SQRT2 = math.sqrt(2.0)
 MAX_WIDTH = 16384
 """The widest layer a NetworkConfig takes (a 16384-wide square layer is 1 GiB of float32 weights)."""
 MAX_LAYERS = 16
-CONV_STRIDES = (4, 2, 1)
+CONV_STRIDES = (2, 2, 2)
 """The encoder's conv strides of a new run (NetworkConfig.conv_strides)."""
 LEGACY_CONV_STRIDES = (2, 2, 2)
 """The strides of every network saved before conv_strides was a setting (its checkpoints lack the
-field, and NetworkConfig.from_saved gives them these)."""
+field, and NetworkConfig.from_saved gives them these, whatever the default becomes)."""
+FAST_CONV_STRIDES = (4, 2, 1)
+"""The cheaper strides (a third of the update's conv arithmetic at 32x32), opt-in: in a short
+learning comparison they learned less per step (docs/training.md, Speed)."""
 
 
 @dataclass(frozen=True)
@@ -43,10 +46,11 @@ class NetworkConfig:
     conv_channels: tuple = (16, 32, 32)
     """Channels of the encoder's three conv layers (Fig 9); used only with a depth image."""
     conv_strides: tuple = CONV_STRIDES
-    """Strides of the encoder's 5x5, 3x3 and 3x3 conv layers. (4, 2, 1) takes a 32x32 image to
-    the same 4x4 x channels[2] features (and the same dense layer) as the (2, 2, 2) of the
-    networks before it, with a third of the update's arithmetic (docs/training.md, Speed);
-    checkpoints from before the setting keep (2, 2, 2) (from_saved)."""
+    """Strides of the encoder's 5x5, 3x3 and 3x3 conv layers. (4, 2, 1) (FAST_CONV_STRIDES) takes
+    a 32x32 image to the same 4x4 x channels[2] features (and the same dense layer) as (2, 2, 2),
+    with a third of the update's conv arithmetic, but learned less per step in a short
+    comparison (docs/training.md, Speed); checkpoints from before the setting keep (2, 2, 2)
+    (from_saved)."""
     encoder_dim: int = 64
     """Width of the encoder's dense layer (its output, concatenated after the state)."""
     init_log_std: float = -0.5
