@@ -118,9 +118,9 @@ def test_bench_train_splits_an_iteration_into_its_parts(capsys, f32):
     assert row["bare_env_steps_per_s"] > row["training_sps"] > 0
 
 
-def test_bench_train_of_the_avoid_task_times_its_camera_and_compares_the_encoder_settings(capsys, f32):
+def test_bench_train_of_the_avoid_task_times_its_camera_and_compares_the_settings(capsys, f32):
     """`bench train --task avoid --compare --quick`: the camera is one of the timed parts, and each
-    size runs the settings of before (conv strides 2,2,2) and the defaults, with their ratio."""
+    size runs every compared setting in turns, with their ratios to the before setting's."""
     from taichi_insect.apps import bench_train
     from taichi_insect.apps.cli import main as top
 
@@ -129,19 +129,20 @@ def test_bench_train_of_the_avoid_task_times_its_camera_and_compares_the_encoder
                 "--compare", "--rounds", "2", "--json", "--no-progress"]) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["task"] == "avoid" and result["species"] == ["hoverfly"]
-    assert result["before_settings"] == bench_train.BEFORE_SETTINGS
-    turns = [(r["setting"], r["round"]) for r in result["rows"]]
-    assert turns == [("before", 0), ("after", 0), ("before", 1), ("after", 1)]
+    assert result["settings"] == bench_train.COMPARE_SETTINGS
+    names = list(bench_train.COMPARE_SETTINGS)
+    assert names == ["before", "after", "after_fast_encoder"]
+    assert [(r["setting"], r["round"]) for r in result["rows"]] == [(k, i) for i in range(2) for k in names]
     for row in result["rows"]:
         parts = row["seconds_per_iteration"]
         assert parts["camera"] > 0 and parts["physics"] > 0 and parts["update"] > 0
         assert all(v >= 0 for v in parts.values())
         assert sum(row["fraction_of_iteration"].values()) == pytest.approx(1.0, abs=1e-9)
     (cmp,) = result["comparison"]
-    sps = {label: [r["training_sps"] for r in result["rows"] if r["setting"] == label]
-           for label in ("before", "after")}
-    assert cmp["num_envs"] == 3 and cmp["rounds"] == 2
-    assert cmp["after_over_before"] == pytest.approx(sum(sps["after"]) / sum(sps["before"]))  # medians of 2
+    sps = {k: [r["training_sps"] for r in result["rows"] if r["setting"] == k] for k in names}
+    assert cmp["num_envs"] == 3 and all(cmp[k]["rounds"] == 2 for k in names)
+    assert cmp["after"]["over_before"] == pytest.approx(sum(sps["after"]) / sum(sps["before"]))  # of 2: means
+    assert cmp["before"]["over_before"] == 1.0
     assert bench_train.default_sizes("avoid") == bench_train.VISION_SIZES
     assert bench_train.default_sizes("goal") == bench_train.SIZES
 

@@ -12,9 +12,9 @@ In the same run the bare env is stepped with random actions for the same number 
 (env-steps/s), one rollout's worth after each timed iteration, on the rollout's torch threads.
 
 Any task (`goal`, `avoid`, ...) and species; with `compare`, each size trains the settings of
-before the vision speed work (BEFORE_SETTINGS) and today's defaults in turns, in the same
-process, and reports their SPS ratio (these 2-core machines drift by tens of percent within
-minutes: only the figures of one run compare).
+COMPARE_SETTINGS (before the vision speed work, today's defaults, the defaults with the cheaper
+encoder) in turns, in the same process, and reports their SPS ratios (these 2-core machines
+drift by tens of percent within minutes: only the figures of one run compare).
 """
 
 from __future__ import annotations
@@ -30,11 +30,13 @@ from taichi_insect.progress import track
 SIZES = (64, 1024)
 VISION_SIZES = (64,)
 """The default sizes of a task with a depth camera (the vision presets train 64-128 envs)."""
-BEFORE_SETTINGS = {"network": {"conv_strides": [2, 2, 2]}, "ppo": {"threads": 2}}
-"""`compare`'s "before": the depth encoder's strides of every network before they were a setting
-(networks.LEGACY_CONV_STRIDES) and torch on 2 threads in the rollout and the update (what the
-auto threads gave a vision run on 2 or more cores before the rollout took 1); "after" is the
-defaults."""
+BEFORE_SETTINGS = {"ppo": {"threads": 2}}
+"""`compare`'s "before": torch on 2 threads in the rollout and the update, what the auto threads
+gave a vision run on 2 or more cores before its rollout took 1."""
+COMPARE_SETTINGS = {"before": BEFORE_SETTINGS, "after": {},
+                    "after_fast_encoder": {"network": {"conv_strides": [4, 2, 1]}}}
+"""`compare`'s settings by name: before, the defaults, and the defaults with the opt-in cheaper
+depth encoder (networks.FAST_CONV_STRIDES)."""
 
 
 def _timed(store: dict, key: str, fn, inside: str | None = None):
@@ -186,37 +188,37 @@ def _median(values: list) -> float:
 
 
 def comparison(rows: list) -> list:
-    """Per size, the before and after settings' median training SPS and bare env-steps/s over
-    their rounds, and the after / before ratio of the medians (the median, because another
-    process on these 2 cores can slow one round several times over)."""
+    """Per size, each setting's median training SPS and bare env-steps/s over its rounds, and
+    the ratio of its median to the before setting's (the median, because another process on
+    these 2 cores can slow one round several times over)."""
     out = []
     for n in dict.fromkeys(r["num_envs"] for r in rows):
-        by = {label: [r for r in rows if r["num_envs"] == n and r["setting"] == label]
-              for label in ("before", "after")}
-        sps = {label: _median([r["training_sps"] for r in rs]) for label, rs in by.items()}
-        bare = {label: _median([r["bare_env_steps_per_s"] for r in rs]) for label, rs in by.items()}
-        out.append({"num_envs": n, "rounds": len(by["after"]), "before_training_sps": sps["before"],
-                    "after_training_sps": sps["after"], "after_over_before": sps["after"] / sps["before"],
-                    "before_bare_env_steps_per_s": bare["before"],
-                    "after_bare_env_steps_per_s": bare["after"]})
+        entry = {"num_envs": n}
+        for label in COMPARE_SETTINGS:
+            rs = [r for r in rows if r["num_envs"] == n and r["setting"] == label]
+            entry[label] = {"rounds": len(rs), "training_sps": _median([r["training_sps"] for r in rs]),
+                            "bare_env_steps_per_s": _median([r["bare_env_steps_per_s"] for r in rs])}
+        for label in COMPARE_SETTINGS:
+            entry[label]["over_before"] = entry[label]["training_sps"] / entry["before"]["training_sps"]
+        out.append(entry)
     return out
 
 
 def run(sizes=None, task: str = "goal", species=("hoverfly",), num_steps: int = 64, iterations: int = 3,
         log=None, progress: bool = False, compare: bool = False, rounds: int = 2) -> dict:
     """The breakdown of each size (None: default_sizes(task)); with compare, `rounds` turns of
-    BEFORE_SETTINGS and the defaults per size, each row marked with its "setting", and their
-    ratios under "comparison"."""
+    each of COMPARE_SETTINGS per size, each row marked with its "setting", and their ratios
+    under "comparison"."""
     from taichi_insect import backend
 
     cfg = backend.ensure(precision="f32")
     sizes = default_sizes(task) if sizes is None else tuple(sizes)
-    plan = [(n, label, rnd) for n in sizes for rnd in range(rounds) for label in ("before", "after")] \
+    plan = [(n, label, rnd) for n in sizes for rnd in range(rounds) for label in COMPARE_SETTINGS] \
         if compare else [(n, None, 0) for n in sizes]
     rows = []
     for n, label, rnd in track(plan, "bench train", enabled=progress, unit="run"):
         row = train_breakdown(n, task, tuple(species), num_steps=num_steps, iterations=iterations,
-                              settings=BEFORE_SETTINGS if label == "before" else None)
+                              settings=COMPARE_SETTINGS[label] if label else None)
         if label:
             row = {"setting": label, "round": rnd, **row}
         rows.append(row)
@@ -226,6 +228,6 @@ def run(sizes=None, task: str = "goal", species=("hoverfly",), num_steps: int = 
     result = {"benchmark": "train", "task": task, "species": list(species), "arch": cfg.arch,
               "threads": cfg.threads, "rows": rows}
     if compare:
-        result["before_settings"] = BEFORE_SETTINGS
+        result["settings"] = COMPARE_SETTINGS
         result["comparison"] = comparison(rows)
     return result

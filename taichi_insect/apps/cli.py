@@ -493,9 +493,10 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--sizes", help="comma-separated env counts (default 64,1024; 64 for a task with "
                     "depth vision, such as avoid)")
     bt.add_argument("--compare", action="store_true", help="each size with the settings of before the "
-                    "vision speed work (the depth encoder's conv strides 2,2,2, torch on 2 threads in the "
-                    "rollout) and with the defaults, in turns in this process, and their SPS ratio")
-    bt.add_argument("--rounds", type=int, help="--compare: turns of before and after per size (default 3; "
+                    "vision speed work (torch on 2 threads in the rollout), the defaults, and the defaults "
+                    "with the cheaper depth encoder (conv strides 4,2,1), in turns in this process, and "
+                    "their SPS ratios")
+    bt.add_argument("--rounds", type=int, help="--compare: turns of each setting per size (default 3; "
                     "the medians compare)")
     bt.add_argument("--world-size", help="comma-separated process counts (e.g. 1,2): the same total envs "
                     "(1,024) trained over that many processes with torchrun")
