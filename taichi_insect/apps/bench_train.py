@@ -9,7 +9,12 @@ step is its bookkeeping (rewards, observations, resets), what is left of the ite
 trainer's (rollout buffers, normalisation, episode tracking). An iteration here is the core
 of `Trainer.train`'s loop: rollout, update, reward-weight step (no logging or checkpoints).
 In the same run the bare env is stepped with random actions for the same number of steps
-(env-steps/s), one rollout's worth after each timed iteration.
+(env-steps/s), one rollout's worth after each timed iteration, on the rollout's torch threads.
+
+Any task (`goal`, `avoid`, ...) and species; with `compare`, each size trains the settings of
+COMPARE_SETTINGS (before the vision speed work, today's defaults, the defaults with the cheaper
+encoder) in turns, in the same process, and reports their SPS ratios (these 2-core machines
+drift by tens of percent within minutes: only the figures of one run compare).
 """
 
 from __future__ import annotations
@@ -23,6 +28,15 @@ import torch
 from taichi_insect.progress import track
 
 SIZES = (64, 1024)
+VISION_SIZES = (64,)
+"""The default sizes of a task with a depth camera (the vision presets train 64-128 envs)."""
+BEFORE_SETTINGS = {"ppo": {"threads": 2}}
+"""`compare`'s "before": torch on 2 threads in the rollout and the update, what the auto threads
+gave a vision run on 2 or more cores before its rollout took 1."""
+COMPARE_SETTINGS = {"before": BEFORE_SETTINGS, "after": {},
+                    "after_fast_encoder": {"network": {"conv_strides": [4, 2, 1]}}}
+"""`compare`'s settings by name: before, the defaults, and the defaults with the opt-in cheaper
+depth encoder (networks.FAST_CONV_STRIDES)."""
 
 
 def _timed(store: dict, key: str, fn, inside: str | None = None):
@@ -44,15 +58,21 @@ def _timed(store: dict, key: str, fn, inside: str | None = None):
 
 
 def train_breakdown(num_envs: int, task: str = "goal", species=("hoverfly",), num_steps: int = 64,
-                    iterations: int = 2, seed: int = 0) -> dict:
-    """Seconds per iteration by part, training SPS and the bare env's env-steps/s (one size)."""
+                    iterations: int = 2, seed: int = 0, settings: dict | None = None) -> dict:
+    """Seconds per iteration by part, training SPS and the bare env's env-steps/s (one size).
+    settings: {"network": {...}, "ppo": {...}} overrides of NetworkConfig and PPOConfig (None: the
+    defaults)."""
+    from taichi_insect.rl.ppo.networks import NetworkConfig
     from taichi_insect.rl.ppo.ppo_config import PPOConfig
     from taichi_insect.rl.ppo.trainer import Trainer
 
-    ppo = PPOConfig(total_timesteps=num_envs * num_steps * (iterations + 1), num_steps=num_steps, seed=seed)
+    settings = settings or {}
+    ppo = PPOConfig(total_timesteps=num_envs * num_steps * (iterations + 1), num_steps=num_steps,
+                    seed=seed).replace(**settings.get("ppo", {}))
+    network = NetworkConfig().replace(**settings.get("network", {}))
     env_cfg = {"num_envs": num_envs, "species": tuple(species), "seed": seed}
     with tempfile.TemporaryDirectory() as run:
-        trainer = Trainer(f"{run}/r", ppo, {"task": task, **env_cfg}, progress=False)
+        trainer = Trainer(f"{run}/r", ppo, {"task": task, **env_cfg}, network, progress=False)
         env, model = trainer.env, trainer.model
         def iteration():  # the core of Trainer.train's loop (no logging or checkpoints)
             ro = trainer.rollout()
@@ -77,12 +97,15 @@ def train_breakdown(num_envs: int, task: str = "goal", species=("hoverfly",), nu
         gen = torch.Generator().manual_seed(seed)
         actions = [torch.rand((num_envs, env.n_actions), generator=gen) * 2 - 1 for _ in range(8)]
         bare_step = type(env).step.__get__(env)
+        bare_threads = trainer.rollout_threads  # the bare env steps as the rollout does
         wall = bare = 0.0
         for _ in range(iterations):
             t0 = time.perf_counter()
             iteration()
             wall += time.perf_counter() - t0
             before = spent["physics"], spent["camera"]  # the bare steps' own are not the iteration's
+            if bare_threads and torch.get_num_threads() != bare_threads:
+                torch.set_num_threads(bare_threads)
             b0 = time.perf_counter()
             for k in range(num_steps):
                 bare_step(actions[k % len(actions)])
@@ -151,16 +174,60 @@ def world_size_rows(world_sizes, num_envs: int = 1024, task: str = "goal", speci
     return rows
 
 
-def run(sizes=SIZES, task: str = "goal", num_steps: int = 64, iterations: int = 3, log=None,
-        progress: bool = False) -> dict:
+def default_sizes(task: str) -> tuple:
+    """VISION_SIZES for a task whose env has a depth camera, else SIZES."""
+    from taichi_insect.rl.env.config import EnvConfig
+    from taichi_insect.rl.env.tasks import TASKS
+
+    return VISION_SIZES if task in TASKS and EnvConfig(task=task).vision_on else SIZES
+
+
+def _median(values: list) -> float:
+    v = sorted(values)
+    return (v[(len(v) - 1) // 2] + v[len(v) // 2]) / 2
+
+
+def comparison(rows: list) -> list:
+    """Per size, each setting's median training SPS and bare env-steps/s over its rounds, and
+    the ratio of its median to the before setting's (the median, because another process on
+    these 2 cores can slow one round several times over)."""
+    out = []
+    for n in dict.fromkeys(r["num_envs"] for r in rows):
+        entry = {"num_envs": n}
+        for label in COMPARE_SETTINGS:
+            rs = [r for r in rows if r["num_envs"] == n and r["setting"] == label]
+            entry[label] = {"rounds": len(rs), "training_sps": _median([r["training_sps"] for r in rs]),
+                            "bare_env_steps_per_s": _median([r["bare_env_steps_per_s"] for r in rs])}
+        for label in COMPARE_SETTINGS:
+            entry[label]["over_before"] = entry[label]["training_sps"] / entry["before"]["training_sps"]
+        out.append(entry)
+    return out
+
+
+def run(sizes=None, task: str = "goal", species=("hoverfly",), num_steps: int = 64, iterations: int = 3,
+        log=None, progress: bool = False, compare: bool = False, rounds: int = 2) -> dict:
+    """The breakdown of each size (None: default_sizes(task)); with compare, `rounds` turns of
+    each of COMPARE_SETTINGS per size, each row marked with its "setting", and their ratios
+    under "comparison"."""
     from taichi_insect import backend
 
     cfg = backend.ensure(precision="f32")
+    sizes = default_sizes(task) if sizes is None else tuple(sizes)
+    plan = [(n, label, rnd) for n in sizes for rnd in range(rounds) for label in COMPARE_SETTINGS] \
+        if compare else [(n, None, 0) for n in sizes]
     rows = []
-    for n in track(sizes, "bench train", enabled=progress, unit="size"):
-        row = train_breakdown(n, task, num_steps=num_steps, iterations=iterations)
+    for n, label, rnd in track(plan, "bench train", enabled=progress, unit="run"):
+        row = train_breakdown(n, task, tuple(species), num_steps=num_steps, iterations=iterations,
+                              settings=COMPARE_SETTINGS[label] if label else None)
+        if label:
+            row = {"setting": label, "round": rnd, **row}
         rows.append(row)
         if log:
-            log(f"bench train: {n} envs: {row['training_sps']:.0f} training SPS, bare env "
-                f"{row['bare_env_steps_per_s']:.0f} env-steps/s")
-    return {"benchmark": "train", "task": task, "arch": cfg.arch, "threads": cfg.threads, "rows": rows}
+            log(f"bench train {task}: {n} envs{' ' + label if label else ''}: {row['training_sps']:.0f} "
+                f"training SPS, bare env {row['bare_env_steps_per_s']:.0f} env-steps/s")
+    result = {"benchmark": "train", "task": task, "species": list(species), "arch": cfg.arch,
+              "threads": cfg.threads, "rows": rows}
+    if compare:
+        result["settings"] = COMPARE_SETTINGS
+        result["comparison"] = comparison(rows)
+    return result
