@@ -49,11 +49,12 @@ def register_all():
     insects share a world: its multi-agent env is pettingzoo_env.SwarmParallelEnv)."""
     from taichi_insect.rl.env.tasks import get as get_task
 
-    for task in (t for t in TASKS if not get_task(t).needs_worlds):
-        env_id = f"TaichiInsect/{task.capitalize()}-v0"
+    single = [name for name in TASKS if not get_task(name).needs_worlds]
+    for name in single:
+        env_id = f"TaichiInsect/{name.capitalize()}-v0"
         if env_id not in gym.registry:
             gym.register(env_id, entry_point="taichi_insect.rl.env.single_env:InsectEnv",
-                         kwargs={"task": task})
+                         kwargs={"task": name})
 
 
 register_all()
