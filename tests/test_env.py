@@ -133,8 +133,11 @@ def test_simulator_park_rests_the_masked_insects_at_the_origin_and_leaves_the_ot
 
 @pytest.mark.parametrize("task", TASKS)
 def test_thousand_steps_of_random_extreme_and_nan_actions(f32, task):
-    shared = {"simulation": {"insects_per_world": 2}} if tasks.get(task).needs_worlds else {}
-    env = make(task=task, num_envs=2, species=("hoverfly", "morpho"), image_size=8, **shared)
+    # a world's insects share one clock: one species (worlds.py refuses mixed control intervals)
+    alone = {"species": ("hoverfly", "morpho")}
+    shared = {"simulation": {"insects_per_world": 2}, "species": ("hoverfly",)}
+    shared = shared if tasks.get(task).needs_worlds else alone
+    env = make(task=task, num_envs=2, image_size=8, **shared)
     env.reset(seed=1)
     g = torch.Generator().manual_seed(0)
     nan_rows = clipped_rows = 0

@@ -95,6 +95,21 @@ def test_an_insect_that_ends_waits_out_of_the_scene_until_its_world_resets(f32):
         env.reset(options={"reset_mask": torch.tensor([1, 0, 0, 0, 0, 0, 0, 0], dtype=torch.bool)})
 
 
+def test_a_world_shares_its_clock_and_its_air_but_not_its_targets(f32):
+    cfg = EnvConfig().replace(task="goal", num_envs=8, seed=3, simulation={"insects_per_world": 4,
+                                                                           "wind": {"kind": "turbulence"}})
+    env = InsectVectorEnv(cfg)
+    env.reset(seed=3)
+    assert env.steps[:4].unique().numel() == 1 and env.steps[4:].unique().numel() == 1
+    goal = (env.target_m() - env.sim.position.double()).cpu().numpy()
+    assert len({tuple(g.round(9)) for g in goal[:4]}) == 4, "each insect draws its own goal"
+    p = torch.zeros(8, 3, dtype=torch.float64)
+    p[:, 2] = 1.0
+    air = env.wind.sample(p, torch.zeros(8, dtype=torch.float64)).velocity
+    assert torch.allclose(air[:4], air[:1].expand(4, 3)) and torch.allclose(air[4:], air[4:5].expand(4, 3))
+    assert not torch.allclose(air[0], air[4]), "another world flies in other air"
+
+
 def test_bad_world_settings_are_refused():
     with pytest.raises(ValueError, match="insects_per_world"):
         InsectVectorEnv(EnvConfig().replace(task="swarm", num_envs=4))
@@ -102,6 +117,8 @@ def test_bad_world_settings_are_refused():
         InsectVectorEnv(swarm_config(n=10, k=4))
     with pytest.raises(ValueError, match="insects_per_world"):
         EnvConfig().replace(simulation={"insects_per_world": -1})
+    with pytest.raises(ValueError, match="one control interval"):
+        InsectVectorEnv(swarm_config(n=4, k=4, species=("hoverfly", "morpho")))
 
 
 def test_the_trainer_drops_waiting_insects_from_the_update():
@@ -168,3 +185,26 @@ def test_sb3_refuses_insects_that_share_worlds(f32):
 
     with pytest.raises(ValueError, match="share worlds"):
         SB3VecEnv(InsectVectorEnv(swarm_config(n=4, k=4)))
+
+
+def test_a_refused_reset_mask_changes_nothing(f32):
+    env = InsectVectorEnv(swarm_config(n=8, k=4))
+    env.reset(seed=3)
+    seeds, episodes = env.seeds.clone(), env.episode.clone()
+    with pytest.raises(ValueError, match="whole worlds"):
+        env.reset(seed=100, options={"reset_mask": torch.tensor([1, 0, 0, 0, 0, 0, 0, 0], dtype=torch.bool)})
+    assert torch.equal(env.seeds, seeds) and torch.equal(env.episode, episodes)
+
+
+def test_minibatches_of_a_thinned_batch_are_near_equal(tmp_path):
+    from taichi_insect.rl.ppo.trainer import Trainer
+
+    class Probe:  # the minibatch split alone, on a trainer's sizes
+        local_batch_size, minibatch_size, device, minibatch_generator = 64, 16, "cpu", None
+        ppo = type("P", (), {"num_minibatches": 4})()
+
+    full = Trainer.minibatches(Probe(), 64)
+    thin = Trainer.minibatches(Probe(), 37)
+    assert [len(m) for m in full] == [16] * 4
+    assert sorted(len(m) for m in thin) == [9, 9, 9, 10]
+    assert sorted(torch.cat(thin).tolist()) == list(range(37))

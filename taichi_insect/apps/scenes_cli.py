@@ -120,6 +120,20 @@ def _probe(table, field):
     return WindProbe(table, field, 0)
 
 
+def _first_episode_wind(flight):
+    """The flight's wind field as it was over insect 0's first episode (the autoreset redraws an
+    insect's wind when its episode ends)."""
+    field = flight.env.wind
+    if flight.wind_state is not None and field.nonzero:
+        from taichi_insect.rl.env.world import wind_config
+        from taichi_insect.wind import build_wind
+
+        first = build_wind(wind_config(flight.env.config, flight.env.scene), flight.env.num_envs)
+        first.load_state_dict(flight.wind_state)
+        return first
+    return field
+
+
 def _render_policy(args, wind=None) -> int:
     """`render --policy CKPT`: the insects flown by a trained policy in its own env, task and
     scene (`fly_policy`, the demo's swarm flight), each one episode, then frozen where it ended."""
@@ -149,7 +163,7 @@ def _render_policy(args, wind=None) -> int:
                                height=args.height, fps=args.fps, view=args.view, trails=not args.no_trails,
                                insect_scale=args.insect_scale, goals=flight.env.task.absolute,
                                targets=target_markers(flight),
-                               progress=not args.no_progress, wind=_probe(flown, flight.env.wind))
+                               progress=not args.no_progress, wind=_probe(flown, _first_episode_wind(flight)))
     result["wind"] = flown
     result.update({"scene": flight.env.scene.name, "species": flight.name, "n": args.n,
                    "seconds": args.seconds, "flight": "simulated, policy", "policy": str(path),

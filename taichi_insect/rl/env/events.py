@@ -68,6 +68,9 @@ class ResetDraw:
     yaw: np.ndarray
     clock_offset: bool
     goals: np.ndarray | None = None
+    clock_u: np.ndarray | None = None
+    """(M,) the uniform of each insect's first clock: its world's first insect's u[:, 0] where
+    insects share worlds (one clock per world), else u[:, 0]."""
 
 
 def draw_reset(env, mask: torch.Tensor, clock_offset: bool) -> ResetDraw | None:
@@ -82,13 +85,13 @@ def draw_reset(env, mask: torch.Tensor, clock_offset: bool) -> ResetDraw | None:
     lo, hi = boxes[pick, 0], boxes[pick, 1]
     start = lo + u[:, 5:8] * (hi - lo) + np.array([0.0, 0.0, env.task.start_height_m])
     yaw = (u[:, 3] - 0.5) * 0.5 if env.task.random_yaw else np.zeros(len(idx))
-    sel, goals = idx.cpu().numpy(), None
+    sel, goals, clock_u = idx.cpu().numpy(), None, u[:, 0]
     if env.worlds is not None:  # a world's insects share its clock (worlds.py)
-        u[:, 0] = u[np.searchsorted(sel, sel - sel % env.worlds.size), 0]
+        clock_u = u[np.searchsorted(sel, sel - sel % env.worlds.size), 0]
         arranged = env.task.arrange(env, sel, u)
         if arranged is not None:
             start, yaw, goals = arranged
-    return ResetDraw(mask, idx, sel, u, start, yaw, clock_offset, goals)
+    return ResetDraw(mask, idx, sel, u, start, yaw, clock_offset, goals, clock_u)
 
 
 def spawn(env, d: ResetDraw):
@@ -113,7 +116,7 @@ def targets(env, d: ResetDraw):
 def reset(env, d: ResetDraw):
     idx = d.idx
     if d.clock_offset:
-        first = d.u[:, 0] * env.max_steps[idx].cpu().numpy() * 0.5
+        first = d.clock_u * env.max_steps[idx].cpu().numpy() * 0.5
         env.steps[idx] = torch.as_tensor(first.astype(np.int64), device=env.device)
     else:
         env.steps[idx] = 0

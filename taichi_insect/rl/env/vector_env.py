@@ -125,10 +125,11 @@ class InsectVectorEnv(EnvQueries, FlightVectorEnv):
         """Reset all sub-environments (or options["reset_mask"]); seed i = seed + i."""
         if seed is not None:
             seed = check_seed(seed, self.num_envs)
+        mask = events.reset_mask(options, self.num_envs, self.device, self.worlds)  # checked first
+        if seed is not None:
             self.seeds = torch.arange(self.num_envs, dtype=torch.int64, device=self.device) + seed
             self.episode.zero_()
         self.has_reset = True
-        mask = events.reset_mask(options, self.num_envs, self.device, self.worlds)
         events.run_reset_events(self, mask, clock_offset=bool(options.get("randomize_clocks", True))
                                 if options else True)
         observations.observe(self, self.observation_terms)

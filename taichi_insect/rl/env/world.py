@@ -39,12 +39,15 @@ def blow(env):
 
 
 def redraw(env, d):
-    """The reset event: new random parameters of the field for the insects being reset, their air
+    """The reset event: new random parameters of the field for the insects being reset (keyed by
+    each insect's seed and episode, or its world's first insect's where insects share worlds, so
+    that a world's insects fly through one field), their air
     sampled at the spawn (time 0) and their rest wake restarted in it (the spawn, before this
     event, started it in the air of the last step)."""
     if not env.wind.nonzero:
         return
-    env.wind.redraw(d.idx.cpu(), env.seeds[d.idx].cpu(), env.episode[d.idx].cpu())
+    keys = d.idx if env.worlds is None else env.worlds.leaders(d.idx)  # a world flies in one air
+    env.wind.redraw(d.idx.cpu(), env.seeds[keys].cpu(), env.episode[keys].cpu())
     sample = env.wind.sample(env.sim.position.detach().double().cpu(), env.sim.time.detach().double().cpu())
     rows = torch.cat([sample.velocity, sample.gradient.reshape(-1, 9), sample.rate], 1)
     env.sim.air[d.idx] = rows.to(env.sim.air)[d.idx.to(env.sim.air.device)]

@@ -123,4 +123,16 @@ def build(env) -> Worlds | None:
         raise ValueError(f"task {env.task.name} needs insects that share worlds: set the env setting "
                          f"simulation.insects_per_world to K > 1 (insects per world, a divisor of num_envs) "
                          f"or 0 (all in one world)")
-    return None if k == 1 else Worlds(env.num_envs, k, env.device)
+    if k == 1:
+        return None
+    periods = env.sim.control_period.double().view(-1, k)
+    limits = env.max_steps.view(-1, k)
+    if bool((limits != limits[:, :1]).any()) and not bool((periods != periods[:, :1]).any()):
+        raise ValueError("env setting simulation.insects_per_world: the insects of a world share one time "
+                         "limit; give their species one termination.episode_seconds")
+    if bool((periods != periods[:, :1]).any()):
+        raise ValueError("env setting simulation.insects_per_world: the insects of a world share one clock, "
+                         "so they need one control interval; this env's species fly "
+                         f"{sorted({round(float(x) * 1e3, 3) for x in periods.flatten()})} ms (set "
+                         "simulation.control_wingbeats so that they match, or fly one species)")
+    return Worlds(env.num_envs, k, env.device)

@@ -52,6 +52,7 @@ class SpeciesFlight:
     collided: np.ndarray  # (n,) bool, its episode ended in a collision
     outcome: dict
     targets_m: np.ndarray | None = None  # (n, 3) world m: each insect's target at its first step
+    wind_state: dict | None = None  # the wind field's per-insect state at the first step (first episodes)
 
 
 def _build(name, checkpoint, n, scene, seed, env_overrides=None):
@@ -123,6 +124,7 @@ def _fly(flights, scene_name, insects, seconds, seed, frame_period_s, progress) 
         def on_step(k, action, flying, f=f, env=env, amp=amp, freq=freq, motion=motion):
             if k == 0:
                 f.targets_m = env.target_m().cpu().numpy().copy()
+                f.wind_state = {name: v.clone() for name, v in env.wind.state_dict().items()}
             if k > 0:
                 _record(f)
                 if bar is not None:

@@ -355,6 +355,8 @@ class Trainer:
         Every rank draws the same permutation (a shared generator), so the global minibatch k is
         the union of every rank's k-th slice of its own shard."""
         perm = torch.randperm(B, device=self.device, generator=self.minibatch_generator)
+        if B < self.local_batch_size:  # waiting insects' transitions dropped (worlds.py): equal pieces
+            return list(perm.tensor_split(min(self.ppo.num_minibatches, B)))
         return [perm[start:start + self.minibatch_size] for start in range(0, B, self.minibatch_size)]
 
     def update_batch(self, batch: dict) -> dict:
@@ -460,7 +462,8 @@ class Trainer:
         distributed.check_in_sync(self.model, self.norm, self.reward_weights,
                                   where=f"after iteration {self.iteration}")
         episodes = distributed.all_gather_list(ro["episodes"])
-        mean_terms = distributed.all_reduce_mean(ro["terms"].reshape(-1, ro["terms"].shape[-1]).mean(0))
+        terms = active_terms(ro)  # the transitions that count (not insects waiting for their world)
+        mean_terms = distributed.all_reduce_mean(terms.reshape(-1, terms.shape[-1]).mean(0))
         return episodes, mean_terms
 
     def log_row(self, ro, stats: dict, weights_before: dict, objective: float, sps: float) -> dict:
