@@ -7,15 +7,11 @@ CSR arrays cell_start (G C + 1,) and cell_items list the insects of each cell.
 
 import taichi as ti
 
+from taichi_insect.kernels.raymarch import grid_cell
 
-@ti.func
-def insect_cell(p, grid_f: ti.template(), grid_n: ti.template()):
-    """Integer cell coordinates (clamped to the lattice) of the world point p (m)."""
-    c = ti.Vector([0, 0, 0])
-    for k in ti.static(range(3)):
-        c[k] = ti.min(ti.max(ti.cast(ti.floor((p[k] - grid_f[k]) / grid_f[3 + k]), ti.i32), 0),
-                      grid_n[k] - 1)
-    return c
+insect_cell = grid_cell
+"""Integer cell coordinates (clamped to the lattice) of the world point p (m): the scene grid's
+`grid_cell`, which reads the first three entries of grid_n."""
 
 
 @ti.func
