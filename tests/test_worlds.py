@@ -208,3 +208,23 @@ def test_minibatches_of_a_thinned_batch_are_near_equal(tmp_path):
     assert [len(m) for m in full] == [16] * 4
     assert sorted(len(m) for m in thin) == [9, 9, 9, 10]
     assert sorted(torch.cat(thin).tolist()) == list(range(37))
+
+
+def test_insects_of_a_world_spawn_apart_and_the_spread_is_seeded(f32):
+    from taichi_insect.rl.env.worlds import SPAWN_GAP_BODY_LENGTHS
+
+    cfg = EnvConfig().replace(task="goal", num_envs=256, seed=1, simulation={"insects_per_world": 128},
+                              scene="pillars")
+    env = InsectVectorEnv(cfg)
+    env.reset(seed=1)
+    p = env.sim.position.double().view(2, 128, 3)
+    d = torch.cdist(p, p) + torch.eye(128, dtype=torch.float64) * 9
+    assert float(d.min()) >= SPAWN_GAP_BODY_LENGTHS * float(env.body_length[0]) - 1e-9
+    alone = InsectVectorEnv(cfg.replace(simulation={"insects_per_world": 1}))
+    alone.reset(seed=1)
+    q = alone.sim.position.double().view(2, 128, 3)
+    e = torch.cdist(q, q) + torch.eye(128, dtype=torch.float64) * 9
+    assert float(e.min()) < SPAWN_GAP_BODY_LENGTHS * float(env.body_length[0]), "alone, they may overlap"
+    again = InsectVectorEnv(cfg)
+    again.reset(seed=1)
+    assert torch.equal(again.sim.position, env.sim.position)

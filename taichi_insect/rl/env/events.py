@@ -33,6 +33,7 @@ import torch
 
 from taichi_insect.rl.env import action_delay, hashing, insect_world, pushes, randomisation, tasks, world
 from taichi_insect.rl.env.trim_commands import in_range_hz, trim_command
+from taichi_insect.rl.env.worlds import spread_spawns
 
 
 @dataclass(frozen=True)
@@ -86,11 +87,14 @@ def draw_reset(env, mask: torch.Tensor, clock_offset: bool) -> ResetDraw | None:
     start = lo + u[:, 5:8] * (hi - lo) + np.array([0.0, 0.0, env.task.start_height_m])
     yaw = (u[:, 3] - 0.5) * 0.5 if env.task.random_yaw else np.zeros(len(idx))
     sel, goals, clock_u = idx.cpu().numpy(), None, u[:, 0]
-    if env.worlds is not None:  # a world's insects share its clock (worlds.py)
+    if env.worlds is not None:  # a world's insects share its clock and keep apart (worlds.py)
         clock_u = u[np.searchsorted(sel, sel - sel % env.worlds.size), 0]
         arranged = env.task.arrange(env, sel, u)
         if arranged is not None:
             start, yaw, goals = arranged
+        else:
+            lift = np.array([0.0, 0.0, env.task.start_height_m])
+            start = spread_spawns(env, idx, start, lo, hi, lift)
     return ResetDraw(mask, idx, sel, u, start, yaw, clock_offset, goals, clock_u)
 
 

@@ -5,7 +5,8 @@ consecutive insects n // K share a world: they see each other (the depth camera)
 other (the `insect_collision` termination) and observe their neighbours (`neighbours`). A world's
 insects fly one episode together:
 
-- they are reset together (same spawn draw, same clock: a world's insects share the time limit);
+- they are reset together (one clock: a world's insects share the time limit; one wind field),
+  each spawning at least SPAWN_GAP_BODY_LENGTHS from the others (`spread_spawns`);
 - an insect whose episode ends (arrival, collision, leaving the scene, divergence, or the time
   limit) **leaves the scene**: it is parked (`Simulator.park`), drops out of the insect grid,
   and waits, inactive, until its world resets;
@@ -25,7 +26,18 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import torch
+
+from taichi_insect.rl.env import hashing
+
+SPAWN_STREAM, SPAWN_TRIES = 9, 8
+SPAWN_GAP_BODY_LENGTHS = 2.0
+"""Insects of a world spawn at least this many body lengths apart (centre to centre): one that
+lands closer to an insect of its world spawned before it (by index) is redrawn in its box, up to
+SPAWN_TRIES times, each draw counter-based on (seed, episode, SPAWN_STREAM + try)."""
+MAX_SPREAD_WORLD = 4096
+"""Worlds larger than this are not spread (the pairwise check would hold K^2 distances)."""
 
 
 def world_size(config) -> int:
@@ -76,6 +88,30 @@ class Worlds:
         reward terms, terminated, truncated, ...): a waiting insect's step is no transition."""
         for t in flags_and_values:
             t[waiting] = 0
+
+
+def spread_spawns(env, idx: torch.Tensor, start: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  lift: np.ndarray) -> np.ndarray:
+    """The spawn points start (M, 3) world m of the reset insects idx (M,) (whole worlds, in
+    order), with insects that land too close to one of their world spawned before them redrawn
+    uniformly in their spawn box [lo, hi] (M, 3) m, raised by lift (3,) m (SPAWN_GAP_BODY_LENGTHS)."""
+    k = env.worlds.size
+    if k > MAX_SPREAD_WORLD or len(idx) < 2:
+        return start
+    start = start.copy()
+    gap = (SPAWN_GAP_BODY_LENGTHS * env.body_length[idx].double().cpu()).view(-1, k)
+    need = torch.maximum(gap[:, :, None], gap[:, None, :])
+    earlier = torch.ones(k, k, dtype=torch.bool).tril(-1)  # [i, j]: j spawned before i
+    for attempt in range(1, SPAWN_TRIES + 1):
+        p = torch.as_tensor(start, dtype=torch.float64).view(-1, k, 3)
+        bad = ((torch.cdist(p, p) < need) & earlier).any(-1).flatten().numpy()
+        if not bad.any():
+            break
+        rows = idx[torch.as_tensor(bad)]
+        u = hashing.uniform(env.seeds[rows], env.episode[rows], 3, stream=SPAWN_STREAM + attempt)
+        u = u.cpu().numpy()
+        start[bad] = lo[bad] + u * (hi[bad] - lo[bad]) + lift
+    return start
 
 
 def waiting(env) -> torch.Tensor | None:
