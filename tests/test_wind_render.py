@@ -11,7 +11,7 @@ def test_the_probe_is_the_insects_own_field_anywhere():
     table = {"kind": "turbulence"}
     field = build_wind(table, 3)
     field.redraw(torch.arange(3), torch.tensor([4, 5, 6]), torch.zeros(3, dtype=torch.int64))
-    probe = WindProbe(table, field, insect=1)
+    probe = WindProbe(table, field.state_dict(), insect=1)
     rng = np.random.default_rng(0)
     pts = rng.uniform(-1, 1, size=(7, 3))
     for k in range(7):  # the field of insect 1, evaluated at one point at a time by the field itself
@@ -19,7 +19,7 @@ def test_the_probe_is_the_insects_own_field_anywhere():
         where[1] = torch.as_tensor(pts[k])
         want = field.sample(where, torch.full((3,), 0.3, dtype=torch.float64)).velocity[1].numpy()
         np.testing.assert_allclose(probe.velocity(pts, 0.3)[k], want, rtol=0, atol=1e-12)
-    other = WindProbe(table, field, insect=2).velocity(pts, 0.3)
+    other = WindProbe(table, field.state_dict(), insect=2).velocity(pts, 0.3)
     assert not np.allclose(other, probe.velocity(pts, 0.3))  # each insect's episode drew its own
 
 

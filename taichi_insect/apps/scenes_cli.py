@@ -111,27 +111,15 @@ def _wind_table(text):
     return table
 
 
-def _probe(table, field):
-    """A WindProbe of insect 0's air (None in still air): the arrows the frames draw."""
+def _probe(table, field, state: dict | None = None):
+    """A WindProbe of insect 0's air (None in still air): the arrows the frames draw. state: the
+    field's per-insect state to read (default its current one; `render --policy` gives the state
+    at the first step, before an autoreset redrew insect 0's wind)."""
     if table is None or field is None or not field.nonzero:
         return None
     from taichi_insect.wind.probe import WindProbe
 
-    return WindProbe(table, field, 0)
-
-
-def _first_episode_wind(flight):
-    """The flight's wind field as it was over insect 0's first episode (the autoreset redraws an
-    insect's wind when its episode ends)."""
-    field = flight.env.wind
-    if flight.wind_state is not None and field.nonzero:
-        from taichi_insect.rl.env.world import wind_config
-        from taichi_insect.wind import build_wind
-
-        first = build_wind(wind_config(flight.env.config, flight.env.scene), flight.env.num_envs)
-        first.load_state_dict(flight.wind_state)
-        return first
-    return field
+    return WindProbe(table, field.state_dict() if state is None else state, 0)
 
 
 def _render_policy(args, wind=None) -> int:
@@ -163,7 +151,8 @@ def _render_policy(args, wind=None) -> int:
                                height=args.height, fps=args.fps, view=args.view, trails=not args.no_trails,
                                insect_scale=args.insect_scale, goals=flight.env.task.absolute,
                                targets=target_markers(flight),
-                               progress=not args.no_progress, wind=_probe(flown, _first_episode_wind(flight)))
+                               progress=not args.no_progress,
+                               wind=_probe(flown, flight.env.wind, flight.wind_state))
     result["wind"] = flown
     result.update({"scene": flight.env.scene.name, "species": flight.name, "n": args.n,
                    "seconds": args.seconds, "flight": "simulated, policy", "policy": str(path),

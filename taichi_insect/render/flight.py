@@ -90,10 +90,10 @@ def simulated_flight(scene, species, n: int, seconds: float, fps: float, seed: i
         if field is not None and field.nonzero:
             where = sim.position.detach().double().cpu()
             lost = ~torch.isfinite(where).all(1)  # a diverged insect (stopped): still air, not NaN
-            air = field.sample(torch.where(lost[:, None], torch.zeros_like(where), where),
-                               sim.time.detach().double().cpu())
-            sim.set_air(*(torch.where(lost.view(-1, *[1] * (a.ndim - 1)), torch.zeros_like(a), a)
-                          for a in (air.velocity, air.gradient, air.rate)))
+            air = field.sample(torch.nan_to_num(where), sim.time.detach().double().cpu())
+            for a in (air.velocity, air.gradient, air.rate):
+                a[lost] = 0.0
+            sim.set_air(air.velocity, air.gradient, air.rate)
         sim.advance()
         if bar is not None:
             bar.update(1)

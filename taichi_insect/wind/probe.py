@@ -17,12 +17,12 @@ from taichi_insect.wind.build import build_wind
 
 
 class WindProbe:
-    """The field of `config` with the parameters of insect `insect` of `field` (a field built from
-    the same config), sampled anywhere."""
+    """The field of `config` with the parameters of insect `insect` of a field built from the same
+    config, given by its `state_dict()` (`state`), sampled anywhere."""
 
-    def __init__(self, config: Mapping, field, insect: int = 0):
+    def __init__(self, config: Mapping, state: dict, insect: int = 0):
         self.config = dict(config)
-        self.one = {k: v[insect:insect + 1].clone() for k, v in field.state_dict().items()}
+        self.one = {k: v[insect:insect + 1].clone() for k, v in state.items()}
         self._fields = {}
 
     def _field(self, count: int):

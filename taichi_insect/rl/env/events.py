@@ -146,17 +146,18 @@ def reset_mask(options: dict | None, num_envs: int, device, worlds=None) -> torc
         if mask.dtype != torch.bool or tuple(mask.shape) != (num_envs,):
             raise ValueError(f"options['reset_mask'] must be a bool tensor of shape ({num_envs},); "
                              f"got {mask.dtype} {tuple(mask.shape)}")
-    if worlds is not None:
-        if not worlds.whole_worlds(mask):
-            raise ValueError(f"options['reset_mask'] must reset whole worlds of {worlds.size} insects "
-                             f"(env setting simulation.insects_per_world)")
-        worlds.reset(mask)
+    if worlds is not None and not worlds.whole_worlds(mask):
+        raise ValueError(f"options['reset_mask'] must reset whole worlds of {worlds.size} insects "
+                         f"(env setting simulation.insects_per_world)")
     return mask
 
 
 def run_reset_events(env, mask: torch.Tensor, clock_offset: bool = False):
-    """Reset the insects where mask (N,) bool: one draw, then every reset event in order; the
-    insects' grid then lists them where they are (insect_world.py)."""
+    """Reset the insects where mask (N,) bool (whole worlds where insects share them: those are
+    back in the scene, worlds.py): one draw, then every reset event in order; the insects' grid
+    then lists them where they are (insect_world.py)."""
+    if env.worlds is not None:
+        env.worlds.reset(mask)
     d = draw_reset(env, mask, clock_offset)
     if d is not None:
         for name, fn in TERMS.items():

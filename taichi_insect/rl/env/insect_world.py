@@ -25,36 +25,26 @@ import numpy as np
 import torch
 
 
-def world_groups(n: int, per_world: int) -> torch.Tensor:
-    """(N,) int64 world of each insect: n // per_world, or 0 for all when per_world is 0."""
-    idx = torch.arange(n, dtype=torch.int64)
-    return torch.zeros_like(idx) if per_world == 0 else idx // per_world
-
-
-def shares_worlds(config) -> bool:
-    return config.simulation.insects_per_world != 1
-
-
 def build(env):
     """The env's insect_present, and with shared worlds its insect grid, contacts and neighbours."""
     from taichi_insect.scenes.insect_contacts import InsectContacts, InsectNeighbours
     from taichi_insect.scenes.insect_grid import InsectGrid, default_cell_side_m
 
     n, cfg = env.num_envs, env.config
-    shared = getattr(env, "worlds", None)  # worlds.py: a world's episode, its insects leaving the scene
-    env.insect_present = shared.active if shared is not None else torch.ones(n, dtype=torch.bool,
-                                                                             device=env.device)
+    shared = env.worlds  # worlds.py: which insects share a world, and which are in the scene
     env.insect_grid = env.insect_contacts = env.insect_neighbours = env.insect_contact_state = None
-    if not shares_worlds(cfg):
+    if shared is None:
+        env.insect_present = torch.ones(n, dtype=torch.bool, device=env.device)
         return
+    env.insect_present = shared.active
     semi = env.collider.semi_axes
     env.insect_contacts = InsectContacts(semi, n, margin_m=env.collider.margin)
     radius = env.insect_contacts.bounding_radius_m.double().cpu()
-    groups = world_groups(n, cfg.simulation.insects_per_world)
+    groups = shared.world.cpu()
     scene = env.scene
     spawn = scene.spawns if len(scene.spawns) else np.stack([[scene.bounds_min, scene.bounds_max]])
     extent = spawn[:, 1].max(0) - spawn[:, 0].min(0)
-    per_world = int(torch.bincount(groups).max())
+    per_world = shared.size
     cell = default_cell_side_m(np.maximum(extent, 1e-3), per_world, float(radius.max()))
     env.insect_grid = InsectGrid(scene.bounds_min, scene.bounds_max, radius, n, groups=groups, cell_m=cell,
                                  device=env.device, dtype=semi.dtype)

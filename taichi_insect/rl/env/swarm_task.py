@@ -96,30 +96,24 @@ class Swarm(ReachTask):
         n_slots = len(lattice[0][0])
         w = hashing.uniform(env.seeds[lead], env.episode[lead], 3 * n_slots, stream=SWARM_STREAM)
         w = w.cpu().numpy()
-        start, yaw, target = np.zeros((len(sel), 3)), np.zeros(len(sel)), np.zeros((len(sel), 3))
-        for row, i in enumerate(sel):
-            wl = int(np.searchsorted(leaders, i - i % k))
-            sigma, tau, rho = (np.argsort(w[wl, c * n_slots:(c + 1) * n_slots], kind="stable")
-                               for c in range(3))
-            rho = rho[rho < s]  # a permutation of team A's s start slots
-            r = i % k
-            if r < s:
-                side, slot, goal_side, goal_slot, yaw[row] = 0, sigma[r], 1, tau[r], 0.0
-            else:
-                j = r - s
-                side, slot, goal_side, goal_slot, yaw[row] = 1, tau[j], 0, sigma[rho[j]], math.pi
-            start[row] = self._jittered(lattice[side], sides[side], slot, u[row])
-            target[row] = lattice[goal_side][0][goal_slot]
-        return start, yaw, target
-
-    @staticmethod
-    def _jittered(lattice, box, slot, u):
-        centres, spacing = lattice
-        p = centres[slot].copy()
-        p[0] = box[0, 0] + u[5] * (box[1, 0] - box[0, 0])
-        p[1] += (u[6] - 0.5) * 0.5 * spacing[0]
-        p[2] += (u[7] - 0.5) * 0.5 * spacing[1]
-        return p
+        perms = np.argsort(w.reshape(len(leaders), 3, n_slots), axis=-1, kind="stable")
+        sigma, tau, rho = perms[:, 0], perms[:, 1], perms[:, 2]
+        keep = np.argsort(rho >= s, axis=1, kind="stable")[:, :s]  # rho's entries below s, in order
+        rho = np.take_along_axis(rho, keep, 1)  # a permutation of team A's s start slots
+        wl, r = np.searchsorted(leaders, sel - sel % k), sel % k
+        team_b = r >= s
+        j = np.where(team_b, r - s, r)
+        side = team_b.astype(int)
+        slot = np.where(team_b, tau[wl, j], sigma[wl, j])
+        goal_slot = np.where(team_b, sigma[wl, rho[wl, j]], tau[wl, j])
+        centres = np.stack([lattice[0][0], lattice[1][0]])  # (2, S', 3) the sides' slot centres
+        spacing = np.stack([lattice[0][1], lattice[1][1]])[side]  # (M, 2) m
+        x_lo, x_hi = np.array([b[0, 0] for b in sides])[side], np.array([b[1, 0] for b in sides])[side]
+        start = centres[side, slot].copy()
+        start[:, 0] = x_lo + u[:, 5] * (x_hi - x_lo)
+        start[:, 1] += (u[:, 6] - 0.5) * 0.5 * spacing[:, 0]
+        start[:, 2] += (u[:, 7] - 0.5) * 0.5 * spacing[:, 1]
+        return start, np.where(team_b, math.pi, 0.0), centres[1 - side, goal_slot]
 
     def offsets(self, d):
         return np.broadcast_to(d.goals[:, None], d.times.shape + (3,)).copy()
