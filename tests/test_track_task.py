@@ -255,3 +255,63 @@ def _residual_env(tmp_path, term="extended"):
     return make("track", species=("drosophila",), num_envs=3, action={"term": term, "residual": "tracking"},
                 simulation={"control_wingbeats": {"drosophila": 1.0}}, task_options={"trajectory": str(csv)},
                 rewards={"tracking": 1.0, "alive": 1.0})
+
+
+def _ref(t, p):
+    return {"time_s": np.asarray(t, float), "position_m": np.asarray(p, float), "track_id": 0}
+
+
+def test_window_accelerations_are_the_closed_form_acceleration():
+    """A circle at speed V and radius R accelerates at V^2 / R everywhere, a uniform acceleration
+    a along x at a; a straight line at constant speed not at all (np.gradient is exact for these
+    at interior samples; the one-sided ends are left out)."""
+    t = np.arange(0.0, 1.0 + 1e-9, 0.01)
+    w = SPEED_M_S / RADIUS_M
+    circle = _ref(t, np.stack([RADIUS_M * np.sin(w * t), RADIUS_M * (1 - np.cos(w * t)), 0 * t], 1))
+    got = trajectories.window_accelerations(circle, 0.2)[2:-25]
+    assert np.allclose(got, SPEED_M_S ** 2 / RADIUS_M, rtol=0.01)  # second differences: O((w dt)^2)
+    accel = _ref(t, np.stack([0.5 * 3.0 * t ** 2, 0 * t, 0 * t], 1))
+    assert np.allclose(trajectories.window_accelerations(accel, 0.2)[2:-25], 3.0, rtol=1e-9)
+    line = _ref(t, np.stack([0.1 * t, 0.05 * t, 0 * t], 1))
+    assert np.abs(trajectories.window_accelerations(line, 0.2)).max() < 1e-9
+
+
+def test_hard_starts_weight_each_start_by_the_acceleration_ahead():
+    """Of a straight line and a line with one turn, the hard draw never starts on the straight
+    line, and on the turning one only where the turn lies within track_min_s ahead; a reference
+    shorter than track_min_s offers its first sample only."""
+    from taichi_insect.rl.env.tasks import Track
+
+    t = np.arange(0.0, 1.0 + 1e-9, 0.01)
+    straight = _ref(t, np.stack([0.1 * t, 0 * t, 0 * t], 1))
+    turn_at = 0.6  # a right-angle corner: +x, then +y
+    corner = _ref(t, np.stack([0.1 * np.minimum(t, turn_at), 0.1 * np.maximum(t - turn_at, 0), 0 * t], 1))
+    short = _ref(t[:10], np.stack([0.1 * t[:10], 0 * t[:10], 0 * t[:10]], 1))
+    refs, task = [straight, corner, short], Track()
+    index, start, cumulative = Track.hard_starts(refs, 0.2)
+    assert np.bincount(index).tolist() == [81, 81, 1]  # starts leaving 0.2 s (t <= 0.8), short: one
+    picks = [task.hard_start(refs, 0.2, u) for u in (np.arange(1000) + 0.5) / 1000]
+    assert all(ref is corner for ref, _ in picks)
+    starts = np.array([s for _, s in picks])
+    assert starts.min() >= turn_at - 0.2 - 0.02 and starts.max() <= turn_at + 0.02
+
+
+def test_the_hard_share_draws_only_in_training_and_leaves_eval_as_it_was(tmp_path, f32):
+    """With track_hard_share 1 every training start is a start sample of the reference leaving
+    track_min_s; under eval's options (in_order, from the beginning) the share is not read."""
+    env = _env(tmp_path, n=6, track_start="random", track_min_s=0.2, track_hard_share=1.0)
+    env.reset(seed=5)
+    start_s = env.episode_reference[:, 1].cpu().numpy()
+    assert (start_s <= DURATION_S - 0.2 + 1e-9).all() and len(set(start_s)) > 1
+    assert np.allclose(start_s * 100, np.round(start_s * 100), atol=1e-6)  # on the 100 Hz samples
+    assert float(env.distance_m().max()) < 1e-6
+    eval_env = _env(tmp_path, n=3, track_order="in_order", track_hard_share=1.0)
+    eval_env.reset(seed=5)
+    assert (eval_env.episode_reference[:, 1] == 0).all()
+
+
+def test_the_hard_share_is_checked():
+    from taichi_insect.rl.env.config_sections import TaskOptions
+
+    with pytest.raises(ValueError, match="track_hard_share"):
+        TaskOptions(track_hard_share=1.5)

@@ -294,6 +294,14 @@ class TaskOptions(Section):
     meets every part of a reference, not only beginnings)."""
     track_min_s: float = 0.2
     """`track` with track_start "random": the least reference time (s) left to fly from the start."""
+    track_hard_share: float = 0.0
+    """`track` with track_order and track_start "random" (the training draw): the share of episodes
+    whose window is drawn weighted by how hard it is instead of uniformly: a start sample of any
+    reference, with a probability proportional to the mean magnitude of the reference's
+    acceleration over the track_min_s after it (trajectories.window_accelerations), so that the
+    few aggressive manoeuvres of a training set are met more often (0: every window uniform;
+    prioritised sampling of hard motions: Peng et al. 2018, DeepMimic). Eval (in_order,
+    beginning) never reads it."""
     track_bound_body_lengths: float = 4.0
     """`track`: the `track_lost` termination ends an episode when the insect is farther than this
     many body lengths from its reference point (the fruit fly: 4 x 2.5 mm = 1 cm; flybody resets
@@ -312,6 +320,7 @@ class TaskOptions(Section):
 
     def __post_init__(self):
         check_field_types(self, "env setting", {"goal_radius_m": (0.0, None), "track_min_s": (0.0, 60.0),
+                                                "track_hard_share": (0.0, 1.0),
                                                 "track_bound_body_lengths": (0.1, 1e6),
                                                 "track_ahead": (1, 64), "track_ahead_s": (1e-4, 1.0)})
         if self.stage not in (1, 2):

@@ -63,7 +63,8 @@ def spawn_state(species, speeds_m_s, trims, species_index, model, kinematics, ph
 @dataclass(frozen=True)
 class ResetDraw:
     """One reset's draws: mask (N,) bool, idx (M,) its insects (tensor) and sel (M,) (NumPy), u
-    (M, 8) uniforms, start (M, 3) world m, yaw (M,) rad; clock_offset: desynchronise the clocks."""
+    (M, 10) uniforms (each column its own counter of the hash: 0-7 the spawn's, 8-9 the task's),
+    start (M, 3) world m, yaw (M,) rad; clock_offset: desynchronise the clocks."""
 
     mask: torch.Tensor
     idx: torch.Tensor
@@ -85,7 +86,7 @@ def draw_reset(env, mask: torch.Tensor, clock_offset: bool) -> ResetDraw | None:
     idx = torch.nonzero(mask).flatten()
     if len(idx) == 0:
         return None
-    u = hashing.uniform(env.seeds[idx], env.episode[idx], 8).cpu().numpy()
+    u = hashing.uniform(env.seeds[idx], env.episode[idx], 10).cpu().numpy()
     scene = env.scene
     boxes = scene.spawns if len(scene.spawns) else np.stack([[scene.bounds_min, scene.bounds_max]])
     pick = np.minimum((u[:, 4] * len(boxes)).astype(int), len(boxes) - 1)

@@ -291,10 +291,15 @@ class Track(FollowTask):
     def windows(self, data, config, species_names, u, sel) -> list:
         """[(reference, start time s)] of the reset insects: the pick (track_order: uniform u[:, 1],
         or sub-environment sel mod R) and the start (track_start: 0, or uniform u[:, 0] over the
-        reference's time less track_min_s)."""
+        reference's time less track_min_s); in the training draw (both "random") the insects with
+        u[:, 8] < track_hard_share instead take a start sample weighted by hard_starts (u[:, 9])."""
         opts, out = config.task_options, []
+        hard = opts.track_hard_share > 0 and opts.track_order == "random" and opts.track_start == "random"
         for i, name in enumerate(species_names):  # once per reset, per insect: references differ by species
             refs = data[name]
+            if hard and u[i, 8] < opts.track_hard_share:
+                out.append(self.hard_start(refs, opts.track_min_s, float(u[i, 9])))
+                continue
             pick = int(sel[i]) % len(refs) if opts.track_order == "in_order" \
                 else min(int(u[i, 1] * len(refs)), len(refs) - 1)
             ref = refs[pick]
@@ -303,6 +308,32 @@ class Track(FollowTask):
                 t0 = float(u[i, 0]) * max(0.0, float(ref["time_s"][-1]) - opts.track_min_s)
             out.append((ref, t0))
         return out
+
+    @staticmethod
+    def hard_starts(refs: list, min_s: float) -> tuple:
+        """(reference index (S,), start time (S,) s, cumulative weight (S,)) over every start sample
+        of refs that leaves at least min_s to fly (the first sample of a shorter reference), each
+        weighted by the mean acceleration magnitude over the min_s after it
+        (trajectories.window_accelerations)."""
+        index, start, weight = [], [], []
+        for k, ref in enumerate(refs):
+            t = ref["time_s"]
+            n = max(1, int(np.searchsorted(t, t[-1] - min_s, side="right")))
+            index.append(np.full(n, k))
+            start.append(t[:n])
+            weight.append(trajectories.window_accelerations(ref, min_s)[:n])
+        return np.concatenate(index), np.concatenate(start), np.cumsum(np.concatenate(weight))
+
+    def hard_start(self, refs: list, min_s: float, u: float) -> tuple:
+        """(reference, start time s): the start sample of hard_starts(refs, min_s) at uniform u; kept
+        per reference list (the task's prepared data, fixed for an env's life)."""
+        key = (id(refs), min_s)
+        cache = self.__dict__.setdefault("_hard_starts", {})
+        if key not in cache or cache[key][0] is not refs:
+            cache[key] = (refs, self.hard_starts(refs, min_s))
+        index, start, cumulative = cache[key][1]
+        j = min(int(np.searchsorted(cumulative, u * cumulative[-1], side="right")), len(index) - 1)
+        return refs[int(index[j])], float(start[j])
 
     def _windows(self, d: TargetDraw):
         """windows() of one reset's draw, computed once for its four readers (spawn motion, targets,

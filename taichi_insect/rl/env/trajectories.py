@@ -133,3 +133,17 @@ def velocity_at(traj: dict, t_s: float) -> np.ndarray:
     t, p = traj["time_s"], traj["position_m"]
     k = int(np.clip(np.searchsorted(t, t_s, side="right") - 1, 0, len(t) - 2))
     return (p[k + 1] - p[k]) / (t[k + 1] - t[k])
+
+
+def window_accelerations(traj: dict, window_s: float) -> np.ndarray:
+    """(k,) m/s^2: for each sample of the reference taken as a start, the mean magnitude of its
+    acceleration over the next window_s (to its end where less is left); the acceleration is the
+    second central difference of the recorded positions (np.gradient twice, one-sided at the ends).
+    What `track` with task_options.track_hard_share weights its training starts by."""
+    t, p = traj["time_s"], traj["position_m"]
+    if len(t) < 3:
+        return np.zeros(len(t))
+    accel = np.linalg.norm(np.gradient(np.gradient(p, t, axis=0), t, axis=0), axis=1)
+    total = np.concatenate([[0.0], np.cumsum(accel)])
+    end = np.searchsorted(t, t + window_s, side="right")  # samples [j, end_j) lie in the window
+    return (total[end] - total[:-1]) / (end - np.arange(len(t)))
