@@ -82,11 +82,15 @@ def test_auto_threads_one_in_the_rollout_and_the_cores_in_the_update(tmp_path, m
     from taichi_insect.rl.ppo.trainer import torch_threads
 
     monkeypatch.setattr(os, "cpu_count", lambda: 4)
+    monkeypatch.delenv("LOCAL_WORLD_SIZE", raising=False)
     assert torch_threads(0, vision=False) == (1, 4)
     assert torch_threads(0, vision=False, world_size=2) == (1, 2)  # the cores shared over the ranks
     assert torch_threads(0, vision=True) == (1, 2)
     assert torch_threads(3, vision=False) == (3, 3)
     assert torch_threads(None, vision=True) == (None, None)
+    monkeypatch.setenv("LOCAL_WORLD_SIZE", "2")  # two runs side by side: each its half, not all 4
+    assert torch_threads(0, vision=False) == (1, 2)
+    monkeypatch.delenv("LOCAL_WORLD_SIZE")
     monkeypatch.setattr(os, "cpu_count", lambda: 2)
     before = torch.get_num_threads()
     try:

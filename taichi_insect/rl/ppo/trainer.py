@@ -56,8 +56,11 @@ def torch_threads(setting: int | None, vision: bool, world_size: int = 1) -> tup
     """torch's CPU thread counts (rollout, update) for PPOConfig.threads (see there); None: leave
     torch's. Auto (0): 1 in the rollout, whose small batches are fastest on one thread and which
     leaves the cores to Taichi's physics and camera, and in the update the cores (over the
-    ranks), at most 2 with a depth image."""
-    cores = max(1, (os.cpu_count() or 1) // max(1, world_size))
+    ranks), at most 2 with a depth image. The cores are shared by the processes on this machine:
+    LOCAL_WORLD_SIZE of them where it is set (torchrun, or several runs side by side, as Taichi's
+    threads are: backend.default_threads), else the world_size ranks."""
+    local = int(os.environ.get("LOCAL_WORLD_SIZE", "0") or 0)
+    cores = max(1, (os.cpu_count() or 1) // max(1, local or world_size))
     if setting == 0:
         return (1, min(2, cores)) if vision else (1, cores)
     return setting, setting
