@@ -46,6 +46,13 @@ class CascadeGains:
     """Largest upward acceleration asked for, in g (the thrust's range is about 0.7 to 1.8 W)."""
     max_sink_g: float = 0.3
     """Largest downward acceleration asked for, in g."""
+    acceleration_feedforward: float = 0.0
+    """The share of the reference's acceleration ahead added to the position loop's (0: the PD
+    with velocity feed-forward alone; 1: the full feed-forward of a trajectory-tracking multirotor
+    controller, Mellinger & Kumar 2011)."""
+    feedforward_window_s: float = 0.02
+    """The reference's acceleration ahead is its positions' second difference over this window
+    from now (tracking_controller.py; two samples of the 100 Hz flydra tracks)."""
 
     def second_order(self, hz: float, damping: float) -> tuple[float, float]:
         """(w^2 in 1/s^2, 2 zeta w in 1/s) of a loop at hz with damping ratio `damping`: the

@@ -139,7 +139,8 @@ class TrackingController:
         self.integral += e_p * dt[:, None]
         v_b = torch.einsum("nji,nj->ni", r, v - env.sim.wind.double().to(self.device))
         moving = torch.einsum("nij,nj->ni", self.velocity_derivatives, v_b)  # (N, 6) wrench of the motion
-        force = self._wanted_force(e_p, env.target_velocity().to(self.device) - v) \
+        e_v = env.target_velocity().to(self.device) - v
+        force = self._wanted_force(e_p, e_v, self._acceleration_ahead()) \
             - torch.einsum("nij,nj->ni", r, moving[:, :3])
         r_des = attitude.desired_rotation(force, attitude.heading(r, self.frame), self.frame)
         thrust = (force * torch.einsum("nij,nj->ni", r, self.frame[..., 2])).sum(-1)
@@ -169,11 +170,37 @@ class TrackingController:
         last["step"], last["rotation"], last["position"] = step.clone(), r, p
         return r, p, v, w
 
-    def _wanted_force(self, e_p: torch.Tensor, e_v: torch.Tensor) -> torch.Tensor:
-        """(N, 3) N world: m (g z + a), a the position loop's acceleration within its limits."""
+    def _acceleration_ahead(self) -> torch.Tensor | None:
+        """(N, 3) m/s^2 world: acceleration_feedforward x the reference's acceleration over the
+        feedforward_window_s from now, the second difference of its positions at now, m and 2m
+        control steps ahead (2m periods the window, m >= 1): the acceleration m steps ahead, a
+        lead against the commands' latch. Positions, not velocities: the real references are
+        linear between their 100 Hz samples, so the velocity of a control interval jumps at each
+        sample, but their positions lie within a h^2 / 8 of the smooth path. None when the share
+        is 0."""
+        g, env = self.gains, self.env
+        if not g.acceleration_feedforward:
+            return None
+        period = env.period.double().to(self.device)
+        m = torch.clamp(torch.round(g.feedforward_window_s / (2 * period)), min=1).long()
+        rows, targets = torch.arange(env.num_envs, device=self.device), env.targets.to(self.device)
+        k = env.steps.to(self.device)
+
+        def at(j):
+            return targets[rows, torch.clamp(j, max=env.t_max)]
+
+        second = at(k + 2 * m) - 2 * at(k + m) + at(k)
+        return g.acceleration_feedforward * second / ((m * period) ** 2)[:, None]
+
+    def _wanted_force(self, e_p: torch.Tensor, e_v: torch.Tensor,
+                      a_ff: torch.Tensor | None = None) -> torch.Tensor:
+        """(N, 3) N world: m (g z + a), a the position loop's acceleration (with the reference's
+        acceleration a_ff (N, 3) m/s^2 ahead, if given) within its limits."""
         g, grav = self.gains, self.env.sim.gravity
         a = (self.k_p[:, None] * e_p + self.k_i[:, None] * self.integral + self.c_p[:, None] * e_v) \
             / self.mass[:, None]
+        if a_ff is not None:
+            a = a + a_ff
         top = grav * math.tan(math.radians(g.max_tilt_deg))
         a_h = a[:, :2] * (top / a[:, :2].norm(dim=-1, keepdim=True).clamp(min=top))
         a_z = a[:, 2].clamp(-g.max_sink_g * grav, g.max_climb_g * grav)
