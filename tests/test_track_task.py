@@ -220,6 +220,17 @@ def test_eval_flies_the_hand_written_baseline_in_the_checkpoints_env(tmp_path, c
         assert res["controller"] == name and res["tracking"]["episodes_scored"] == 2
         flown[name] = res["tracking"]["reference_time_flown_fraction"]
     assert flown["tracking"] > 0.9 and flown["trim"] < 0.5
+    residual = tmp_path / "residual"  # a residual policy's env: the controller alone, not on top of its base
+    assert main(["train", "--task", "track", "--species", "drosophila", "--num-envs", "2",
+                 "--total-timesteps", "16", "--num-steps", "8", "--run-dir", str(residual), "--no-progress",
+                 "--set", f"env.trajectory={json.dumps(str(csv))}",
+                 "--set", 'env.action={"term": "extended", "residual": "tracking"}',
+                 "--set", 'env.simulation.control_wingbeats={"drosophila": 1.0}', "--json"]) == 0
+    capsys.readouterr()
+    for name in ("tracking", "trim"):
+        assert main(["eval", str(residual), "--episodes", "2", "--json", "--controller", name]) == 0
+        res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert res["tracking"]["reference_time_flown_fraction"] == flown[name], name
 
 
 def test_a_zero_residual_flies_as_the_controller_alone_and_resumes_exactly(tmp_path, f32):

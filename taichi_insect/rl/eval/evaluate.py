@@ -166,9 +166,13 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
     copies the first episodes for a video (it reads the env only: the metrics do not change).
     controller: fly a non-learned controller (CONTROLLERS: "tracking", the hand-written cascade of
     rl/baselines; "trim", the constant trim) in the checkpoint's env instead of its policy, scored
-    the same way (returns under the checkpoint's reward weights): the floor the policy must beat."""
+    the same way (returns under the checkpoint's reward weights): the floor the policy must beat.
+    A residual policy's env (`action.residual`) is flown with its base controller off, so that the
+    named controller commands the wings itself (not as a correction on top of the base)."""
     t0 = time.perf_counter()
     overrides = _held_out_order(path, task, overrides)
+    if controller is not None:
+        overrides = {**overrides, "action": {**(overrides.get("action") or {}), "residual": ""}}
     env, data = load_env(path, task, allow_species_mismatch=allow_species_mismatch, num_envs=int(episodes),
                          seed=int(seed), **overrides)
     policy = Policy.load(path, env, data)
