@@ -109,8 +109,8 @@ def test_the_extended_actions_are_required(f32):
 
 def test_the_acceleration_feedforward_is_the_references_acceleration_ahead(tmp_path, f32):
     """On a level circle flown at V and radius R the reference accelerates at V^2 / R toward the
-    centre: the feed-forward (share 1, 20 ms window) is that vector within the chord's error; with
-    share 0.5 half of it, and with the default 0 the controller asks for none."""
+    centre: the feed-forward (share 1, the default, 20 ms window) is that vector within the
+    chord's error; with share 0.5 half of it, and with 0 the controller asks for none."""
     from taichi_insect.rl.baselines import CascadeGains
     from taichi_insect.rl.env.config import EnvConfig
 
@@ -125,8 +125,8 @@ def test_the_acceleration_feedforward_is_the_references_acceleration_ahead(tmp_p
                                           task_options={"trajectory": str(tmp_path / "circle.csv")})
     env = InsectVectorEnv(cfg)
     env.reset(seed=3)
-    assert TrackingController(env)._acceleration_ahead() is None
-    a = TrackingController(env, CascadeGains(acceleration_feedforward=1.0))._acceleration_ahead()
+    assert TrackingController(env, CascadeGains(acceleration_feedforward=0.0))._acceleration_ahead() is None
+    a = TrackingController(env)._acceleration_ahead()  # the default: the full feed-forward
     assert np.allclose(a.norm(dim=-1).numpy(), speed ** 2 / radius, rtol=0.03)
     v = env.target_velocity()
     assert float((a * v).sum(-1).abs().max()) < 0.1 * float(a.norm(dim=-1).min() * v.norm(dim=-1).min())

@@ -62,9 +62,13 @@ def fly(env, controller, seed: int) -> dict:
 
 
 def quantiles(x: torch.Tensor, scale: float = 1.0) -> dict:
-    """10th, 50th, 90th percentiles and the mean of per-insect values x (N,), times scale."""
-    q = torch.quantile(x.double() * scale, torch.tensor([0.1, 0.5, 0.9], dtype=torch.float64)).tolist()
-    return {"p10": q[0], "median": q[1], "p90": q[2], "mean": float(x.double().mean() * scale)}
+    """10th, 50th, 90th percentiles and the mean of the finite per-insect values x (N,), times
+    scale, and how many there are (an episode that ended before its second half has no
+    second-half error: NaN, left out, never 0)."""
+    x = x.double() * scale
+    q = torch.nanquantile(x, torch.tensor([0.1, 0.5, 0.9], dtype=torch.float64)).tolist()
+    return {"p10": q[0], "median": q[1], "p90": q[2], "mean": float(x.nanmean()),
+            "count": int(torch.isfinite(x).sum())}
 
 
 def hover_figures(flight: dict) -> dict:

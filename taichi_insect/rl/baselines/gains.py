@@ -40,16 +40,18 @@ class CascadeGains:
     lateral_compensation: float = 0.0
     """The same for the side force and the rolling and yawing moments (Fy, Mx, Mz rows; the
     sideslip's restoring roll is left to act, measured better than cancelled)."""
-    max_tilt_deg: float = 35.0
-    """Largest tilt of the thrust from the vertical that the position loop may ask for."""
-    max_climb_g: float = 0.5
-    """Largest upward acceleration asked for, in g (the thrust's range is about 0.7 to 1.8 W)."""
-    max_sink_g: float = 0.3
-    """Largest downward acceleration asked for, in g."""
-    acceleration_feedforward: float = 0.0
-    """The share of the reference's acceleration ahead added to the position loop's (0: the PD
-    with velocity feed-forward alone; 1: the full feed-forward of a trajectory-tracking multirotor
-    controller, Mellinger & Kumar 2011)."""
+    max_tilt_deg: float = 50.0
+    """Largest tilt of the thrust from the vertical that the position loop may ask for (35 deg
+    before the feed-forward below; docs/training.md)."""
+    max_climb_g: float = 0.8
+    """Largest upward acceleration asked for, in g (the thrust's range is about 0.7 to 1.8 W;
+    0.5 before the feed-forward)."""
+    max_sink_g: float = 0.6
+    """Largest downward acceleration asked for, in g (0.3 before the feed-forward)."""
+    acceleration_feedforward: float = 1.0
+    """The share of the reference's acceleration ahead added to the position loop's (1: the full
+    feed-forward of a trajectory-tracking multirotor controller, Mellinger & Kumar 2011; 0: the PD
+    with velocity feed-forward alone, the baseline before; docs/training.md)."""
     feedforward_window_s: float = 0.02
     """The reference's acceleration ahead is its positions' second difference over this window
     from now (tracking_controller.py; two samples of the 100 Hz flydra tracks)."""
