@@ -6,9 +6,10 @@ Each control step, per insect (world frame z up; body frame x forward, y left, z
    F = m (g z + a), a = (k_p e + k_i int e dt + c_p (v_ref - v)) / m + s a_ref (m/s^2, world),
    e = p_ref - p (m), v_ref the reference's velocity (a velocity feed-forward), a_ref its
    acceleration just ahead (the acceleration feed-forward, share s = acceleration_feedforward);
-   a is limited to a tilt of max_tilt_deg and to max_climb_g, max_sink_g. The force the body's motion through the air
-   already gives (the measured velocity derivatives D_v: drag, flapping counter-force) is taken
-   off: the wings are asked for F - R D_Fv v_b (longitudinal_compensation, lateral_compensation).
+   a is limited to a tilt of max_tilt_deg and to max_climb_g, max_sink_g. The force the body's
+   motion through the air already gives (the measured velocity derivatives D_v: drag, flapping
+   counter-force) is taken off: the wings are asked for F - R D_Fv v_b (longitudinal_compensation,
+   lateral_compensation).
 2. Attitude: the desired attitude points the trim's thrust axis along that force, at the current
    heading (attitude.py); the thrust asked for is the force projected on the current thrust axis.
 3. Tilt loop (PD): the torque about the thrust frame's tilt axes t1, t2 is
