@@ -142,6 +142,15 @@ def _held_out_order(path, task, overrides: dict) -> dict:
     return {**overrides, "task_options": {**TRACK_EVAL_OPTIONS, **given}}
 
 
+def _without_residual(overrides: dict, controller: str | None) -> dict:
+    """The env overrides with a named controller: a residual policy's env (`action.residual`) is
+    flown with its base controller off, so that the controller commands the wings itself, not as
+    a correction on top of the base."""
+    if controller is None:
+        return overrides
+    return {**overrides, "action": {**(overrides.get("action") or {}), "residual": ""}}
+
+
 CONTROLLERS = ("tracking", "trim")
 """The non-learned controllers `evaluate(controller=...)` flies (rl/baselines)."""
 
@@ -165,14 +174,10 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
     progress: a bar over the control steps flown. recorder: an episode_video.EpisodeRecorder that
     copies the first episodes for a video (it reads the env only: the metrics do not change).
     controller: fly a non-learned controller (CONTROLLERS: "tracking", the hand-written cascade of
-    rl/baselines; "trim", the constant trim) in the checkpoint's env instead of its policy, scored
-    the same way (returns under the checkpoint's reward weights): the floor the policy must beat.
-    A residual policy's env (`action.residual`) is flown with its base controller off, so that the
-    named controller commands the wings itself (not as a correction on top of the base)."""
+    rl/baselines; "trim", the constant trim) in the checkpoint's env (_without_residual), scored
+    the same way (under the checkpoint's reward weights): the floor the policy must beat."""
     t0 = time.perf_counter()
-    overrides = _held_out_order(path, task, overrides)
-    if controller is not None:
-        overrides = {**overrides, "action": {**(overrides.get("action") or {}), "residual": ""}}
+    overrides = _without_residual(_held_out_order(path, task, overrides), controller)
     env, data = load_env(path, task, allow_species_mismatch=allow_species_mismatch, num_envs=int(episodes),
                          seed=int(seed), **overrides)
     policy = Policy.load(path, env, data)
