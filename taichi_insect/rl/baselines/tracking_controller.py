@@ -183,16 +183,10 @@ class TrackingController:
         g, env = self.gains, self.env
         if not g.acceleration_feedforward:
             return None
-        period = env.period.double().to(self.device)
+        period = env.period.double()
         m = torch.clamp(torch.round(g.feedforward_window_s / (2 * period)), min=1).long()
-        rows, targets = torch.arange(env.num_envs, device=self.device), env.targets.to(self.device)
-        k = env.steps.to(self.device)
-
-        def at(j):
-            return targets[rows, torch.clamp(j, max=env.t_max)]
-
-        second = at(k + 2 * m) - 2 * at(k + m) + at(k)
-        return g.acceleration_feedforward * second / ((m * period) ** 2)[:, None]
+        second = env.target_ahead(2 * m) - 2 * env.target_ahead(m) + env.target_ahead(0)
+        return (g.acceleration_feedforward * second / ((m * period) ** 2)[:, None]).to(self.device)
 
     def _wanted_force(self, e_p: torch.Tensor, e_v: torch.Tensor,
                       a_ff: torch.Tensor | None = None) -> torch.Tensor:

@@ -55,7 +55,12 @@ class EnvQueries:
         return self._target()
 
     def _target(self) -> torch.Tensor:
-        k = torch.clamp(self.steps, max=self.t_max)
+        return self.target_ahead(0)
+
+    def target_ahead(self, n) -> torch.Tensor:
+        """(N, 3) float64 world m: each insect's target n control steps ahead (an int, or (N,) int64
+        per insect), held at the time limit's."""
+        k = torch.clamp(self.steps + n, max=self.t_max)
         return self.targets[torch.arange(self.num_envs, device=self.device), k]
 
     def body_length_m(self) -> torch.Tensor:

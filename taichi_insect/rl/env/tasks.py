@@ -257,6 +257,17 @@ class Turn(FollowTask):
         return out
 
 
+class References(list):
+    """The `track` task's prepared references of one env (a list of trajectories), with the hard-start
+    table of each track_min_s (Track.hard_starts) built the first time a reset asks for it."""
+
+    def table(self, min_s: float) -> tuple:
+        tables = self.__dict__.setdefault("_tables", {})
+        if min_s not in tables:
+            tables[min_s] = Track.hard_starts(self, min_s)
+        return tables[min_s]
+
+
 class Track(FollowTask):
     """A reference trajectory: the species' CSV (`task_options.trajectory`, or the built-in
     synthetic one), or one of the real flight segments of DATASET:SPLIT (trajectories.py), picked
@@ -282,10 +293,10 @@ class Track(FollowTask):
 
     def prepare(self, config, species):
         if trajectories.is_real(config.task_options.trajectory):
-            segments = trajectories.real_flight_segments(config.task_options.trajectory)
+            segments = References(trajectories.real_flight_segments(config.task_options.trajectory))
             return {s.name: segments for s in species}
-        return {s.name: [trajectories.load_trajectory(config.task_options.trajectory
-                                                      or trajectories.builtin_trajectory(s.name))]
+        return {s.name: References([trajectories.load_trajectory(config.task_options.trajectory
+                                                                 or trajectories.builtin_trajectory(s.name))])
                 for s in species}
 
     def windows(self, data, config, species_names, u, sel) -> list:
@@ -325,13 +336,10 @@ class Track(FollowTask):
         return np.concatenate(index), np.concatenate(start), np.cumsum(np.concatenate(weight))
 
     def hard_start(self, refs: list, min_s: float, u: float) -> tuple:
-        """(reference, start time s): the start sample of hard_starts(refs, min_s) at uniform u; kept
-        per reference list (the task's prepared data, fixed for an env's life)."""
-        key = (id(refs), min_s)
-        cache = self.__dict__.setdefault("_hard_starts", {})
-        if key not in cache or cache[key][0] is not refs:
-            cache[key] = (refs, self.hard_starts(refs, min_s))
-        index, start, cumulative = cache[key][1]
+        """(reference, start time s): the start sample of hard_starts(refs, min_s) at uniform u (the
+        table kept with the task's prepared References, fixed for an env's life)."""
+        index, start, cumulative = refs.table(min_s) if isinstance(refs, References) \
+            else self.hard_starts(refs, min_s)
         j = min(int(np.searchsorted(cumulative, u * cumulative[-1], side="right")), len(index) - 1)
         return refs[int(index[j])], float(start[j])
 
