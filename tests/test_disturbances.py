@@ -313,3 +313,31 @@ def test_an_eval_override_of_a_section_merges_into_the_checkpoints_section(f32, 
     assert env.config.simulation.control_wingbeats == {"hoverfly": 1.0}
     assert env.config.simulation.latches_per_wingbeat == {"hoverfly": 2}
     assert env.config.rewards == {"alive": 1.0}  # the reward table is not a section: replaced whole
+
+
+def spawned_velocity(wind, speed_m_s, steps=0):
+    """(N, 3) world m/s: the hoverflies' velocity after a goal env's reset (and `steps` trim steps)
+    in the wind table `wind`, spawned in level flight at speed_m_s (0: at rest)."""
+    events = {"spawn_speed_m_s": {"hoverfly": speed_m_s}} if speed_m_s else {}
+    cfg = EnvConfig(task="goal", num_envs=4, species=("hoverfly",)).replace(
+        simulation={"wind": wind}, events=events)
+    env = InsectVectorEnv(cfg)
+    env.reset(seed=3)
+    for _ in range(steps):
+        env.step(trim_actions(env))
+    return env.sim.velocity.double().numpy()
+
+
+def test_an_insect_spawned_in_level_flight_flies_its_trim_speed_through_the_air(f32):
+    """spawn_speed_m_s is an airspeed (the trim it spawns at is the trim through the air): in a
+    uniform wind W an insect spawned in level flight moves over the ground at W plus what it has in
+    still air, at the reset and after a control step (Galilean invariance, to float32 rounding);
+    one spawned at rest stays at rest over the ground."""
+    wind_m_s = np.array([0.3, -0.2, 0.05])
+    uniform = {"kind": "uniform", "velocity_m_s": wind_m_s.tolist()}
+    for steps in (0, 1):
+        still = spawned_velocity(None, 0.5, steps)
+        windy = spawned_velocity(uniform, 0.5, steps)
+        assert np.abs(np.linalg.norm(still[:, :2], axis=1) - 0.5).max() < (1e-6 if steps == 0 else 0.2)
+        assert np.abs(windy - wind_m_s - still).max() < 1e-4
+    assert np.abs(spawned_velocity(uniform, 0.0)).max() == 0.0

@@ -229,8 +229,9 @@ class EventConfig(Section):
     spawn_speed_m_s: dict = field(default_factory=dict)
     """Spawn speed per species (m/s; others: 0, at rest): level flight along the spawn heading, at
     the body pitch and wingbeat frequency (within the species' range) of the full trim at that
-    speed (trim.solve; physics v2). For insects that cannot hover (the Morpho trims in range only
-    from about 0.7 m/s on physics v2). Our option, not the paper's."""
+    speed (trim.solve; physics v2), an airspeed: in wind the insect moves with the air at the spawn
+    plus this speed (world.carry_in_flight_spawns). For insects that cannot hover (the Morpho trims
+    in range only from about 0.7 m/s on physics v2). Our option, not the paper's."""
     push_peak_deg: dict = field(default_factory=dict)
     """The `push` event (pushes.py): the axes pushed (roll, pitch, yaw) and each one's largest peak
     (deg, in (0, 170]), the attitude error a pulse of one wingbeat would reach with the wingbeat

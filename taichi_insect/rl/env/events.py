@@ -9,12 +9,14 @@ order of `TERMS`:
   height above it), yaw uniform in +-0.25 rad where the task turns it (else facing +x), the
   wingbeat at a random phase; at rest with the hover trim's body pitch where solved (else the
   species' flight pitch), or, with spawn_speed_m_s, in level flight along the heading at the
-  trim of that speed (its pitch, and its frequency within the species' range, on both sides);
+  trim of that speed (its pitch, and its frequency within the species' range, on both sides),
+  through the air (the wind event adds the air's velocity at the spawn);
   or with the yaw and velocity the task gives (`track`: its reference's at the start).
 - targets: the task's targets over the episode (tasks.py) from the start point, and the
   episode's time limit (`max_steps`): the configured one (`limit_steps`), or the task's own
   (`track`: to its reference's end).
-- wind: new random parameters of the world's wind field for the reset insects (world.py).
+- wind: new random parameters of the world's wind field for the reset insects, and the air's
+  velocity added to those spawned in level flight (world.py).
 - reset: the episode's bookkeeping: the step counter (on the first reset a random part of
   the first half of the episode, to desynchronise the batch), the dynamics estimates, the
   arrival flag and the episode count.

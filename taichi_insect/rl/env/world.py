@@ -7,7 +7,8 @@ physics, `blow` samples it at every insect's centre of mass at the insect's time
 (Simulator.set_air), which carries them over the wings and the control interval to first order
 (kernels/coupled.py). The reset event `wind` redraws the field's random parameters (a turbulence's
 modes and mean direction, a gust's start time) of the insects being reset, from their seeds and
-episodes (the draw depends on nothing else). Still air costs nothing: the air is left at zero.
+episodes (the draw depends on nothing else), and carries insects spawned in level flight with the
+air (their trim speed is an airspeed). Still air costs nothing: the air is left at zero.
 """
 
 from __future__ import annotations
@@ -51,7 +52,23 @@ def redraw(env, d):
     sample = env.wind.sample(env.sim.position.detach().double().cpu(), env.sim.time.detach().double().cpu())
     rows = torch.cat([sample.velocity, sample.gradient.reshape(-1, 9), sample.rate], 1)
     env.sim.air[d.idx] = rows.to(env.sim.air)[d.idx.to(env.sim.air.device)]
+    carry_in_flight_spawns(env, d, sample.velocity)
     env.sim.settle_wake(d.idx)
+
+
+def carry_in_flight_spawns(env, d, air_velocity):
+    """Insects spawned in level flight (events.spawn_speed_m_s > 0) fly at their trim speed through
+    the air, not over the ground: add the air's velocity at the spawn (air_velocity (N, 3) world
+    m/s) to theirs. An insect spawned at rest stays at rest over the ground; a task's own spawn
+    motion (`track`: the reference's ground velocity) is kept as it is."""
+    if env.task.spawn_motion(d.target, d.yaw) is not None:
+        return
+    flying = torch.as_tensor(env.spawn.speed[d.sel] > 0)
+    if not flying.any():
+        return
+    rows = d.idx[flying.to(d.idx.device)]
+    velocity = env.sim.velocity
+    velocity[rows] = velocity[rows] + air_velocity.to(velocity)[rows.to(air_velocity.device)]
 
 
 def state_dict(env) -> dict:
