@@ -341,3 +341,25 @@ def test_an_insect_spawned_in_level_flight_flies_its_trim_speed_through_the_air(
         assert np.abs(np.linalg.norm(still[:, :2], axis=1) - 0.5).max() < (1e-6 if steps == 0 else 0.2)
         assert np.abs(windy - wind_m_s - still).max() < 1e-4
     assert np.abs(spawned_velocity(uniform, 0.0)).max() == 0.0
+
+
+def test_the_airspeed_term_is_the_velocity_through_the_air_in_body_axes(f32):
+    """`airspeed` reads R^T (v - u): the ground velocity in still air, and less the wind (in body
+    axes) in a uniform wind, after a reset and after a step."""
+    from taichi_insect.rl.env.body_frame import rotate_into_body
+
+    wind_m_s = [0.3, -0.2, 0.05]
+    for wind in (None, {"kind": "uniform", "velocity_m_s": wind_m_s}):
+        cfg = EnvConfig(task="goal", num_envs=3, species=("hoverfly",)).replace(
+            simulation={"wind": wind}, events={"spawn_speed_m_s": {"hoverfly": 0.5}},
+            observation={"state": ["velocity", "airspeed"]})
+        env = InsectVectorEnv(cfg)
+        obs, _ = env.reset(seed=1)
+        for _ in range(2):
+            q = env.sim.quaternion.double()
+            air = torch.zeros(3, dtype=torch.float64) if wind is None else torch.tensor(wind_m_s).double()
+            expected = rotate_into_body(q, env.sim.velocity.double() - air)
+            state = torch.as_tensor(obs["state"]).double()
+            assert torch.allclose(state[:, 3:6], expected, atol=1e-5)
+            assert (wind is None) == torch.allclose(state[:, :3], state[:, 3:6], atol=1e-5)
+            obs, *_ = env.step(trim_actions(env))

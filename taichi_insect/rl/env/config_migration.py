@@ -40,6 +40,7 @@ FLAT_SWITCHES = {
     "observe_phase": ("observation", "state", ("phase",), False),
     "observe_time": ("observation", "state", ("time_left",), False),
     "observe_target_velocity": ("observation", "state", ("target_velocity",), False),
+    "observe_airspeed": ("observation", "state", ("airspeed",), False),
     "paper_state": ("observation", "state", ("angular_velocity", "commands"), True),
     "end_at_target": ("termination", "terms", ("arrival",), False),
 }

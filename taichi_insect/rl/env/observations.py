@@ -35,6 +35,10 @@ own key. The terms (frames: body = the insect's, world = the scene's):
   / R, relative velocity (world, in body axes) / the species' top speed, and a flag 1; a slot
   without one reads (1, 0, 0, 0, 0, 0, 0), R ahead at rest with flag 0, as does every slot of an
   insect alone (simulation.insects_per_world = 1). Ours (insect_world.py).
+- airspeed (3, m/s, body): the body's velocity through the air at its centre of mass, v - u
+  with u the wind field's velocity there now (world.py; v in still air). Flies sense the airflow
+  with their antennae and use it in flight (Fuller, Straw, Peek, Murray & Dickinson 2014, PNAS
+  111:E1182); the ground velocity alone cannot tell a head wind from a slow flight. Ours.
 - depth (image, (N, 1, H, W) in [0, 1], 1 = nothing within range): the depth camera's
   image, rendered in place; on when the env's vision is. When insects share worlds (the env's
   `insect_grid`, rebuilt at the insects' current positions) it shows the other present insects
@@ -138,6 +142,14 @@ def neighbours(env, f: BodyFrame) -> torch.Tensor:
     return insect_world.neighbour_features(env)
 
 
+def airspeed(env, f: BodyFrame) -> torch.Tensor:
+    v = env.sim.velocity.double()
+    if env.wind.nonzero:
+        air = env.wind.sample(env.sim.position.detach().double().cpu(), env.sim.time.detach().double().cpu())
+        v = v - air.velocity.to(v)
+    return rotate_into_body(f.q, v, f.r)
+
+
 def depth(env, f: BodyFrame) -> None:
     """Renders the image; with an insect grid (insects sharing worlds) the other insects show too."""
     env.camera.render_pose(env.sim.state, mask=f.render_mask, insects=getattr(env, "insect_grid", None))
@@ -168,6 +180,7 @@ TERMS = {t.name: t for t in (
     ObservationTerm("attitude_error", lambda env: 3, attitude_error),
     ObservationTerm("neighbours", lambda env: 7 * env.config.observation.neighbours, neighbours),
     ObservationTerm("reference_ahead", lambda env: 6 * env.config.task_options.track_ahead, reference_ahead),
+    ObservationTerm("airspeed", lambda env: 3, airspeed),
     ObservationTerm("depth", lambda env: 0, depth, image=True),
 )}
 PAPER_STATE = tuple(n for n, t in TERMS.items() if t.paper)
