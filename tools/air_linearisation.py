@@ -40,7 +40,21 @@ def exact_air(field, time0):
     return air
 
 
-def measure(name: str, wind: dict, insects: int, physics: str = "v2") -> dict:
+def fields(wind: dict, insects: int, fit_radius_m: float) -> tuple:
+    """(the field the linear model is handed, the field itself): the same draws; with air_fit
+    "wing" the first fits over a ball of fit_radius_m, the second is sampled exactly per element."""
+    exact_wind = dict(wind, air_fit="centre") if wind.get("kind") == "turbulence" else wind
+    out = []
+    for w in (wind, exact_wind):
+        f = build_wind(w, insects)
+        f.redraw(torch.arange(insects), torch.arange(insects) + 101, torch.zeros(insects, dtype=torch.int64))
+        if getattr(f, "air_fit", "centre") == "wing":
+            f.set_fit_radius(fit_radius_m)
+        out.append(f)
+    return tuple(out)
+
+
+def measure(name: str, wind: dict, insects: int, physics: str = "v2", fit_radius_factor: float = 1.0) -> dict:
     path = str(species_for_physics(name, physics))
     sim = Simulator([path], np.zeros(insects, int), control_wingbeats=1.0, precision="f64", arch="cpu")
     freq, offset, pitch = trim_command(path, "full", "fourier", physics)
@@ -49,15 +63,14 @@ def measure(name: str, wind: dict, insects: int, physics: str = "v2") -> dict:
               frequency=np.full((insects, 2), freq), position=g.uniform(-0.5, 0.5, (insects, 3)),
               phase=np.zeros(insects))
     trim.set_stroke_offset(sim, np.full(insects, offset))
-    field = build_wind(wind, insects)
-    field.redraw(torch.arange(insects), torch.arange(insects) + 101, torch.zeros(insects, dtype=torch.int64))
+    field, exact_field = fields(wind, insects, fit_radius_factor * sim.species[0].wing_pairs[0].length_m)
     st, wb, diag = sim.numpy_state()
     s = field.sample(torch.as_tensor(st[:, :3]), sim.time)
     rows = np.concatenate([s.velocity.numpy(), s.gradient.numpy().reshape(insects, 9), s.rate.numpy()], 1)
     args = (st, wb, diag, sim.species_id.numpy(), sim.free.numpy(), sim.table)
     kw = dict(external=np.zeros((insects, 6)), variant=sim.variant, model=sim.model_id, gravity=sim.gravity)
     linear = reference_coupled.step(*args, rows, **kw)[2]
-    exact = reference_coupled.step(*args, rows, element_air=exact_air(field, sim.time.numpy()), **kw)[2]
+    exact = reference_coupled.step(*args, rows, element_air=exact_air(exact_field, sim.time.numpy()), **kw)[2]
     still = reference_coupled.step(*args, np.zeros(3), **kw)[2]
     sp = sim.species[0]
     weight = sp.mass_kg * GRAVITY
@@ -78,10 +91,13 @@ def main():
     ap.add_argument("--insects", type=int, default=8)
     ap.add_argument("--wind", default='{"kind": "turbulence"}', help="a wind table as JSON (docs/wind.md)")
     ap.add_argument("--species", default="hoverfly,drosophila,bumblebee,morpho")
+    ap.add_argument("--fit-radius-factor", type=float, default=1.0,
+                    help='with a turbulence of air_fit "wing": the ball radius over the wing length')
     args = ap.parse_args()
     wind = json.loads(args.wind)
-    out = {"wind": wind, "insects": args.insects,
-           "species": {s: measure(s, wind, args.insects) for s in args.species.split(",")}}
+    out = {"wind": wind, "insects": args.insects, "fit_radius_factor": args.fit_radius_factor,
+           "species": {s: measure(s, wind, args.insects, fit_radius_factor=args.fit_radius_factor)
+                       for s in args.species.split(",")}}
     print(json.dumps(out, indent=1))
 
 

@@ -31,6 +31,7 @@ import torch
 
 from taichi_insect.wind import config_values as cv
 from taichi_insect.wind import von_karman_spectrum as spectrum
+from taichi_insect.wind.ball_average import ball_fit_factors
 from taichi_insect.wind.counter_random import (
     field_streams,
     horizontal_directions,
@@ -42,7 +43,8 @@ from taichi_insect.wind.field import F64, WindField, WindSample, as_points
 from taichi_insect.wind.fourier_modes import modes_velocity_and_gradient
 from taichi_insect.wind.uniform import MAX_SPEED_M_S
 
-KEYS = {"length_scale_m", "intensity", "mean_speed_m_s", "mean_direction", "modes", "min_wavelength_m"}
+KEYS = {"length_scale_m", "intensity", "mean_speed_m_s", "mean_direction", "modes", "min_wavelength_m",
+        "air_fit"}
 DEFAULTS = {
     "length_scale_m": 0.1,  # the issue's default (an insect-scale estimate, see the module docstring)
     "intensity": 0.3,  # sigma / mean speed, the issue's default
@@ -50,7 +52,12 @@ DEFAULTS = {
     "mean_direction": "random_horizontal",
     "modes": 64,
     "min_wavelength_m": 0.02,  # a choice: of the order of an insect's wing span
+    "air_fit": "centre",
 }
+AIR_FITS = ("centre", "wing")
+"""What `sample` hands the first-order air model: "centre", the field's value and gradient at the
+insect's centre; "wing", their least-squares linear fit over a ball of the insect's wing length
+(ball_average.py; the env sets each insect's radius, `set_fit_radius`)."""
 MAX_MODES = 4096
 
 
@@ -62,10 +69,14 @@ class Turbulence(WindField):
     state_names = ("mean_velocity", "wavevector", "cos_amplitude", "sin_amplitude")
 
     def __init__(self, num_insects: int, length_scale_m: float, intensity: float, mean_speed_m_s: float,
-                 mean_direction=None, modes: int = 64, min_wavelength_m: float = 0.02, stream: int = 0):
+                 mean_direction=None, modes: int = 64, min_wavelength_m: float = 0.02, stream: int = 0,
+                 air_fit: str = "centre"):
         """mean_direction: None for a direction per insect uniform in the horizontal plane, else a
-        (3,) unit vector, world."""
+        (3,) unit vector, world. air_fit: one of AIR_FITS."""
         super().__init__(num_insects, stream)
+        self.air_fit = air_fit
+        self.fit_radius_m = torch.zeros(num_insects, dtype=F64)
+        """(N,) m: each insect's least-squares ball (0: the value and gradient at the centre)."""
         self.length_scale_m = length_scale_m
         self.mean_speed_m_s = mean_speed_m_s
         self.sigma_m_s = intensity * mean_speed_m_s
@@ -98,14 +109,30 @@ class Turbulence(WindField):
         """(N, P, 3) m: points x - U t of the frozen pattern for positions (N, P, 3) m, times (N,) s."""
         return position - self.mean_velocity[:, None, :] * time_s[:, None, None]
 
+    def set_fit_radius(self, radius_m) -> None:
+        """Each insect's least-squares ball: radius_m a number or (N,) m, finite and >= 0 (0: the
+        value and gradient at the centre). Not part of the state: the env sets it from the species."""
+        r = torch.as_tensor(radius_m, dtype=F64).expand(self.num_insects).clone()
+        if not bool(torch.isfinite(r).all()) or bool((r < 0).any()):
+            raise ValueError(f"turbulence fit radius must be finite and >= 0 m; got {radius_m!r:.80}")
+        self.fit_radius_m = r
+
     def sample(self, position: torch.Tensor, time_s: torch.Tensor) -> WindSample:
         position, time_s = as_points(position, time_s, self.num_insects)
         points = self.fluctuation_points(position[:, None, :], time_s)
-        velocity, gradient = modes_velocity_and_gradient(points, self.wavevector, self.cos_amplitude,
-                                                         self.sin_amplitude)
-        velocity, gradient = velocity[:, 0], gradient[:, 0]
-        rate = -torch.einsum("nij,nj->ni", gradient, self.mean_velocity)
-        return WindSample(self.mean_velocity + velocity, gradient, rate)
+        k, a, b = self.wavevector, self.cos_amplitude, self.sin_amplitude
+        if not bool((self.fit_radius_m > 0).any()):
+            velocity, gradient = modes_velocity_and_gradient(points, k, a, b)
+            velocity, gradient = velocity[:, 0], gradient[:, 0]
+            rate = -torch.einsum("nij,nj->ni", gradient, self.mean_velocity)
+            return WindSample(self.mean_velocity + velocity, gradient, rate)
+        # the ball fit: value (and so the rate, its time derivative) x A(kR), gradient x B(kR)
+        fa, fb = ball_fit_factors(k.norm(dim=-1) * self.fit_radius_m[:, None])
+        fa, fb = fa[..., None], fb[..., None]
+        velocity, value_gradient = modes_velocity_and_gradient(points, k, a * fa, b * fa)
+        _, gradient = modes_velocity_and_gradient(points, k, a * fb, b * fb)
+        rate = -torch.einsum("nij,nj->ni", value_gradient[:, 0], self.mean_velocity)
+        return WindSample(self.mean_velocity + velocity[:, 0], gradient[:, 0], rate)
 
 
 def from_config(config: dict, num_insects: int, stream: int = 0) -> Turbulence:
@@ -127,4 +154,6 @@ def from_config(config: dict, num_insects: int, stream: int = 0) -> Turbulence:
     else:
         unit = cv.vector(config, "mean_direction", None, 3, 1e6, kind, nonzero=True)
         unit = unit / float((unit ** 2).sum() ** 0.5)
-    return Turbulence(num_insects, length, intensity, speed, unit, modes, cutoff, stream=stream)
+    air_fit = cv.choice(config, "air_fit", DEFAULTS["air_fit"], AIR_FITS, kind)
+    return Turbulence(num_insects, length, intensity, speed, unit, modes, cutoff, stream=stream,
+                      air_fit=air_fit)

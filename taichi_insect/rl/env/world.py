@@ -25,9 +25,15 @@ def wind_config(config, scene) -> dict:
     return dict(getattr(scene, "wind", None) or {"kind": "still"})
 
 
-def build_field(config, scene, num_envs: int):
-    """The env's wind field (taichi_insect.wind.WindField) for its N insects."""
-    return build_wind(wind_config(config, scene), num_envs)
+def build_field(config, scene, num_envs: int, wing_length_m=None):
+    """The env's wind field (taichi_insect.wind.WindField) for its N insects; wing_length_m (N,) m:
+    each insect's wing length, the radius of the air's linear fit of a turbulence with air_fit =
+    "wing" (a part of a sum too)."""
+    field = build_wind(wind_config(config, scene), num_envs)
+    for part in getattr(field, "parts", [field]):
+        if getattr(part, "air_fit", "centre") == "wing":
+            part.set_fit_radius(torch.as_tensor(wing_length_m, dtype=torch.float64))
+    return field
 
 
 def blow(env):
