@@ -87,7 +87,8 @@ def test_the_env_fits_each_insects_air_over_its_own_wing(f32):
     from taichi_insect.rl.env.vector_env import InsectVectorEnv
 
     wind = {"kind": "sum", "parts": [{"kind": "turbulence", "air_fit": "wing"}, {"kind": "gust"}]}
-    cfg = EnvConfig(task="goal", num_envs=4, species=("hoverfly", "morpho")).replace(simulation={"wind": wind})
+    cfg = EnvConfig(task="goal", num_envs=4, species=("hoverfly", "morpho"))
+    cfg = cfg.replace(simulation={"wind": wind})
     env = InsectVectorEnv(cfg)
     wings = np.array([s.wing_pairs[0].length_m for s in env.sim.species])
     lengths = wings[env.sim.species_id.numpy()]
