@@ -93,6 +93,14 @@ def test_shipped_morpho_avoid_policy_crosses_the_pillars_to_its_target_point(f32
     assert res["kinematics"]["morpho"]["frequency_mean_hz"] == pytest.approx(8.5, abs=0.5)
 
 
+def test_shipped_hoverfly_clutter_policy_crosses_the_pillars_in_the_disturbed_world(f32):
+    """`hoverfly_avoid.pt`, the `hoverfly-clutter` preset's pillars policy, in the world it was
+    trained in (default turbulence, randomised body, delay, noisy senses; 20 s limit); measured
+    over 128 episodes of eval seed 6007 (policies README): 78.9 % success, 16.4 % collisions."""
+    res = evaluated("hoverfly_avoid.pt")
+    assert res["task"] == "avoid" and res["success_rate"] >= 0.5 and res["collision_rate"] <= 0.4, res
+
+
 # sha256 of the species files the v1 policies were trained with, as they stood at commit
 # 43e503d, now frozen in data/species/legacy/v1 (the earlier shipped policies, in the git history)
 V1_SPECIES_SHA256 = {
@@ -105,7 +113,7 @@ V1_SPECIES_SHA256 = {
 @pytest.mark.parametrize("name", ["hoverfly_goal_extended.pt", "hoverfly_avoid_extended.pt",
                                   "morpho_goal_extended.pt", "morpho_avoid_extended.pt",
                                   "hoverfly_recover.pt", "drosophila_recover.pt", "drosophila_track.pt",
-                                  "drosophila_track_residual.pt"])
+                                  "drosophila_track_residual.pt", "hoverfly_avoid.pt"])
 def test_shipped_policies_fly_the_physics_they_were_trained_on(name, f32):
     """Every shipped policy was trained on main's physics (v2) and records the sha256 of every
     species file it flew: they must be today's files, or the policy was trained on other physics
