@@ -77,7 +77,8 @@ def test_every_shipped_presets_stage_env_settings_migrate(path):
         assert EnvConfig().replace(**config.to_dict()) == config  # today's tables read back
         want = set(PAPER_STATE if flat.get("paper_state") else DEFAULT_STATE)
         want |= {n for k, n in (("observe_phase", "phase"), ("observe_time", "time_left"),
-                                ("observe_target_velocity", "target_velocity")) if flat.get(k)}
+                                ("observe_target_velocity", "target_velocity"),
+                                ("observe_airspeed", "airspeed")) if flat.get(k)}
         if "state" in flat.get("observation", {}):  # a section table names the terms itself
             want = set(flat["observation"]["state"])
         assert set(config.observation.state) == want
