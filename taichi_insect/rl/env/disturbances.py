@@ -18,9 +18,8 @@ def build(env):
     """The env's wind field, push setup and push buffers; env.tracks_attitude: the attitude error
     is needed (pushes, the attitude reward or the attitude_error observation)."""
     cfg = env.config
-    wings = [s.wing_pairs[0].length_m for s in env.sim.species]
-    env.wind = world.build_field(cfg, env.scene, env.num_envs,
-                                 [wings[i] for i in env.sim.species_id.cpu().tolist()])
+    wings = torch.tensor([s.wing_pairs[0].length_m for s in env.sim.species], dtype=torch.float64)
+    env.wind = world.build_field(cfg, env.scene, env.num_envs, wings[env.sim.species_id.cpu().long()])
     env.pushes = pushes.PushSetup(env)
     pushes.allocate(env)
     env.tracks_attitude = env.pushes.on or cfg.rewards.get("attitude", 0) > 0 \

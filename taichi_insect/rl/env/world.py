@@ -32,7 +32,7 @@ def build_field(config, scene, num_envs: int, wing_length_m=None):
     field = build_wind(wind_config(config, scene), num_envs)
     for part in getattr(field, "parts", [field]):
         if getattr(part, "air_fit", "centre") == "wing":
-            part.set_fit_radius(torch.as_tensor(wing_length_m, dtype=torch.float64))
+            part.set_fit_radius(wing_length_m)
     return field
 
 
@@ -67,10 +67,8 @@ def carry_in_flight_spawns(env, d, air_velocity):
     the air, not over the ground: add the air's velocity at the spawn (air_velocity (N, 3) world
     m/s) to theirs. An insect spawned at rest stays at rest over the ground; a task's own spawn
     motion (`track`: the reference's ground velocity) is kept as it is."""
-    if env.task.spawn_motion(d.target, d.yaw) is not None:
-        return
     flying = torch.as_tensor(env.spawn.speed[d.sel] > 0)
-    if not flying.any():
+    if not flying.any() or env.task.spawn_motion(d.target, d.yaw) is not None:
         return
     rows = d.idx[flying.to(d.idx.device)]
     velocity = env.sim.velocity
