@@ -231,6 +231,28 @@ def test_eval_flies_the_hand_written_baseline_in_the_checkpoints_env(tmp_path, c
         assert main(["eval", str(residual), "--episodes", "2", "--json", "--controller", name]) == 0
         res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         assert res["tracking"]["reference_time_flown_fraction"] == flown[name], name
+    _refuses_a_changed_residual_base(residual, tmp_path)
+
+
+def _refuses_a_changed_residual_base(run, tmp_path):
+    """The residual run's checkpoint records the cascade it corrects (residual.fingerprint); the
+    same checkpoint with one recorded gain changed is refused at load, naming the setting."""
+    import dataclasses
+
+    from taichi_insect.errors import DataFileError
+    from taichi_insect.rl.baselines import CascadeGains
+    from taichi_insect.rl.ppo import checkpoint as ckpt
+    from taichi_insect.rl.ppo.policy import load_env
+
+    data = ckpt.load(run)
+    assert data["residual_base"] == {"name": "tracking", "gains": dataclasses.asdict(CascadeGains())}
+    load_env(run, num_envs=1)  # today's controller: accepted
+    old = CascadeGains().attitude_hz
+    data["residual_base"]["gains"]["attitude_hz"] = old - 2.0
+    changed = tmp_path / "changed.pt"
+    ckpt.save(changed, data)
+    with pytest.raises(DataFileError, match=f"residual_base.*attitude_hz {old - 2.0!r} -> {old!r}"):
+        load_env(changed, num_envs=1)
 
 
 def test_a_zero_residual_flies_as_the_controller_alone_and_resumes_exactly(tmp_path, f32):

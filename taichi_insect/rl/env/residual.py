@@ -13,6 +13,7 @@ the env's state (`act()`); their per-episode state travels in the env's snapshot
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 
 import torch
@@ -39,6 +40,19 @@ def combine(env, a: torch.Tensor) -> torch.Tensor:
         return a
     b = env.residual_base.act().to(a.dtype)
     return (b + env.config.action.residual_scale * a).clamp(-1.0, 1.0)
+
+
+def fingerprint(env) -> dict | None:
+    """{"name": the controller, "gains": its settings (a dataclass's fields)} of the env's residual
+    base, None without one: what a residual policy was trained to correct, recorded in its
+    checkpoint (trainer settings) and checked when it is loaded (checkpoint.check_residual_base),
+    since the controller's defaults live in code, not in the env's settings."""
+    base = env.residual_base if getattr(env, "residual_base", None) is not None else None
+    if base is None:
+        return None
+    gains = getattr(base, "gains", None)
+    return {"name": env.config.action.residual,
+            "gains": dataclasses.asdict(gains) if dataclasses.is_dataclass(gains) else {}}
 
 
 def state_dict(env) -> dict | None:

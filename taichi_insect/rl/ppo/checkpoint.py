@@ -94,6 +94,25 @@ def check_species(data: dict, fingerprint: dict, path, allow_mismatch: bool = Fa
                         "and `train` take --allow-species-mismatch to fly it anyway")
 
 
+def check_residual_base(data: dict, base: dict | None, path) -> None:
+    """Refuse to fly a residual policy (`action.residual`) on a base controller other than the one
+    it learnt to correct: the checkpoint's `residual_base` (residual.fingerprint at training)
+    against the env's `base`, DataFileError naming each setting that changed. A checkpoint without
+    the record (older runs) or an env without a residual base is not checked."""
+    recorded = data.get("residual_base")
+    if not isinstance(recorded, dict) or base is None:
+        return
+    was, now = recorded.get("gains") or {}, base.get("gains") or {}
+    changed = [f"{k} {was.get(k)!r} -> {now.get(k)!r}" for k in sorted(set(was) | set(now))
+               if was.get(k) != now.get(k)]
+    if recorded.get("name") != base.get("name"):
+        changed.insert(0, f"controller {recorded.get('name')!r} -> {base.get('name')!r}")
+    if changed:
+        raise DataFileError(path, "residual_base", "the policy corrects a controller whose settings "
+                            f"changed since training ({'; '.join(changed)}): retrain it on today's "
+                            "controller")
+
+
 def check_finite(data: dict, path) -> None:
     """Refuse a checkpoint whose policy (model or normaliser) holds NaN or infinite values."""
     for part in ("model", "normalizer"):

@@ -89,6 +89,7 @@ def load_env(path, task=None, allow_species_mismatch: bool = False, **overrides)
     section given as a table merges into the checkpoint's section (`--env simulation='{"wind":
     ...}'` keeps its control interval), as EnvConfig.replace merges one."""
     from taichi_insect.rl import make
+    from taichi_insect.rl.env import residual
     from taichi_insect.rl.env.config import EnvConfig
 
     data = ckpt.load(path)
@@ -107,4 +108,5 @@ def load_env(path, task=None, allow_species_mismatch: bool = False, **overrides)
         first = (str(exc).splitlines() or [""])[0][:200]
         raise DataFileError(ckpt.resolve(path), "env", f"settings the env refuses: {first}") from None
     ckpt.check_species(data, ckpt.species_fingerprint(env), ckpt.resolve(path), allow_species_mismatch)
+    ckpt.check_residual_base(data, residual.fingerprint(env), ckpt.resolve(path))
     return env, data

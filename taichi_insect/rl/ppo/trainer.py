@@ -229,7 +229,10 @@ class Trainer:
 
     def settings(self) -> dict:
         """Every setting of the run, JSON-ready (the checkpoint's and config.json's)."""
+        from taichi_insect.rl.env import residual
+
         return {"task": self.env.task.name, "species_sha256": self.species_fingerprint(),
+                "residual_base": residual.fingerprint(self.env),
                 "ppo_config": _jsonable(self.ppo.to_dict()),
                 "network": _jsonable(self.network.__dict__),
                 "weight_learning": dict(self.weight_learning.__dict__),
