@@ -95,6 +95,24 @@ def test_the_scale_of_E_on_real_tracks(tracks):
     assert set(halves["errors"]) == set(F.METRICS)
 
 
+def test_the_bootstrap_gives_each_metric_its_interval(tracks):
+    """Each Eq 19 error gets its own percentile interval beside E's; with one track on each side
+    every resample is the same pair, so each interval closes on the point estimate."""
+    fly = tracks[0]
+    halves, _, _ = F.compare("flydra", halves=True, bootstrap_samples=20)
+    b = halves["bootstrap"]
+    for m in F.METRICS:
+        assert 0.0 <= b["errors_2.5"][m] < b["errors_97.5"][m] <= 1.0, (m, b)
+    volume = F.tracked_volume(fly)
+    flown = [k for k in sorted(set(fly.ids)) if len(F.flight_samples(fly, [k], volume)["speed_m_s"])]
+    one_a, one_b = flown[:2]
+    point = F.fidelity(F.flight_samples(fly, [one_a], volume), F.flight_samples(fly, [one_b], volume))
+    b = F.bootstrap(fly, fly, [one_a], [one_b], samples=4, volume=volume, candidate_volume=volume)
+    assert b["E_2.5"] == pytest.approx(point["E"]) and b["E_97.5"] == pytest.approx(point["E"])
+    for m in F.METRICS:
+        assert b["errors_2.5"][m] == pytest.approx(point["errors"][m]) == b["errors_97.5"][m]
+
+
 def test_a_split_of_the_real_tracks_keeps_only_its_ids():
     """`flydra:test` scores against the held-out ids of the track task's split only."""
     from taichi_insect.rl.env.trajectories import split_ids

@@ -252,7 +252,8 @@ def fidelity(real: dict, candidate: dict) -> dict:
 def bootstrap(real_tracks: Tracks, candidate_tracks: Tracks, real_ids, candidate_ids, samples: int = 200,
               seed: int = 0, volume=None, candidate_volume=None,
               progress: bool = False) -> dict:
-    """Percentile interval (2.5, 97.5) of the score E over resamplings of whole tracks, with
+    """Percentile interval (2.5, 97.5) of the score E, and of each metric's error (Eq 19:
+    `errors_2.5`, `errors_97.5`, {metric: value}), over resamplings of whole tracks, with
     replacement, on both sides (a seeded generator); volume / candidate_volume: the tracked
     volumes of flight_samples (None: each side's own extent); progress: a bar over the resamples."""
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
@@ -272,12 +273,15 @@ def bootstrap(real_tracks: Tracks, candidate_tracks: Tracks, real_ids, candidate
         b = rng.choice(list(per_cand), len(per_cand))
         r = {m: np.concatenate([per_real[k][m] for k in a]) for m in METRICS}
         s = {m: np.concatenate([per_cand[k][m] for k in b]) for m in METRICS}
-        values.append(fidelity(r, s)["E"])
+        values.append(fidelity(r, s))
         if bar is not None:
             bar.update(1)
     close(bar)
-    lo, hi = np.percentile(values, [2.5, 97.5])
-    return {"E_2.5": float(lo), "E_97.5": float(hi), "resamples": samples}
+    lo, hi = np.percentile([v["E"] for v in values], [2.5, 97.5])
+    errors = {m: np.percentile([v["errors"][m] for v in values], [2.5, 97.5]) for m in METRICS}
+    return {"E_2.5": float(lo), "E_97.5": float(hi), "resamples": samples,
+            "errors_2.5": {m: float(e[0]) for m, e in errors.items()},
+            "errors_97.5": {m: float(e[1]) for m, e in errors.items()}}
 
 
 def split_halves(tracks: Tracks, seed: int = 0):

@@ -129,8 +129,9 @@ def cmd_fidelity(args):
     fidelity.write_figure(out / "fidelity.png", real, candidate, result)
     write_json(out / "fidelity.json", result, indent=1)
     result["files"] = [str(out / "fidelity.png"), str(out / "fidelity.json")]
-    rows = "\n".join(f"  err_{m:20s} {v:.3f}" for m, v in result["errors"].items())
     b = result["bootstrap"]
+    rows = "\n".join(f"  err_{m:20s} {v:.3f} (bootstrap 95 %: {b['errors_2.5'][m]:.3f}-"
+                     f"{b['errors_97.5'][m]:.3f})" for m, v in result["errors"].items())
     _emit(args, result, f"{result['comparison']}: fidelity E = {result['E']:.3f} (Eq 18, higher is better; "
           f"bootstrap 95 %: {b['E_2.5']:.3f}-{b['E_97.5']:.3f}); flight samples {result['flight_samples']}\n"
           f"per-metric errors (Eq 19, lower is better):\n{rows}")
