@@ -98,7 +98,7 @@ def test_turn_cost_is_half_one_minus_cos_of_a_turn_and_ignores_rotation_about_th
 
 ALL_TERMS = {"goal": 1.0, "kinematic": 0.02, "dynamics": 1e-4, "balance": 1e-8, "collision": 1.0,
              "alive": 0.7, "progress": 0.5, "approach": 0.3, "reach": 2.0, "finish": 1.5, "turn": 0.4,
-             "hold_turn": 0.6, "attitude": 0.8, "tracking": 0.9}
+             "hold_turn": 0.6, "attitude": 0.8, "tracking": 0.9, "track_velocity": 0.25}
 
 
 def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_outside(f32):
@@ -118,6 +118,7 @@ def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_out
     reaches = arrivals = 0
     for _ in range(14):
         d0, q0 = env.distance_m().clone(), env.sim.quaternion.double().clone()
+        p0 = env.sim.position.double().clone()
         spawn_q = env.attitude_ref.clone()  # the attitude at the episode's spawn (no push here)
         steps = env.steps.clone() + 1  # episodes may start part-way (staggered starts)
         action = env.trim_action.float() + 0.3 * (torch.rand(6, env.n_actions, generator=g) - 0.5)
@@ -155,6 +156,10 @@ def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_out
         scale = env.body_length_m().double()  # track_tolerance_body_lengths 1
         gauss = torch.exp(-d1 * d1 / (2 * scale * scale))
         torch.testing.assert_close(terms[live, col["tracking"]], gauss[live], rtol=1e-5, atol=1e-6)
+        u = (env.sim.position.double() - p0) / env.period.double()[:, None]  # a fixed target: -u is the gap
+        speed_gauss = torch.exp(-(u * u).sum(-1) / (2 * 0.05 ** 2))  # track_velocity_tolerance_m_s 0.05
+        torch.testing.assert_close(terms[flying, col["track_velocity"]], speed_gauss[flying],
+                                   rtol=1e-4, atol=1e-6)
         signs = torch.tensor([TERMS[n].sign for n in env.reward_names], dtype=torch.float64)
         w = torch.tensor([ALL_TERMS[n] for n in env.reward_names], dtype=torch.float64)
         once = torch.tensor([n == "finish" for n in env.reward_names])

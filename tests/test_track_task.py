@@ -124,6 +124,30 @@ def test_the_tracking_reward_is_a_gaussian_in_body_lengths(tmp_path, f32):
     assert torch.allclose(info["reward_terms"][:, k].double(), want, rtol=1e-5, atol=1e-7)
 
 
+def test_the_track_velocity_reward_scores_the_velocity_over_the_interval(tmp_path, f32):
+    """`track_velocity`: exp(-|u|^2 / (2 s_v^2)), u the reference's velocity over the control
+    interval less the insect's, both from their positions at the interval's ends (recomputed
+    here from the env's targets and the simulator's positions, not from the term's inputs)."""
+    from taichi_insect.rl import make
+
+    csv = _circle_csv(tmp_path / "circle.csv")
+    env = make("track", species=("drosophila",), num_envs=3, action_set="extended",
+               simulation={"control_wingbeats": {"drosophila": 1.0}}, task_options={"trajectory": str(csv)},
+               rewards={"tracking": 1.0, "track_velocity": 0.5},
+               reward_settings={"track_velocity_tolerance_m_s": 0.02})
+    env.reset(seed=5)
+    for _ in range(3):
+        p0, ref0 = env.sim.position.double().clone(), env.target_ahead(0).clone()
+        _, _, term, trunc, info = env.step(env.trim_action.float())
+        assert not bool((term | trunc).any())
+        period = env.period.double()[:, None]
+        u = (env.target_ahead(0) - ref0) / period - (env.sim.position.double() - p0) / period
+        want = torch.exp(-(u * u).sum(-1) / (2 * 0.02 ** 2))
+        got = info["reward_terms"][:, env.reward_names.index("track_velocity")].double()
+        assert torch.allclose(got, want, rtol=1e-5, atol=1e-7), (got, want)
+    assert float(want.min()) < 0.99  # the trim does not follow the circle's velocity: the term is not ~1
+
+
 def test_in_order_flies_each_reference_once_from_its_beginning(f32):
     """`eval`'s order on real flights: sub-environment i flies held-out segment i, from its start."""
     from taichi_insect.analysis import fidelity

@@ -354,11 +354,16 @@ class RewardSettings(Section):
     track_tolerance_body_lengths: float = 1.0
     """sigma of the `tracking` term in body lengths: exp(-d^2 / (2 (sigma L)^2)) of the distance d
     to the reference point (1 body length: the issue's median-error target)."""
+    track_velocity_tolerance_m_s: float = 0.05
+    """s_v of the `track_velocity` term (m/s): exp(-u^2 / (2 s_v^2)) of the difference u between
+    the reference's velocity and the insect's over the control interval (0.05 m/s: a fifth of the
+    held-out fruit-fly flights' median speed, about 0.25 m/s)."""
 
     def __post_init__(self):
         check_field_types(self, "env setting", {"sensing_range_m": (0.0, None),
                                                 "approach_floor_body_lengths": (1e-3, None),
-                                                "track_tolerance_body_lengths": (1e-3, 1e3)})
+                                                "track_tolerance_body_lengths": (1e-3, 1e3),
+                                                "track_velocity_tolerance_m_s": (1e-4, 1e2)})
         if self.clip is not None and not self.clip > 0:
             raise ValueError(f"env setting reward_clip must be > 0 or None; got {self.clip!r}")
         if not (self.goal_delta_m > 0 and self.goal_fine_delta_body_lengths >= 0):

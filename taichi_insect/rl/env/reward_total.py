@@ -33,10 +33,12 @@ def reward_setup(weights: dict, clip: float | None, device) -> RewardSetup:
                        torch.tensor(clipped, device=device), not all(clipped), clip)
 
 
-def step_quantities(env, d, distance_before, distance, q_before, terminated, first_reach, held):
+def step_quantities(env, d, distance_before, distance, q_before, terminated, first_reach, held,
+                    d_before=None):
     """What the terms read after a step (rewards.StepQuantities): d (N, 3) m the displacement to
     the target, the distances (N,) m before and after, q_before (N, 4) the attitude before,
-    terminated (N,) the failures, first_reach and held (N,) bool."""
+    terminated (N,) the failures, first_reach and held (N,) bool, d_before (N, 3) m the
+    displacement before the step (None: the terms that need it pay 0)."""
     near_m = None
     if env.camera is not None:
         _, near = env.camera.nearest()
@@ -54,7 +56,9 @@ def step_quantities(env, d, distance_before, distance, q_before, terminated, fir
         top_speed_step_m=env.top_speed_step_m(), reach_radius_m=env.reach_radius,
         approach_floor_m=env.approach_floor, track_scale_m=env.track_scale,
         steps_left=(env.max_steps - env.steps).clamp(min=0).double(), held=held,
-        attitude_error_rad=pushes.rotation_error_rad(env) if env.tracks_attitude else None)
+        attitude_error_rad=pushes.rotation_error_rad(env) if env.tracks_attitude else None,
+        d_before=d_before, period_s=env.period.double(),
+        track_velocity_scale_m_s=cfg.track_velocity_tolerance_m_s)
 
 
 def step_reward(setup: RewardSetup, weights: torch.Tensor, quantities, diverged: torch.Tensor):

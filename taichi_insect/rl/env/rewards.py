@@ -41,6 +41,12 @@ Shaping terms (ours, not the paper's; each measured in the policies README):
   reward_settings.track_tolerance_body_lengths (1) in body lengths L of each insect: the goal
   term's Gaussian on the insect's own scale, the `track` task's (1 body length pays 0.61, 2 pay
   0.14, 4 (the track bound) 3e-4).
+- track_velocity (+, in (0, 1]): exp(-|u|^2 / (2 s_v^2)), u = (d - d_before) / T (m/s) the
+  reference's velocity over the control interval less the insect's (both as the change of
+  position over the interval T, so the within-wingbeat rocking of the body's velocity averages
+  out), s_v = reward_settings.track_velocity_tolerance_m_s: the `track` task's second term, paid
+  for following the reference's direction and speed and not only its point (the fidelity metric
+  scores the turning rate of the velocity's direction, fidelity.py).
 - attitude (-): (1 - cos e) / 2 of the rotation angle e from the reference attitude (the spawn's,
   replaced by the one before a push: pushes.py), in [0, 1]: the `recover` task's.
 """
@@ -99,6 +105,12 @@ class StepQuantities:
     """(N,) rad: the rotation angle from the reference attitude (None: not tracked)."""
     track_scale_m: torch.Tensor | None = None
     """(N,) m: sigma of the `tracking` term (reward_settings.track_tolerance_body_lengths x L)."""
+    d_before: torch.Tensor | None = None
+    """(N, 3) m: the displacement to the target before the step (its target then)."""
+    period_s: torch.Tensor | None = None
+    """(N,) s: the control interval of the step."""
+    track_velocity_scale_m_s: float | None = None
+    """s_v of the `track_velocity` term (reward_settings.track_velocity_tolerance_m_s)."""
 
 
 def goal_term(s: StepQuantities) -> torch.Tensor:
@@ -185,6 +197,13 @@ def tracking_term(s: StepQuantities) -> torch.Tensor:
     return torch.exp(-d2 / (2.0 * s.track_scale_m * s.track_scale_m))
 
 
+def track_velocity_term(s: StepQuantities) -> torch.Tensor:
+    if s.track_scale_m is None or s.d_before is None or s.track_velocity_scale_m_s is None:
+        return torch.zeros_like(s.speed)
+    u = (s.d - s.d_before) / s.period_s.to(s.d.dtype)[:, None]
+    return torch.exp(-(u * u).sum(-1) / (2.0 * s.track_velocity_scale_m_s ** 2))
+
+
 @dataclass(frozen=True)
 class RewardTerm:
     """One named term: its sign in the total, its function and whether it is the paper's."""
@@ -214,6 +233,7 @@ TERMS = {t.name: t for t in (
     RewardTerm("hold_turn", -1.0, hold_turn_term, False, needs_target=True),
     RewardTerm("attitude", -1.0, attitude_term, False),
     RewardTerm("tracking", 1.0, tracking_term, False),
+    RewardTerm("track_velocity", 1.0, track_velocity_term, False),
 )}
 PAPER_TERMS = tuple(n for n, t in TERMS.items() if t.paper)
 PAPER_WEIGHTS = {"goal": 1.0, "kinematic": 0.02, "dynamics": 1e-4, "balance": 1e-8, "collision": 1.0}

@@ -167,7 +167,8 @@ class InsectVectorEnv(EnvQueries, FlightVectorEnv):
 
     def step(self, actions):
         waiting = worlds.waiting(self)
-        distance_before = self.distance_m()
+        d_before = self._target() - self.sim.position.double()
+        distance_before = d_before.norm(dim=-1)  # distance_m()
         q_before = self.sim.quaternion.double().clone()
         self._apply_actions(actions)
         disturbed.before_physics(self)
@@ -191,7 +192,7 @@ class InsectVectorEnv(EnvQueries, FlightVectorEnv):
                                            lost=distance > self.track_bound)
         failed = terminations.any_of(self.failure_terms, outcome)
         quantities = reward_total.step_quantities(self, d, distance_before, distance, q_before, failed,
-                                                  first_reach, held)
+                                                  first_reach, held, d_before)
         terms, total = reward_total.step_reward(self.reward_setup, self.weights, quantities, diverged)
         self.terms.copy_(terms)
         self.rewards.copy_(total)
