@@ -47,7 +47,7 @@ def fingerprint(env) -> dict | None:
     base, None without one: what a residual policy was trained to correct, recorded in its
     checkpoint (trainer settings) and checked when it is loaded (checkpoint.check_residual_base),
     since the controller's defaults live in code, not in the env's settings."""
-    base = env.residual_base if getattr(env, "residual_base", None) is not None else None
+    base = getattr(env, "residual_base", None)
     if base is None:
         return None
     gains = getattr(base, "gains", None)

@@ -44,9 +44,10 @@ Shaping terms (ours, not the paper's; each measured in the policies README):
 - track_velocity (+, in (0, 1]): exp(-|u|^2 / (2 s_v^2)), u = (d - d_before) / T (m/s) the
   reference's velocity over the control interval less the insect's (both as the change of
   position over the interval T, so the within-wingbeat rocking of the body's velocity averages
-  out), s_v = reward_settings.track_velocity_tolerance_m_s: the `track` task's second term, paid
-  for following the reference's direction and speed and not only its point (the fidelity metric
-  scores the turning rate of the velocity's direction, fidelity.py).
+  out), s_v = reward_settings.track_velocity_tolerance_m_s: paid for following the reference's
+  direction and speed and not only its point (the fidelity metric scores the turning rate of the
+  velocity's direction, fidelity.py). Measured on the residual preset at weight 0.5: no gain in
+  the turning rate's error, larger distances (docs/training.md); no preset names it.
 - attitude (-): (1 - cos e) / 2 of the rotation angle e from the reference attitude (the spawn's,
   replaced by the one before a push: pushes.py), in [0, 1]: the `recover` task's.
 """
