@@ -23,14 +23,16 @@ from dataclasses import dataclass
 class CascadeGains:
     """Bandwidths (Hz), damping ratios, compensation shares and limits of the cascade."""
 
-    position_hz: float = 4.0
-    """Natural frequency of the position loop (position error -> wanted acceleration)."""
+    position_hz: float = 4.5
+    """Natural frequency of the position loop (position error -> wanted acceleration; 4 Hz before
+    the tilt loop was raised to 17 Hz, docs/training.md)."""
     position_damping: float = 1.0
     """Its damping ratio."""
     position_integral_hz: float = 0.0
     """Corner frequency of the position loop's integral action (0: a pure PD)."""
-    attitude_hz: float = 15.0
-    """Natural frequency of the tilt loop (attitude error about the tilt axes -> torque)."""
+    attitude_hz: float = 17.0
+    """Natural frequency of the tilt loop (attitude error about the tilt axes -> torque; 15 Hz
+    before it was measured again with the feed-forward, docs/training.md)."""
     attitude_damping: float = 0.7
     """Its damping ratio."""
     longitudinal_compensation: float = 1.0
