@@ -293,9 +293,10 @@ def add_commands(subparsers):
     ev.add_argument("--tracks-out", metavar="CSV",
                     help="write the flights as a track CSV (for fidelity --candidate); on the track task "
                          "also CSV's .reference.csv, the references the episodes followed")
-    ev.add_argument("--controller", choices=("tracking", "trim"),
+    ev.add_argument("--controller", choices=("tracking", "hold", "trim"),
                     help="fly a non-learned baseline in the checkpoint's env instead of its policy "
-                         "(tracking: the hand-written cascade, rl/baselines; trim: the constant trim)")
+                         "(tracking: the hand-written cascade, rl/baselines; hold: the cascade holding "
+                         "the reference heading too, for recover; trim: the constant trim)")
     ev.add_argument("--env", action="append", metavar="KEY=VALUE")
     ev.add_argument("--stochastic", action="store_true",
                     help="sample the policy's Gaussian (default: its mean)")

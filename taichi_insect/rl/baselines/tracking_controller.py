@@ -59,8 +59,12 @@ LONGITUDINAL_ROWS = (0, 2, 4)
 
 
 class TrackingController:
-    """See the module docstring. env: an InsectVectorEnv with the `extended` action term (every
-    species it flies gets its own measured effectiveness); gains: CascadeGains (None: defaults)."""
+    """See the module docstring. env: an InsectVectorEnv with the `extended` (or `steering`)
+    action term (every species it flies gets its own measured effectiveness); gains: CascadeGains
+    (None: defaults)."""
+
+    HOLDS_HEADING = False
+    """Whether the allocation has a row for the torque about the thrust axis (hold_controller.py)."""
 
     def __init__(self, env, gains: CascadeGains | None = None):
         self.env, self.gains, self.device = env, gains or CascadeGains(), env.device
@@ -81,7 +85,7 @@ class TrackingController:
         env, g = self.env, self.gains
         idx = torch.as_tensor(np.asarray(env.species_index), device=self.device).long()
         eff = [of_env(env, s) for s in range(len(env.sim.species))]
-        per = [allocation(e) for e in eff]
+        per = [allocation(e, heading=self.HOLDS_HEADING) for e in eff]
 
         def gather(values):
             return torch.as_tensor(np.stack(values), dtype=torch.float64, device=self.device)[idx]
@@ -93,7 +97,7 @@ class TrackingController:
         share[list(LONGITUDINAL_ROWS)] = g.longitudinal_compensation
         self.velocity_derivatives = gather([e.velocity for e in eff]) * share
         inertia = torch.diag_embed(gather([e.inertia_kg_m2 for e in eff]))
-        i_t = self.frame.transpose(-1, -2) @ inertia @ self.frame
+        self.inertia_thrust_frame = i_t = self.frame.transpose(-1, -2) @ inertia @ self.frame
         self.inertia_tilt = i_t[:, :2, :2] - i_t[:, :2, 2:] @ i_t[:, 2:, :2] / i_t[:, 2:, 2:]
 
     def _build_gains(self):
@@ -144,11 +148,20 @@ class TrackingController:
         e_v = env.target_velocity().to(self.device) - v
         force = self._wanted_force(e_p, e_v, self._acceleration_ahead()) \
             - torch.einsum("nij,nj->ni", r, moving[:, :3])
-        r_des = attitude.desired_rotation(force, attitude.heading(r, self.frame), self.frame)
+        r_des = attitude.desired_rotation(force, self._heading_wanted(r), self.frame)
         thrust = (force * torch.einsum("nij,nj->ni", r, self.frame[..., 2])).sum(-1)
-        torque = self._tilt_torque(attitude.attitude_error(r, r_des), w, moving[:, 3:])
+        torque = self._torque(attitude.attitude_error(r, r_des), w, moving[:, 3:])
         wrench = torch.cat([thrust[:, None], torque], -1) - self.wrench0
         return (self.trim + torch.einsum("nij,nj->ni", self.inverse, wrench)).clamp(-1.0, 1.0)
+
+    def _heading_wanted(self, r: torch.Tensor) -> torch.Tensor:
+        """(N,) rad: the heading of the desired attitude; the current one (the heading is free)."""
+        return attitude.heading(r, self.frame)
+
+    def _torque(self, e_b: torch.Tensor, w_b: torch.Tensor, moving_b: torch.Tensor) -> torch.Tensor:
+        """(N, R - 1) N m: the torques the allocation's rows after the thrust ask for (here the tilt
+        torque, about t1 and t2)."""
+        return self._tilt_torque(e_b, w_b, moving_b)
 
     def _tilt_torque(self, e_b: torch.Tensor, w_b: torch.Tensor, moving_b: torch.Tensor) -> torch.Tensor:
         """(N, 2) N m: the torque wanted about the tilt axes t1, t2 for the attitude error e_b

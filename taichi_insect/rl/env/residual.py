@@ -18,7 +18,8 @@ import importlib
 
 import torch
 
-RESIDUAL_BASES = {"tracking": "taichi_insect.rl.baselines.tracking_controller:TrackingController"}
+RESIDUAL_BASES = {"tracking": "taichi_insect.rl.baselines.tracking_controller:TrackingController",
+                  "hold": "taichi_insect.rl.baselines.hold_controller:HoldController"}
 """{name: entry point} of the controllers `action.residual` may name."""
 
 

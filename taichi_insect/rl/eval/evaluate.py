@@ -31,7 +31,7 @@ from taichi_insect.rl.eval.recovery import recovery_summary
 from taichi_insect.rl.eval.runner import run_first_episodes
 from taichi_insect.rl.eval.tracking import StepErrors, tracking_summary
 from taichi_insect.rl.ppo import checkpoint as ckpt
-from taichi_insect.rl.ppo.policy import Policy, load_env
+from taichi_insect.rl.ppo.policy import Policy, load_env, saved_reward_weights
 
 
 def _mean_sd(x: torch.Tensor) -> tuple[float, float]:
@@ -151,16 +151,26 @@ def _without_residual(overrides: dict, controller: str | None) -> dict:
     return {**overrides, "action": {**(overrides.get("action") or {}), "residual": ""}}
 
 
-CONTROLLERS = ("tracking", "trim")
+CONTROLLERS = ("tracking", "hold", "trim")
 """The non-learned controllers `evaluate(controller=...)` flies (rl/baselines)."""
 
 
 def _controller(name: str, env):
-    from taichi_insect.rl.baselines import ConstantTrim, TrackingController
+    from taichi_insect.rl.baselines import ConstantTrim, HoldController, TrackingController
 
     if name not in CONTROLLERS:
         raise ValueError(f"controller {name!r} unknown; allowed: {', '.join(CONTROLLERS)}")
-    return TrackingController(env) if name == "tracking" else ConstantTrim(env)
+    return {"tracking": TrackingController, "hold": HoldController, "trim": ConstantTrim}[name](env)
+
+
+def _actor(path, env, data: dict, controller: str | None):
+    """(what flies, the reward weights it is scored with): the checkpoint's policy, or the named
+    controller with the checkpoint's weights (its network unbuilt: the controller may fly other
+    actions than the policy, as `hold` flies `steering`)."""
+    if controller is None:
+        policy = Policy.load(path, env, data)
+        return policy, policy.reward_weights
+    return _controller(controller, env), saved_reward_weights(path, data)
 
 
 def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = None,
@@ -174,15 +184,15 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
     progress: a bar over the control steps flown. recorder: an episode_video.EpisodeRecorder that
     copies the first episodes for a video (it reads the env only: the metrics do not change).
     controller: fly a non-learned controller (CONTROLLERS: "tracking", the hand-written cascade of
-    rl/baselines; "trim", the constant trim) in the checkpoint's env (_without_residual), scored
-    the same way (under the checkpoint's reward weights): the floor the policy must beat."""
+    rl/baselines; "hold", that cascade holding the reference heading too; "trim", the constant
+    trim) in the checkpoint's env (_without_residual), scored the same way (under the checkpoint's
+    reward weights, without building its network: the env may fly other actions, as `hold` flies
+    `steering`): the floor the policy must beat."""
     t0 = time.perf_counter()
     overrides = _without_residual(_held_out_order(path, task, overrides), controller)
     env, data = load_env(path, task, allow_species_mismatch=allow_species_mismatch, num_envs=int(episodes),
                          seed=int(seed), **overrides)
-    policy = Policy.load(path, env, data)
-    rw = policy.reward_weights
-    actor = policy if controller is None else _controller(controller, env)
+    actor, rw = _actor(path, env, data, controller)
     if tuple(rw.names) == tuple(env.reward_names):
         env.set_reward_weights(rw.weights().detach())
     env.reset(seed=int(seed), options={"randomize_clocks": False})

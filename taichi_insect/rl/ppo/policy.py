@@ -49,14 +49,11 @@ class Policy:
             policy.model.load_state_dict(data["model"])
             part = "normalizer"
             policy.norm.load_state_dict(data["normalizer"])
-            part = "reward_weights"
-            rw = data["reward_weights"]
-            policy.reward_weights = RewardWeights(rw["w0"], data["reward_names"], rw["signs"])
-            policy.reward_weights.load_state_dict(rw)
         except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as exc:
             first = (str(exc).splitlines() or [""])[0][:200]
             raise DataFileError(ckpt.resolve(path), part, "does not fit this environment's spaces or is "
                                 f"incomplete: {type(exc).__name__}: {first}") from None
+        policy.reward_weights = saved_reward_weights(path, data)
         policy.model.eval()
         return policy
 
@@ -80,6 +77,21 @@ class Policy:
             return mean
         std = self.model.actor_logstd.exp().expand_as(mean)
         return mean + std * torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+
+
+def saved_reward_weights(path, data: dict) -> RewardWeights:
+    """The reward weights a checkpoint `data` (read from path) learnt; DataFileError if they are
+    missing or malformed. A non-learned controller flown in a checkpoint's env is scored with
+    them, without building the policy (whose action space it need not share)."""
+    try:
+        rw = data["reward_weights"]
+        weights = RewardWeights(rw["w0"], data["reward_names"], rw["signs"])
+        weights.load_state_dict(rw)
+    except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as exc:
+        first = (str(exc).splitlines() or [""])[0][:200]
+        raise DataFileError(ckpt.resolve(path), "reward_weights", "does not fit this environment's spaces "
+                            f"or is incomplete: {type(exc).__name__}: {first}") from None
+    return weights
 
 
 def load_env(path, task=None, allow_species_mismatch: bool = False, **overrides):

@@ -1,0 +1,83 @@
+"""The hand-written hold baseline of the `recover` task (rl/baselines/hold_controller.py): the
+`steering` effectiveness extends the extended one, its feathering difference twists the body about
+the thrust axis, the heading allocation inverts the four rows, and after a yaw push the hold
+controller brings the heading back where the tracking cascade (heading free) does not."""
+
+import numpy as np
+import pytest
+
+from taichi_insect.rl.baselines import HoldController, TrackingController
+from taichi_insect.rl.baselines.allocation import HEADING_INPUTS, allocation
+from taichi_insect.rl.baselines.effectiveness import STEERING_ACTIONS, of_env
+from taichi_insect.rl.env.config import EnvConfig
+from taichi_insect.rl.env.vector_env import InsectVectorEnv
+from taichi_insect.rl.eval.evaluate import evaluate
+
+FX, FY, FZ, MX, MY, MZ = range(6)
+R_L, R_R = STEERING_ACTIONS.index("r_l"), STEERING_ACTIONS.index("r_r")
+HALF_BEAT = {"control_wingbeats": {"drosophila": 0.5}, "latches_per_wingbeat": {"drosophila": 2}}
+
+
+def fly_env(n, action, **events):
+    cfg = EnvConfig().replace(task="recover", species=["drosophila"], num_envs=n, seed=5,
+                              action={"term": action},
+                              simulation=HALF_BEAT, termination={"episode_seconds": {"drosophila": 0.3}},
+                              events={"push_start_s": [0.05, 0.06], **events})
+    return InsectVectorEnv(cfg)
+
+
+@pytest.fixture(scope="module")
+def envs(f32):
+    return fly_env(4, "extended"), fly_env(4, "steering")
+
+
+def test_the_steering_effectiveness_extends_the_extended_one(envs):
+    ext, steer = (of_env(e) for e in envs)
+    assert steer.matrix.shape == (6, len(STEERING_ACTIONS))
+    np.testing.assert_allclose(steer.matrix[:, :6], ext.matrix, rtol=1e-6, atol=1e-18)
+    np.testing.assert_allclose(steer.wrench, ext.wrench, rtol=1e-6, atol=1e-18)
+    # the feathering difference: a torque about the thrust axis t3, several times that about t1,
+    # with (to first order) no change of the lift and drag
+    anti = steer.matrix[:, R_L] - steer.matrix[:, R_R]
+    t1, t2, t3 = allocation(steer, heading=True).frame.T
+    assert abs(t3 @ anti[3:]) > 5 * abs(t1 @ anti[3:])
+    assert np.abs(anti[[FX, FZ]]).max() < 1e-3 * steer.weight_N
+
+
+def test_the_heading_allocation_inverts_its_four_rows_and_needs_steering(envs):
+    ext, steer = (of_env(e) for e in envs)
+    a = allocation(steer, heading=True)
+    assert a.inverse.shape == (10, 4)
+    np.testing.assert_allclose(a.rows @ a.inverse, np.eye(4), atol=1e-6)
+    # only the extended inputs and the feathering difference move; the stroke plane stays at its trim
+    assert np.abs(a.inverse[6:8]).max() == 0.0
+    np.testing.assert_allclose(a.inverse[R_L], -a.inverse[R_R])
+    assert HEADING_INPUTS.shape == (10, 6)
+    with pytest.raises(ValueError, match="steering"):
+        allocation(ext, heading=True)
+    # without the heading, a steering env allocates as the extended one, its biases at the trim
+    np.testing.assert_allclose(allocation(steer).inverse[:6], allocation(ext).inverse, rtol=1e-6)
+    assert np.abs(allocation(steer).inverse[6:]).max() == 0.0
+
+
+def test_the_hold_controller_brings_the_heading_back_after_yaw_pushes(f32):
+    """Through `eval --controller` on a checkpoint whose policy flies other actions (extended):
+    the controller is scored with the checkpoint's reward weights, its network is not built."""
+    path = "taichi_insect/data/policies/drosophila_recover.pt"
+    common = dict(episodes=6, seed=21, simulation={"wind": {"kind": "still"}, **HALF_BEAT},
+                  action={"term": "steering", "delay_ms": [0.0, 0.0]}, sensors={"state_noise": {}},
+                  events={"randomise": {}, "push_peak_deg": {"yaw": 90.0}, "push_start_s": [0.02, 0.03]},
+                  termination={"episode_seconds": {"drosophila": 0.3}})
+    hold = evaluate(path, controller="hold", **common)["recovery"]["yaw"]
+    free = evaluate(path, controller="tracking", **common)["recovery"]["yaw"]
+    assert hold["pushes"] == free["pushes"] == 6
+    assert hold["recovered_rate"] >= 5 / 6 and free["recovered_rate"] <= 1 / 6
+
+
+def test_the_hold_controller_holds_the_reference_heading(envs):
+    env = envs[1]
+    c = HoldController(env)
+    assert isinstance(c, TrackingController) and c.inverse.shape == (4, 10, 4)
+    env.reset(seed=3)
+    a = c.act()
+    assert a.shape == (4, 10) and bool(a.abs().le(1.0).all())
