@@ -40,15 +40,15 @@ class HoldGains(CascadeGains):
     """The tracking cascade's settings (gains.py) with the hold's defaults, and the heading loop's.
     The defaults were chosen for decisions every half wingbeat (simulation.control_wingbeats 0.5
     with latches_per_wingbeat 2), by recovery of the fruit fly's pushes in still air with the 0-5 ms
-    muscle delay of the recover presets (docs/disturbances.md, "A hand-written hold baseline"):
-    stiffer loops recover faster without the delay and ring with it."""
+    muscle delay of the recover presets, for both recover species (docs/disturbances.md, "A
+    hand-written hold baseline"): stiffer loops recover faster without the delay and ring with it."""
 
-    attitude_hz: float = 12.0
+    attitude_hz: float = 10.0
     """Natural frequency of the tilt loop about t2 (the pitch-like tilt axis)."""
     max_tilt_deg: float = 5.0
     """Largest tilt the position loop may ask for: the attitude is held within 10 deg of the
     reference after a push, so the position is won back slowly (50 deg, tracking's, measured slower)."""
-    heading_hz: float = 13.0
+    heading_hz: float = 10.0
     """Natural frequency of the heading loop (error about the thrust axis -> torque)."""
     heading_damping: float = 0.7
     """Its damping ratio (the flapping counter-torque damps the heading too, on top of it)."""
