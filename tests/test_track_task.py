@@ -301,7 +301,7 @@ def test_a_zero_residual_flies_as_the_controller_alone_and_resumes_exactly(tmp_p
     for _ in range(6):
         res.step(torch.zeros(3, 6))
     assert torch.equal(res.sim.position, after)
-    with pytest.raises(ValueError, match="residual needs action.term"):
+    with pytest.raises(ValueError, match="needs action.term in"):
         _residual_env(tmp_path, term="paper")
 
 

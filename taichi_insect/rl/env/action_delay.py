@@ -6,7 +6,9 @@ reset event `delay`, counter-based, its own stream), applied in whole control in
 commands latched at a step are the actions of round(delay / control period) steps before (at a
 one-wingbeat interval of a fly, 0 or 1 step for 0 to 5 ms; the wingbeat's latch adds its own wait
 of up to one wingbeat, as a real wing's does). The steps before an episode's first actions repeat
-the trim action. (0, 0): no delay, and no buffer.
+the trim action (the wings' trim, env.wing_trim_action: in a residual env the delay acts on the
+commanded actions, the base controller's and the policy's together, as a fly's latency delays its
+whole response). (0, 0): no delay, and no buffer.
 
 Per-insect tensors: delay_steps (N,) int64; action_queue (N, D + 1, A) float64, the last D + 1
 actions, newest first (D the largest delay in steps over the env's species).
@@ -29,7 +31,7 @@ def allocate(env):
     period = float(env.period.min())
     env.max_delay_steps = int(math.floor(hi * 1e-3 / period + 0.5)) if hi > 0 else 0
     env.delay_steps = torch.zeros(env.num_envs, dtype=torch.int64, device=env.device)
-    env.action_queue = env.trim_action.double()[:, None].repeat(1, env.max_delay_steps + 1, 1)
+    env.action_queue = env.wing_trim_action.double()[:, None].repeat(1, env.max_delay_steps + 1, 1)
 
 
 def draw(env, d):
@@ -41,7 +43,7 @@ def draw(env, d):
     delay_s = (lo + (hi - lo) * u) * 1e-3
     steps = torch.floor(delay_s / env.period.double()[d.idx] + 0.5).long()
     env.delay_steps[d.idx] = steps.clamp(0, env.max_delay_steps)
-    env.action_queue[d.idx] = env.trim_action.double()[d.idx][:, None]
+    env.action_queue[d.idx] = env.wing_trim_action.double()[d.idx][:, None]
 
 
 def delayed(env, actions: torch.Tensor) -> torch.Tensor:

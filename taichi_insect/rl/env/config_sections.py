@@ -181,9 +181,11 @@ class ActionConfig(Section):
         if self.residual and self.residual not in RESIDUAL_BASES:
             raise ValueError(f"env setting action.residual {self.residual!r} unknown; allowed: "
                              f"{', '.join(RESIDUAL_BASES)} or \"\" (none)")
-        if self.residual and (self.term != "extended" or d[1] > 0):
-            raise ValueError("env setting action.residual needs action.term = \"extended\" and no "
-                             f"delay_ms (got {self.term!r}, {list(d)!r})")
+        from taichi_insect.rl.env.residual import RESIDUAL_TERMS
+
+        if self.residual and self.term not in RESIDUAL_TERMS[self.residual]:
+            raise ValueError(f"env setting action.residual {self.residual!r} needs action.term in "
+                             f"{list(RESIDUAL_TERMS[self.residual])!r} (got {self.term!r})")
         if not 0 < self.residual_scale <= 2:
             raise ValueError(f"env setting residual_scale must lie in (0, 2]; got {self.residual_scale!r}")
         if self.term not in actions.TERMS:

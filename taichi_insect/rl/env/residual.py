@@ -21,6 +21,8 @@ import torch
 RESIDUAL_BASES = {"tracking": "taichi_insect.rl.baselines.tracking_controller:TrackingController",
                   "hold": "taichi_insect.rl.baselines.hold_controller:HoldController"}
 """{name: entry point} of the controllers `action.residual` may name."""
+RESIDUAL_TERMS = {"tracking": ("extended", "steering"), "hold": ("steering",)}
+"""{name: the action terms its controller flies} (rl/baselines: the measured effectiveness's)."""
 
 
 def build(env):

@@ -68,6 +68,10 @@ class InsectVectorEnv(EnvQueries, FlightVectorEnv):
         self.action_names, self.n_actions = self.action_term.components, len(self.action_term.components)
         self.ranges = actions.command_ranges(sp, idx, dev, self.task.wings_may_stop, cfg.action)
         self.trim_action = actions.trim_action(self.action_term, self.ranges, trims, sp, idx)
+        self.wing_trim_action = self.trim_action
+        """(N, A) the trim as the actions the wings are commanded by: trim_action, except in a residual
+        env, whose trim_action (the policy's neutral action) is 0 (residual.py); the muscle delay's
+        queue starts full of it (action_delay.py)."""
         spawn_speeds = [float(cfg.events.spawn_speed_m_s.get(k, 0.0)) for k in cfg.species]
         self.spawn = events.spawn_state(sp, spawn_speeds, trims, idx, sim_cfg.model, sim_cfg.kinematics,
                                         cfg.physics)
