@@ -142,6 +142,15 @@ def test_the_attitude_error_observation_is_the_rotation_vector_from_the_referenc
     got = pushes.rotation_vector_body(env).numpy()
     assert np.allclose(got, axis * angle[:, None], atol=1e-5)
     assert np.allclose(pushes.rotation_error_rad(env).numpy(), angle, atol=1e-5)
+    # the within_bound reward's ratio: the yaw push's heading over 2 deg, the others' angle over 10
+    env.push_axis[:] = torch.tensor([pc.AXES.index("yaw"), pc.AXES.index("roll"), -1])
+    heading = pushes.attitude_error_rad(env).numpy()
+    from taichi_insect.physics.frames import euler_from_quat
+
+    d = euler_from_quat(q)[0, 2] - euler_from_quat(ref)[0, 2]
+    assert np.isclose(heading[0], abs((d + np.pi) % (2 * np.pi) - np.pi), atol=1e-5)
+    expected = np.array([heading[0] / np.radians(2.0), angle[1] / np.radians(10.0), angle[2] / np.radians(10.0)])
+    assert np.allclose(pushes.bound_ratio(env).numpy(), expected, rtol=1e-4)
 
 
 def test_the_world_wind_reaches_the_simulator_and_is_seeded_per_episode(f32):

@@ -5,6 +5,7 @@ controller brings the heading back where the tracking cascade (heading free) doe
 
 import numpy as np
 import pytest
+import torch
 
 from taichi_insect.rl.baselines import HoldController, TrackingController
 from taichi_insect.rl.baselines.allocation import HEADING_INPUTS, allocation
@@ -81,3 +82,27 @@ def test_the_hold_controller_holds_the_reference_heading(envs):
     env.reset(seed=3)
     a = c.act()
     assert a.shape == (4, 10) and bool(a.abs().le(1.0).all())
+
+
+def test_a_zero_residual_on_the_hold_flies_as_the_hold_alone_with_the_delay(f32):
+    """action.residual = "hold" with the muscle delay: the delay acts on the commanded action (the
+    controller's and the policy's together), its queue starting at the wings' trim, so a zero
+    residual flies bit for bit as the controller alone in a plain env with the same delays."""
+    from taichi_insect.rl import make
+
+    kw = dict(species=["drosophila"], num_envs=4, seed=7, simulation=HALF_BEAT,
+              events={"push_peak_deg": {"roll": 100.0}, "push_start_s": [0.02, 0.03]},
+              termination={"episode_seconds": {"drosophila": 0.1}})
+    plain = make("recover", action={"term": "steering", "delay_ms": [0.0, 5.0]}, **kw)
+    res = make("recover", action={"term": "steering", "delay_ms": [0.0, 5.0], "residual": "hold"}, **kw)
+    assert res.trim_action.abs().max() == 0 and torch.equal(res.wing_trim_action, plain.trim_action)
+    hold = HoldController(plain)
+    plain.reset(seed=7)
+    res.reset(seed=7)
+    assert torch.equal(plain.delay_steps, res.delay_steps) and len(set(plain.delay_steps.tolist())) > 1
+    for _ in range(30):
+        plain.step(hold.act())
+        res.step(torch.zeros(4, 10))
+    assert torch.equal(plain.sim.position, res.sim.position)
+    with pytest.raises(ValueError, match="needs action.term in"):
+        make("recover", action={"term": "extended", "residual": "hold"}, **kw)

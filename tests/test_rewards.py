@@ -98,7 +98,7 @@ def test_turn_cost_is_half_one_minus_cos_of_a_turn_and_ignores_rotation_about_th
 
 ALL_TERMS = {"goal": 1.0, "kinematic": 0.02, "dynamics": 1e-4, "balance": 1e-8, "collision": 1.0,
              "alive": 0.7, "progress": 0.5, "approach": 0.3, "reach": 2.0, "finish": 1.5, "turn": 0.4,
-             "hold_turn": 0.6, "attitude": 0.8, "tracking": 0.9, "track_velocity": 0.25}
+             "hold_turn": 0.6, "attitude": 0.8, "within_bound": 0.5, "tracking": 0.9, "track_velocity": 0.25}
 
 
 def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_outside(f32):
@@ -153,6 +153,9 @@ def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_out
         torch.testing.assert_close(terms[flying, col["attitude"]], (0.5 * (1 - torch.cos(angle)))[flying],
                                    rtol=1e-4, atol=1e-6)
         assert bool((terms[flying, col["attitude"]] > 0).any())
+        # no push: the rotation angle against the 10 deg bound
+        torch.testing.assert_close(terms[flying, col["within_bound"]],
+                                   torch.exp(-(angle / math.radians(10.0)) ** 2)[flying], rtol=1e-4, atol=1e-6)
         scale = env.body_length_m().double()  # track_tolerance_body_lengths 1
         gauss = torch.exp(-d1 * d1 / (2 * scale * scale))
         torch.testing.assert_close(terms[live, col["tracking"]], gauss[live], rtol=1e-5, atol=1e-6)

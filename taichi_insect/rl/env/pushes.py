@@ -157,6 +157,14 @@ def attitude_error_rad(env) -> torch.Tensor:
     return torch.where(env.push_axis == pc.AXES.index("yaw"), heading, rotation_error_rad(env))
 
 
+def bound_ratio(env) -> torch.Tensor:
+    """(N,): each insect's error on its push's measure (attitude_error_rad) over that axis's
+    recovery bound (push_calibration.RECOVERY_BOUND_DEG; roll's 10 deg without a push)."""
+    bounds = torch.tensor([math.radians(pc.RECOVERY_BOUND_DEG[a]) for a in pc.AXES], dtype=torch.float64,
+                          device=env.device)
+    return attitude_error_rad(env) / bounds[env.push_axis.clamp(min=0)]
+
+
 def rotation_error_rad(env) -> torch.Tensor:
     """(N,) rad: each insect's rotation angle from its reference attitude (all axes)."""
     q, ref = env.sim.quaternion.double(), env.attitude_ref

@@ -57,6 +57,7 @@ def step_quantities(env, d, distance_before, distance, q_before, terminated, fir
         approach_floor_m=env.approach_floor, track_scale_m=env.track_scale,
         steps_left=(env.max_steps - env.steps).clamp(min=0).double(), held=held,
         attitude_error_rad=pushes.rotation_error_rad(env) if env.tracks_attitude else None,
+        bound_ratio=pushes.bound_ratio(env) if env.tracks_attitude else None,
         d_before=d_before, period_s=env.period.double(),
         track_velocity_scale_m_s=cfg.track_velocity_tolerance_m_s)
 

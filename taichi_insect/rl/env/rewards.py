@@ -50,6 +50,10 @@ Shaping terms (ours, not the paper's; each measured in the policies README):
   the turning rate's error, larger distances (docs/training.md); no preset names it.
 - attitude (-): (1 - cos e) / 2 of the rotation angle e from the reference attitude (the spawn's,
   replaced by the one before a push: pushes.py), in [0, 1]: the `recover` task's.
+- within_bound (+, in (0, 1]): exp(-(m / b)^2), m the error on the measure of the episode's push
+  and b its recovery bound (pushes.py: the heading within 2 deg for a yaw push, the rotation angle
+  within 10 deg otherwise and before any push): paid for being back where `recover` counts a
+  push recovered, where the attitude term's slope has all but vanished (at 2 deg it is 3e-4).
 """
 
 from __future__ import annotations
@@ -104,6 +108,8 @@ class StepQuantities:
     """(N,) bool: arrived within the reach radius at an earlier step of the episode (None: never)."""
     attitude_error_rad: torch.Tensor | None = None
     """(N,) rad: the rotation angle from the reference attitude (None: not tracked)."""
+    bound_ratio: torch.Tensor | None = None
+    """(N,) the error on the push's measure over its recovery bound (None: not tracked)."""
     track_scale_m: torch.Tensor | None = None
     """(N,) m: sigma of the `tracking` term (reward_settings.track_tolerance_body_lengths x L)."""
     d_before: torch.Tensor | None = None
@@ -191,6 +197,12 @@ def attitude_term(s: StepQuantities) -> torch.Tensor:
     return 0.5 * (1.0 - torch.cos(s.attitude_error_rad.to(s.speed.dtype)))
 
 
+def within_bound_term(s: StepQuantities) -> torch.Tensor:
+    if s.bound_ratio is None:
+        return torch.zeros_like(s.speed)
+    return torch.exp(-s.bound_ratio.to(s.speed.dtype) ** 2)
+
+
 def tracking_term(s: StepQuantities) -> torch.Tensor:
     if s.track_scale_m is None:
         return torch.zeros_like(s.speed)
@@ -233,6 +245,7 @@ TERMS = {t.name: t for t in (
     RewardTerm("turn", -1.0, turn_term, False),
     RewardTerm("hold_turn", -1.0, hold_turn_term, False, needs_target=True),
     RewardTerm("attitude", -1.0, attitude_term, False),
+    RewardTerm("within_bound", 1.0, within_bound_term, False),
     RewardTerm("tracking", 1.0, tracking_term, False),
     RewardTerm("track_velocity", 1.0, track_velocity_term, False),
 )}
