@@ -149,7 +149,8 @@ def test_the_attitude_error_observation_is_the_rotation_vector_from_the_referenc
 
     d = euler_from_quat(q)[0, 2] - euler_from_quat(ref)[0, 2]
     assert np.isclose(heading[0], abs((d + np.pi) % (2 * np.pi) - np.pi), atol=1e-5)
-    expected = np.array([heading[0] / np.radians(2.0), angle[1] / np.radians(10.0), angle[2] / np.radians(10.0)])
+    expected = np.array([heading[0] / np.radians(2.0), angle[1] / np.radians(10.0),
+                         angle[2] / np.radians(10.0)])
     assert np.allclose(pushes.bound_ratio(env).numpy(), expected, rtol=1e-4)
 
 

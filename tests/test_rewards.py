@@ -155,7 +155,8 @@ def test_the_env_rewards_the_weighted_sum_of_its_named_terms_each_recomputed_out
         assert bool((terms[flying, col["attitude"]] > 0).any())
         # no push: the rotation angle against the 10 deg bound
         torch.testing.assert_close(terms[flying, col["within_bound"]],
-                                   torch.exp(-(angle / math.radians(10.0)) ** 2)[flying], rtol=1e-4, atol=1e-6)
+                                   torch.exp(-(angle / math.radians(10.0)) ** 2)[flying],
+                                   rtol=1e-4, atol=1e-6)
         scale = env.body_length_m().double()  # track_tolerance_body_lengths 1
         gauss = torch.exp(-d1 * d1 / (2 * scale * scale))
         torch.testing.assert_close(terms[live, col["tracking"]], gauss[live], rtol=1e-5, atol=1e-6)
