@@ -84,13 +84,29 @@ def added_mass_blocks(k, axis, s0, p1, p2):
             k * (ax @ p2 @ ax.transpose()))
 
 
+SCHUR_SCALE = 2.0 ** 64
+"""The power of two factor_blocks scales the Schur complement by, with `rescale`."""
+
+
 @ti.func
-def factor_blocks(a11, a12, a21, a22):
+def factor_blocks(a11, a12, a21, a22, rescale: ti.template()):
     """The inverses of a11 and of its Schur complement a22 - a21 a11^-1 a12, which solve
     [[a11, a12], [a21, a22]] (x, y) = (f, g) with 3x3 blocks (`solve_factored`; a11 = the
-    insect's mass plus its added mass: well conditioned)."""
+    insect's mass plus its added mass: well conditioned).
+
+    The Schur complement is the body's inertia about its centre of mass in kg m^2: for a fruit fly
+    its determinant is about 1.6e-38, just above float32's smallest normal number (1.2e-38), and a
+    lighter, smaller body takes it below: the determinant is flushed to zero and the inverse is
+    infinite. With `rescale` (compile time) the complement is inverted times SCHUR_SCALE, a power of
+    two (exact), so that its determinant stays normal; Simulator.advance reruns with it only the
+    intervals in which an insect went non-finite (rescale off compiles to the plain inverse, whose
+    results are bit for bit those of before)."""
     a11_inv = a11.inverse()
-    return a11_inv, (a22 - a21 @ a11_inv @ a12).inverse()
+    schur = a22 - a21 @ a11_inv @ a12
+    s_inv = schur.inverse()
+    if ti.static(rescale):
+        s_inv = (SCHUR_SCALE * schur).inverse() * SCHUR_SCALE
+    return a11_inv, s_inv
 
 
 @ti.func
@@ -188,7 +204,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                          body: ti.types.ndarray(), pair: ti.types.ndarray(), coeff: ti.types.ndarray(),
                          elem: ti.types.ndarray(), air: ti.types.ndarray(), external: ti.types.ndarray(),
                          inflow: ti.types.ndarray(), variant: ti.i32, model: ti.i32, gravity: ti.f64,
-                         rich: ti.template(), stride: ti.i32, terms: ti.i32):
+                         rich: ti.template(), stride: ti.i32, terms: ti.i32, rescale: ti.template()):
     """Advance all insects by one control interval with the coupled dynamics (module doc).
 
     Arrays as in `step.step_insects`: state (N, 13), wb (N, 2, 10), diag (N, 21),
@@ -199,7 +215,8 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
     (body coordinates, m/s; read and advanced when `terms` has FLOW_INDUCED). variant 0 fourier /
     1 cosine; model 0 qs, 1 qs_am, 2 full, 3 qsm; rich: model == 3, the compile-time flag of
     kernels/aero.py. stride: slots per insect of the outer loop (backend.BackendConfig.loop_stride;
-    1 on the GPU). terms: flight dynamics v3's flow terms, layout.FLOW_* bits (0: v2).
+    1 on the GPU). terms: flight dynamics v3's flow terms, layout.FLOW_* bits (0: v2). rescale:
+    invert the Schur complements rescaled (factor_blocks; Simulator.advance's rerun).
     """
     for slot in range(state.shape[0] * stride):  # one insect per stride slots (backend.CPU_MIN_BLOCK)
         if slot % stride != 0:
@@ -544,7 +561,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                     w_12 = m12 - gdt * d12
                     w_21 = m21 - gdt * d21
                     w_22 = m22 - gdt * d22
-                    w_inv11, w_inv_s = factor_blocks(w_11, w_12, w_21, w_22)
+                    w_inv11, w_inv_s = factor_blocks(w_11, w_12, w_21, w_22, rescale)
                     k1 = solve_factored(w_inv11, w_inv_s, w_12, w_21, f_gen, t_gen)
                     k1_v = rot @ ti.Vector([k1[0], k1[1], k1[2]])
                     k1_w = ti.Vector([k1[3], k1[4], k1[5]])
@@ -555,7 +572,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                     mean_t += t_aero
                     mean_p += ti.Vector([p_aero, p_inertial, ti.max(p_total, 0.0)])
                 else:
-                    m_inv11, m_inv_s = factor_blocks(m11, m12, m21, m22)
+                    m_inv11, m_inv_s = factor_blocks(m11, m12, m21, m22, rescale)
                     a2 = solve_factored(m_inv11, m_inv_s, m12, m21, f_gen, t_gen)
                     z_v = rot1.transpose() @ (rot @ ti.Vector([a2[0], a2[1], a2[2]]) - 2.0 * k1_v)
                     z_w = ti.Vector([a2[3], a2[4], a2[5]]) - 2.0 * k1_w

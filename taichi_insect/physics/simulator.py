@@ -127,6 +127,10 @@ class Simulator:
         self.wingbeat = torch.zeros(n, 2, N_WB_STATE, dtype=torch.float64, device=self.device)
         self.diag = torch.zeros(n, L.N_DIAG, **kw)
         self.time = torch.zeros(n, dtype=torch.float64, device=self.device)
+        self.rescued = 0
+        """Insect-intervals rerun with the rescaled Schur inverse (advance; kernels/coupled.py
+        factor_blocks): a float32 body light and small enough that its inertia's determinant
+        underflowed."""
         self.air = torch.zeros(n, L.N_AIR, **kw)
         self.air[:, L.AIR_U:L.AIR_U + 3] = torch.as_tensor(np.asarray(wind, float), **kw)
         self.external = torch.zeros(n, 6, **kw)  # force (world, N), torque (body, N m)
@@ -377,7 +381,12 @@ class Simulator:
             self.wingbeat[..., FEATHER_CMD] = torch.as_tensor(feathering, **kw)
 
     def advance(self):
-        """Run one control interval of physics for every insect (one kernel launch)."""
+        """Run one control interval of physics for every insect (one kernel launch). With the coupled
+        dynamics, an interval in which an insect went non-finite is run again for every insect with
+        the Schur complements rescaled (kernels/coupled.py factor_blocks: in float32 the fruit fly's
+        inertia has a determinant near the smallest normal number, and a lighter randomised body
+        underflows it), and only the insects that went non-finite take the rerun's result: the
+        others' are bit for bit the plain step's. Counted in `rescued`."""
         if self.dynamics == "coupled":
             from taichi_insect.kernels.coupled import step_insects_coupled as step_insects
         else:
@@ -387,12 +396,33 @@ class Simulator:
         args = (self.state, self.wingbeat, self.diag, self.table_row, self.free,
                 t["body"], t["pair"], t["coeff"], t["elem"], self.air, self.external)
         if self.dynamics == "coupled":
+            before = self._written()
             step_insects(*args, self.inflow, self.variant, self.model_id, self.gravity, self.model == "qsm",
-                         self.loop_stride, self.terms_mask)
+                         self.loop_stride, self.terms_mask, False)
+            bad = ~self.finite()
+            if bool(bad.any()):  # a Schur complement's determinant underflowed (kernels/coupled.py)
+                first = self._written()
+                self._restore(before)
+                step_insects(*args, self.inflow, self.variant, self.model_id, self.gravity,
+                             self.model == "qsm", self.loop_stride, self.terms_mask, True)
+                self._restore(first, rows=~bad)
+                self.rescued += int(bad.sum())
         else:
             step_insects(*args, self.variant, self.model_id, self.gravity, self.model == "qsm",
                          self.loop_stride)
         self.time += self.control_period
+
+    def _written(self) -> tuple:
+        """Clones of the arrays the coupled step writes (state, wingbeat, diag, inflow)."""
+        return tuple(x.clone() for x in (self.state, self.wingbeat, self.diag, self.inflow))
+
+    def _restore(self, saved: tuple, rows=None):
+        """Copy `_written`'s clones back, into every insect's rows or those `rows` (N,) bool selects."""
+        for x, y in zip((self.state, self.wingbeat, self.diag, self.inflow), saved):
+            if rows is None:
+                x.copy_(y)
+            else:
+                x[rows] = y[rows]
 
     def step(self, amplitude=None, frequency=None, stroke_offset=None):
         """Apply wing commands, then advance one control interval."""

@@ -147,7 +147,8 @@ def _held_wrench(species_path, model, kinematics_variant, dynamics, terms, acts,
 
 def of_env(env, species: int = 0) -> Effectiveness:
     """The effectiveness of species `species` of an InsectVectorEnv (its physics, its trim action
-    and ranges); the env must use the `extended` or the `steering` action term (TERMS)."""
+    and ranges: the wings' trim, also in a residual env, whose policy's neutral action is 0); the env
+    must use the `extended` or the `steering` action term (TERMS)."""
     if env.action_term.name not in TERMS:
         raise ValueError(f"the effectiveness is measured for the {' or '.join(map(repr, TERMS))} actions; "
                          f"this env uses {env.action_term.name!r}")
@@ -161,4 +162,4 @@ def of_env(env, species: int = 0) -> Effectiveness:
     if env.action_term.name == "steering":
         ranges += (float(r.plane_range), float(r.feather_range))
     return measure(sp.path, cfg.simulation.model, cfg.simulation.kinematics, cfg.dynamics, cfg.flow_terms,
-                   tuple(env.trim_action[i].tolist()), float(pitch), ranges)
+                   tuple(getattr(env, "wing_trim_action", env.trim_action)[i].tolist()), float(pitch), ranges)
