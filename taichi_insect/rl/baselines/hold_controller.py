@@ -17,10 +17,12 @@ Per control step, as the tracking cascade (position loop, desired attitude, tilt
 2. the heading loop (PD) asks for the torque about t3
    I_3 (w_h^2 e_3 - 2 zeta_h w_h omega_3), e_3 the attitude error's and omega_3 the body rates'
    components along t3, I_3 = t3^T I t3 (kg m^2);
-3. the allocation solves for the thrust and the three torques (allocation(e, heading=True)).
-With the `extended` actions the heading row is served by the weak amplitude-offset combination
-(and clipped); the recover presets fly `steering`. In a task without pushes the reference is the
-spawn's attitude (pushes.draw), so the controller holds the spawn's heading.
+3. the allocation solves for the thrust and the three torques (allocation(e, heading=True))
+   through the extended inputs and the feathering difference (allocation.HEADING_INPUTS).
+It needs the `steering` actions (allocation refuses others: with the extended ones the heading
+row clipped a third of the actions and the fruit fly swung by tens of degrees, measured). In a
+task without pushes the reference is the spawn's attitude (pushes.draw), so the controller holds
+the spawn's heading.
 """
 
 from __future__ import annotations
@@ -60,8 +62,8 @@ class HoldGains(CascadeGains):
 
 
 class HoldController(TrackingController):
-    """See the module docstring. env: an InsectVectorEnv with the `steering` (or `extended`)
-    actions; gains: HoldGains (None: defaults)."""
+    """See the module docstring. env: an InsectVectorEnv with the `steering` actions; gains:
+    HoldGains (None: defaults)."""
 
     HOLDS_HEADING = True
 
