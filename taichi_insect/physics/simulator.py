@@ -412,13 +412,17 @@ class Simulator:
                          self.loop_stride)
         self.time += self.control_period
 
+    def _step_outputs(self) -> tuple:
+        """The arrays the coupled step writes: state, wingbeat, diag, inflow."""
+        return self.state, self.wingbeat, self.diag, self.inflow
+
     def _written(self) -> tuple:
-        """Clones of the arrays the coupled step writes (state, wingbeat, diag, inflow)."""
-        return tuple(x.clone() for x in (self.state, self.wingbeat, self.diag, self.inflow))
+        """Clones of `_step_outputs`."""
+        return tuple(x.clone() for x in self._step_outputs())
 
     def _restore(self, saved: tuple, rows=None):
         """Copy `_written`'s clones back, into every insect's rows or those `rows` (N,) bool selects."""
-        for x, y in zip((self.state, self.wingbeat, self.diag, self.inflow), saved):
+        for x, y in zip(self._step_outputs(), saved):
             if rows is None:
                 x.copy_(y)
             else:

@@ -157,12 +157,17 @@ def attitude_error_rad(env) -> torch.Tensor:
     return torch.where(env.push_axis == pc.AXES.index("yaw"), heading, rotation_error_rad(env))
 
 
+def _bound_rad(env) -> torch.Tensor:
+    """(N,) rad: each insect's recovery bound on its push's axis (roll's without a push)."""
+    bounds = torch.tensor([math.radians(pc.RECOVERY_BOUND_DEG[a]) for a in pc.AXES], dtype=torch.float64,
+                          device=env.device)
+    return bounds[env.push_axis.clamp(min=0)]
+
+
 def bound_ratio(env) -> torch.Tensor:
     """(N,): each insect's error on its push's measure (attitude_error_rad) over that axis's
     recovery bound (push_calibration.RECOVERY_BOUND_DEG; roll's 10 deg without a push)."""
-    bounds = torch.tensor([math.radians(pc.RECOVERY_BOUND_DEG[a]) for a in pc.AXES], dtype=torch.float64,
-                          device=env.device)
-    return attitude_error_rad(env) / bounds[env.push_axis.clamp(min=0)]
+    return attitude_error_rad(env) / _bound_rad(env)
 
 
 def rotation_error_rad(env) -> torch.Tensor:
@@ -189,10 +194,8 @@ def track(env, error_rad: torch.Tensor):
     largest error seen since the pulse began."""
     if not env.pushes.on:
         return
-    bounds = torch.tensor([math.radians(pc.RECOVERY_BOUND_DEG[a]) for a in pc.AXES], dtype=torch.float64,
-                          device=env.device)
     begun = (env.push_axis >= 0) & (env.steps > env.push_start)
-    out = begun & (error_rad > bounds[env.push_axis.clamp(min=0)])
+    out = begun & (error_rad > _bound_rad(env))
     env.push_last_out = torch.where(out, env.steps - 1, env.push_last_out)
     env.push_peak_deg = torch.where(begun, torch.maximum(env.push_peak_deg, torch.rad2deg(error_rad)),
                                     env.push_peak_deg)
