@@ -212,3 +212,39 @@ def test_tables_call_the_score_E_and_the_per_metric_errors_err():
     assert "E_speed" not in header and rule.count("---") == 5
     row = F.table_row("x", 0.9, {"E_2.5": 0.8, "E_97.5": 0.95}, {"speed_m_s": 0.1}, ["speed_m_s"], "1.0")
     assert row == "| x | 0.900 | 0.800-0.950 | 0.100 | 1.0 |"
+
+
+def _write_segments(path, segments, offsets):
+    rows = ["obj_id,time_s,x_m,y_m,z_m"]
+    for k, (seg, off) in enumerate(zip(segments, offsets)):
+        for t, p in zip(seg["time_s"], seg["position_m"] + off):
+            rows.append(f"{k},{t:.6f},{p[0]:.9f},{p[1]:.9f},{p[2]:.9f}")
+    path.write_text("\n".join(rows) + "\n")
+
+
+def test_paired_track_flights_take_no_wall_cut_so_their_spawn_draw_cannot_move_the_score(tmp_path):
+    """The held-out flight segments, each moved to its own random point as `eval` on `track`
+    moves them to the spawn, written with their references beside them (SIM.reference.csv): two
+    draws of the points score the same E and errors, and with the wall cut at the flights' own
+    extent (no reference file beside) they did not (the artefact paired_flights removes)."""
+    from taichi_insect.rl.env.trajectories import real_flight_segments
+
+    if not F.DATASETS["flydra"].exists():
+        pytest.skip("the flydra tracks live in ../shared beside the checkout")
+    segments = real_flight_segments("flydra:test")
+    scores, unpaired = [], []
+    for seed in (1, 2):
+        offsets = np.random.default_rng(seed).uniform(-0.1, 0.1, (len(segments), 3))
+        flights = tmp_path / f"draw{seed}.csv"
+        _write_segments(flights, segments, offsets)
+        bare, _, _ = F.compare("flydra:test", str(flights), bootstrap_samples=1)
+        unpaired.append(bare)
+        _write_segments(tmp_path / f"draw{seed}.reference.csv", segments, offsets)
+        res, _, _ = F.compare("flydra:test", str(flights), bootstrap_samples=1)
+        assert not res["candidate_wall_cut"] and bare["candidate_wall_cut"]
+        scores.append(res)
+    assert scores[0]["E"] == pytest.approx(scores[1]["E"], abs=1e-12)
+    for m in F.METRICS:
+        assert scores[0]["errors"][m] == pytest.approx(scores[1]["errors"][m], abs=1e-12)
+    assert scores[0]["E"] > 0.9  # the held-out paths themselves, flown perfectly
+    assert max(abs(unpaired[0]["errors"][m] - unpaired[1]["errors"][m]) for m in F.METRICS) > 1e-3

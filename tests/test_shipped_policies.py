@@ -56,8 +56,8 @@ def test_shipped_policies_fly_without_spinning(name, species, f32):
 @pytest.mark.parametrize("name", ["drosophila_track.pt", "drosophila_track_residual.pt"])
 def test_shipped_track_policies_follow_held_out_real_flights(name, f32):
     """The fruit fly on the first 4 held-out flight segments, each from its beginning (`eval`'s
-    order); measured on all 26 (policies README, seed 4711): 91.8 % (direct) and 93.1 % (residual)
-    of the reference time flown, median error 0.21 and 0.11 body lengths."""
+    order); measured on all 26 (policies README, seed 2468): 86.8 % (direct) and 93.4 % (residual,
+    half-wingbeat decisions) of the reference time flown, median error 0.20 and 0.06 body lengths."""
     from taichi_insect.analysis import fidelity
     from taichi_insect.rl.eval.evaluate import evaluate
 

@@ -132,3 +132,41 @@ def test_the_acceleration_feedforward_is_the_references_acceleration_ahead(tmp_p
     assert float((a * v).sum(-1).abs().max()) < 0.1 * float(a.norm(dim=-1).min() * v.norm(dim=-1).min())
     half = TrackingController(env, CascadeGains(acceleration_feedforward=0.5))._acceleration_ahead()
     assert torch.allclose(half, 0.5 * a)
+
+
+def circle_env(tmp_path, beats: float, latches: int, n: int = 3):
+    """The fruit fly on a level circle (0.12 m/s, radius 3 cm) at `beats` wingbeats a decision."""
+    speed, radius = 0.12, 0.03
+    t = np.arange(0.0, 1.0 + 1e-9, 0.01)
+    w = speed / radius
+    rows = ["time_s,x_m,y_m,z_m"] + [f"{ti:.6f},{radius * math.sin(w * ti):.9f},"
+                                     f"{radius * (1 - math.cos(w * ti)):.9f},0" for ti in t]
+    (tmp_path / "circle.csv").write_text("\n".join(rows) + "\n")
+    cfg = EnvConfig(task="track").replace(
+        species=("drosophila",), num_envs=n, action_set="extended", seed=5,
+        simulation={"control_wingbeats": {"drosophila": beats},
+                    "latches_per_wingbeat": {"drosophila": latches}},
+        task_options={"trajectory": str(tmp_path / "circle.csv")})
+    return InsectVectorEnv(cfg)
+
+
+def test_half_wingbeat_decisions_get_the_stiffer_cascade_and_track_closer(tmp_path, f32):
+    """gains.default_gains: decisions every half wingbeat with two latches a wingbeat get
+    HALF_WINGBEAT (stiffer loops, wider limits), one decision per wingbeat keeps CascadeGains();
+    on the circle the half-wingbeat cascade's mean distance over 0.3 s is below the other's
+    (measured on the training flights: median 0.085 against 0.19 body lengths, docs/training.md)."""
+    from taichi_insect.rl.baselines.gains import HALF_WINGBEAT, CascadeGains
+
+    errors = {}
+    for beats, latches, expected in ((1.0, 1, CascadeGains()), (0.5, 2, HALF_WINGBEAT)):
+        env = circle_env(tmp_path, beats, latches)
+        controller = TrackingController(env)
+        assert controller.gains == expected
+        env.reset(seed=5)
+        dist, steps = [], int(round(0.3 / float(env.control_period_s().mean())))
+        for _ in range(steps):
+            env.step(controller.act())
+            dist.append((env.target_m() - env.sim.position.double()).norm(dim=-1))
+        errors[beats] = float(torch.stack(dist).mean())
+    assert HALF_WINGBEAT.attitude_hz > CascadeGains().attitude_hz
+    assert errors[0.5] < errors[1.0], errors

@@ -53,6 +53,11 @@ EDGE_M = 0.02
 """Samples within this distance of the tracked volume's extent (per axis) are dropped: the
 walls and the floor, where flies land and walk."""
 METRICS = ("speed_m_s", "acceleration_m_s2", "turn_rate_rad_s")
+REFERENCE_SUFFIX = ".reference.csv"
+"""`eval --tracks-out SIM.csv` on the `track` task writes the references its episodes flew beside the
+flights, as SIM.reference.csv (analysis/paired_tracks.py)."""
+UNBOUNDED = (np.full(3, -np.inf), np.full(3, np.inf))
+"""A tracked volume without walls (flight_samples keeps every flight sample)."""
 SPLITS = ("train", "test", "all")
 SPLIT_SEED, TRAIN_FRACTION = 0, 0.7
 """The fixed split of a dataset's track ids (the `track` task trains on `train` and is scored on
@@ -298,6 +303,18 @@ def _dataset_and_split(name):
     return name, None
 
 
+def paired_flights(candidate) -> bool:
+    """Whether a candidate CSV holds `track`-task flights of real references (SIM.reference.csv
+    beside it). Their references are the real flight segments, already cut to the real rig's
+    flight samples (its EDGE_M margins included: rl/env/trajectories.py), each moved to its
+    episode's spawn point. The flights then take no wall cut of their own: the extent of the
+    translated flights is set by the spawn draws, not by walls, and cutting at it made a perfect
+    copy of the references score err_turn 0.05 to 0.14 by eval seed (docs/training.md)."""
+    path = Path(str(candidate))
+    beside = path.with_name(path.name.removesuffix(".csv") + REFERENCE_SUFFIX)
+    return path.suffix == ".csv" and beside.exists()
+
+
 def _one_split(tracks: Tracks, split: str) -> Tracks:
     """The tracks of one split of the track ids (the track task's)."""
     if split not in SPLITS:
@@ -315,11 +332,12 @@ def compare(real: str, candidate: str | None = None, halves: bool = False, boots
     could reach on this data). The candidate may be real too: another split of the real dataset
     (`flydra:train` against `flydra:test`: real flights as a perfect model of them would fly,
     scored on the same held-out flights as a simulation; both sides then share the tracked
-    volume) or another dataset. Returns (report, real samples, candidate samples): the report
+    volume) or another dataset. Simulated `track` flights with their references beside them take
+    no wall cut (`paired_flights`). Returns (report, real samples, candidate samples): the report
     holds the score E (Eq 18), the per-metric `errors` (Eq 19), E's bootstrap interval, the
     sides' names (`sides`; `candidate_is_real` when the candidate is a real dataset or half of
-    one) and their sample and track counts; the samples are for the figure. progress: a bar over the
-    bootstrap's resamples."""
+    one), `candidate_wall_cut` and their sample and track counts; the samples are for the figure.
+    progress: a bar over the bootstrap's resamples."""
     if isinstance(bootstrap_samples, bool) or not isinstance(bootstrap_samples, int) or bootstrap_samples < 1:
         raise ValueError(f"--bootstrap must be an integer >= 1 (resamples of E); got {bootstrap_samples!r}")
     real, split = _dataset_and_split(real)
@@ -339,6 +357,8 @@ def compare(real: str, candidate: str | None = None, halves: bool = False, boots
         candidate, candidate_split = _dataset_and_split(candidate)
         candidate_is_real = str(candidate) in DATASETS
         candidate_tracks = load_tracks(candidate)
+        if not candidate_is_real and paired_flights(candidate):
+            candidate_volume = UNBOUNDED
         if candidate_split is not None:
             candidate_tracks = _one_split(candidate_tracks, candidate_split)
             candidate_volume = volume if candidate == real else None
@@ -349,6 +369,7 @@ def compare(real: str, candidate: str | None = None, halves: bool = False, boots
     result = fidelity(r, s)
     result.update({"comparison": f"{sides['real']} vs {sides['candidate']}", "sides": sides,
                    "candidate_is_real": candidate_is_real, "metrics": list(result["errors"]),
+                   "candidate_wall_cut": candidate_volume is not UNBOUNDED,
                    "flight_samples": {"real": int(len(r["speed_m_s"])),
                                       "candidate": int(len(s["speed_m_s"]))},
                    "tracks": {"real": len(set(real_ids)), "candidate": len(set(candidate_ids))},

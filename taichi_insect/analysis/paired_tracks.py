@@ -17,7 +17,7 @@ from taichi_insect.errors import DataFileError
 from taichi_insect.validation import read_text_file
 
 COLUMNS = ("obj_id", "time_s", "x_m", "y_m", "z_m")
-REFERENCE_SUFFIX = ".reference.csv"
+REFERENCE_SUFFIX = fidelity.REFERENCE_SUFFIX
 
 
 def reference_path(candidate) -> Path:

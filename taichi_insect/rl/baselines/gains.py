@@ -63,3 +63,24 @@ class CascadeGains:
         stiffness and damping per unit mass (or inertia)."""
         w = 2 * math.pi * hz
         return w * w, 2 * damping * w
+
+
+HALF_WINGBEAT = CascadeGains(attitude_hz=25.0, position_hz=7.0, max_sink_g=0.9, max_tilt_deg=60.0,
+                             max_climb_g=1.0)
+"""The cascade's defaults for decisions every half wingbeat (simulation.control_wingbeats 0.5 with
+latches_per_wingbeat 2): the commands' latch delay halves, so the tilt loop can be stiffer (25 Hz
+against 17) and the position loop with it (7 Hz against 4.5), and the wider limits let it follow
+dives and hard turns. Chosen by the reference time flown on the TRAINING flights (flydra:train, dev
+seeds 4242 and 4243; ties by the error) among 16 sets tried (docs/training.md, "A faster cascade")."""
+
+
+def default_gains(env) -> CascadeGains:
+    """The cascade's defaults for the env's decision interval: HALF_WINGBEAT where every species
+    decides at most every half wingbeat and latches at least twice a wingbeat, else CascadeGains()
+    (the defaults of one decision per wingbeat, which every policy trained on them keeps)."""
+    sim = env.config.simulation
+    beats = [sim.control_wingbeats.get(k, 2.0) for k in env.config.species]
+    latches = [sim.latches_per_wingbeat.get(k, 1) for k in env.config.species]
+    if max(beats) <= 0.5 and min(latches) >= 2:
+        return HALF_WINGBEAT
+    return CascadeGains()

@@ -51,7 +51,7 @@ import torch
 from taichi_insect.rl.baselines import attitude
 from taichi_insect.rl.baselines.allocation import allocation
 from taichi_insect.rl.baselines.effectiveness import of_env
-from taichi_insect.rl.baselines.gains import CascadeGains
+from taichi_insect.rl.baselines.gains import CascadeGains, default_gains
 from taichi_insect.rl.env.body_frame import rotation_matrices
 
 LONGITUDINAL_ROWS = (0, 2, 4)
@@ -61,13 +61,13 @@ LONGITUDINAL_ROWS = (0, 2, 4)
 class TrackingController:
     """See the module docstring. env: an InsectVectorEnv with the `extended` (or `steering`)
     action term (every species it flies gets its own measured effectiveness); gains: CascadeGains
-    (None: defaults)."""
+    (None: the defaults for the env's decision interval, gains.default_gains)."""
 
     HOLDS_HEADING = False
     """Whether the allocation has a row for the torque about the thrust axis (hold_controller.py)."""
 
     def __init__(self, env, gains: CascadeGains | None = None):
-        self.env, self.gains, self.device = env, gains or CascadeGains(), env.device
+        self.env, self.gains, self.device = env, gains or default_gains(env), env.device
         self._build_species_tables()
         self._build_gains()
         n, f64 = env.num_envs, dict(dtype=torch.float64, device=self.device)
