@@ -42,3 +42,21 @@ def test_a_light_fruit_fly_is_rerun_with_the_rescaled_inverse_and_its_neighbours
     assert moved > 0 and np.linalg.norm(light[0:3] - heavier[0:3]) < 0.05 * moved
     speed = np.linalg.norm(heavier[7:10])
     assert np.linalg.norm(light[7:10] - heavier[7:10]) < 0.05 * speed
+
+
+def test_the_env_counts_the_rescued_insects_and_keeps_them_flying(f32):
+    """A light fruit fly in the vector env (its mass factor set to 0.9 after the reset) is rerun,
+    counted in info["counts"]["rescued"], and neither diverges nor ends its episode."""
+    import torch
+
+    from taichi_insect.rl.env.config import EnvConfig
+    from taichi_insect.rl.env.vector_env import InsectVectorEnv
+
+    env = InsectVectorEnv(EnvConfig().replace(task="hover", species=["drosophila"], num_envs=2, seed=4))
+    env.reset(seed=4)
+    env.sim.set_body_variation(np.array([1]), mass=np.array([0.9]), inertia=np.array([1.0]))
+    for _ in range(3):
+        _, _, terminated, truncated, info = env.step(torch.as_tensor(env.trim_action).clone())
+        assert not bool((terminated | truncated).any())
+    assert info["counts"]["rescued"] >= 1 and info["counts"]["diverged"] == 0
+    assert bool(env.sim.finite().all())

@@ -120,10 +120,11 @@ def any_of(names, outcome: StepOutcome) -> torch.Tensor:
 
 
 COUNTS = ("clipped_actions", "nonfinite_actions", "diverged", "collisions", "insect_collisions",
-          "out_of_bounds", "episodes")
+          "out_of_bounds", "episodes", "rescued")
 """The env's counters, info["counts"]: actions clipped and non-finite (actions.sanitise), and
 through `count` the divergences, collisions with the scene and with other insects, exits from the
-bounds; the episodes ended."""
+bounds; the episodes ended; the insects whose float32 step was rerun with the rescaled inverse
+(Simulator.advance's `rescued`: finite again, not diverged)."""
 
 
 def count(counts: dict, contacts, diverged: torch.Tensor, insect_contact: torch.Tensor | None):

@@ -176,7 +176,9 @@ class InsectVectorEnv(EnvQueries, FlightVectorEnv):
         q_before = self.sim.quaternion.double().clone()
         self._apply_actions(actions)
         disturbed.before_physics(self)
+        rescued_before = self.sim.rescued
         self.sim.advance()
+        self.counts["rescued"] = self.counts.get("rescued", 0) + self.sim.rescued - rescued_before
         self.steps += 1
         self._dynamics_estimates()
         diverged = terminations.diverged(self.sim, self.config.termination)
