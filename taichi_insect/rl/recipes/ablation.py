@@ -59,6 +59,7 @@ def run_ablation(preset: str, run_dir, variants=tuple(VARIANTS), overrides=(), e
         fidelity.write_figure(root / f"fidelity_{name}.png", r, s, result)
         rows[name] = {"overrides": list(VARIANTS[name]), "checkpoint": trained["final"],
                       "E": result["E"], "errors": result["errors"], "bootstrap": result["bootstrap"],
+                      "candidate_wall_cut": result["candidate_wall_cut"],
                       "flight_samples": result["flight_samples"], "tracks": result["tracks"],
                       "eval": {k: ev[k] for k in ("success_rate", "termination_rate", "collision_rate",
                                                   "tracking_error_body_lengths", "mean_length_steps")},
