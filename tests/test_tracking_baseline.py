@@ -107,36 +107,13 @@ def test_the_extended_actions_are_required(f32):
         TrackingController(fly_env(2, action="paper"))
 
 
-def test_the_acceleration_feedforward_is_the_references_acceleration_ahead(tmp_path, f32):
-    """On a level circle flown at V and radius R the reference accelerates at V^2 / R toward the
-    centre: the feed-forward (share 1, the default, 20 ms window) is that vector within the
-    chord's error; with share 0.5 half of it, and with 0 the controller asks for none."""
-    from taichi_insect.rl.baselines import CascadeGains
-    from taichi_insect.rl.env.config import EnvConfig
-
-    speed, radius = 0.12, 0.03
-    t = np.arange(0.0, 1.0 + 1e-9, 0.01)
-    w = speed / radius
-    rows = ["time_s,x_m,y_m,z_m"] + [f"{ti:.6f},{radius * math.sin(w * ti):.9f},"
-                                     f"{radius * (1 - math.cos(w * ti)):.9f},0" for ti in t]
-    (tmp_path / "circle.csv").write_text("\n".join(rows) + "\n")
-    cfg = EnvConfig(task="track").replace(species=("drosophila",), num_envs=3, action_set="extended",
-                                          simulation={"control_wingbeats": {"drosophila": 1.0}},
-                                          task_options={"trajectory": str(tmp_path / "circle.csv")})
-    env = InsectVectorEnv(cfg)
-    env.reset(seed=3)
-    assert TrackingController(env, CascadeGains(acceleration_feedforward=0.0))._acceleration_ahead() is None
-    a = TrackingController(env)._acceleration_ahead()  # the default: the full feed-forward
-    assert np.allclose(a.norm(dim=-1).numpy(), speed ** 2 / radius, rtol=0.03)
-    v = env.target_velocity()
-    assert float((a * v).sum(-1).abs().max()) < 0.1 * float(a.norm(dim=-1).min() * v.norm(dim=-1).min())
-    half = TrackingController(env, CascadeGains(acceleration_feedforward=0.5))._acceleration_ahead()
-    assert torch.allclose(half, 0.5 * a)
+CIRCLE_SPEED, CIRCLE_RADIUS = 0.12, 0.03
+"""The level circle reference of the feed-forward and half-wingbeat tests (m/s, m)."""
 
 
 def circle_env(tmp_path, beats: float, latches: int, n: int = 3):
     """The fruit fly on a level circle (0.12 m/s, radius 3 cm) at `beats` wingbeats a decision."""
-    speed, radius = 0.12, 0.03
+    speed, radius = CIRCLE_SPEED, CIRCLE_RADIUS
     t = np.arange(0.0, 1.0 + 1e-9, 0.01)
     w = speed / radius
     rows = ["time_s,x_m,y_m,z_m"] + [f"{ti:.6f},{radius * math.sin(w * ti):.9f},"
@@ -148,6 +125,24 @@ def circle_env(tmp_path, beats: float, latches: int, n: int = 3):
                     "latches_per_wingbeat": {"drosophila": latches}},
         task_options={"trajectory": str(tmp_path / "circle.csv")})
     return InsectVectorEnv(cfg)
+
+
+def test_the_acceleration_feedforward_is_the_references_acceleration_ahead(tmp_path, f32):
+    """On a level circle flown at V and radius R the reference accelerates at V^2 / R toward the
+    centre: the feed-forward (share 1, the default, 20 ms window) is that vector within the
+    chord's error; with share 0.5 half of it, and with 0 the controller asks for none."""
+    from taichi_insect.rl.baselines import CascadeGains
+
+    speed, radius = CIRCLE_SPEED, CIRCLE_RADIUS
+    env = circle_env(tmp_path, 1.0, 1)
+    env.reset(seed=3)
+    assert TrackingController(env, CascadeGains(acceleration_feedforward=0.0))._acceleration_ahead() is None
+    a = TrackingController(env)._acceleration_ahead()  # the default: the full feed-forward
+    assert np.allclose(a.norm(dim=-1).numpy(), speed ** 2 / radius, rtol=0.03)
+    v = env.target_velocity()
+    assert float((a * v).sum(-1).abs().max()) < 0.1 * float(a.norm(dim=-1).min() * v.norm(dim=-1).min())
+    half = TrackingController(env, CascadeGains(acceleration_feedforward=0.5))._acceleration_ahead()
+    assert torch.allclose(half, 0.5 * a)
 
 
 def test_half_wingbeat_decisions_get_the_stiffer_cascade_and_track_closer(tmp_path, f32):
