@@ -71,7 +71,7 @@ HALF_WINGBEAT = CascadeGains(attitude_hz=25.0, position_hz=7.0, max_sink_g=0.9, 
 latches_per_wingbeat 2): the commands' latch delay halves, so the tilt loop can be stiffer (25 Hz
 against 17) and the position loop with it (7 Hz against 4.5), and the wider limits let it follow
 dives and hard turns. Chosen by the reference time flown on the TRAINING flights (flydra:train, dev
-seeds 4242 and 4243; ties by the error) among 16 sets tried (docs/training.md, "A hand-written
+seeds 4242 and 4243; ties by the error) among 15 sets tried (docs/training.md, "A hand-written
 tracking baseline": "Half-wingbeat decisions")."""
 
 
