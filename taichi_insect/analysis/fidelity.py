@@ -53,9 +53,6 @@ EDGE_M = 0.02
 """Samples within this distance of the tracked volume's extent (per axis) are dropped: the
 walls and the floor, where flies land and walk."""
 METRICS = ("speed_m_s", "acceleration_m_s2", "turn_rate_rad_s")
-REFERENCE_SUFFIX = ".reference.csv"
-"""`eval --tracks-out SIM.csv` on the `track` task writes the references its episodes flew beside the
-flights, as SIM.reference.csv (analysis/paired_tracks.py)."""
 UNBOUNDED = (np.full(3, -np.inf), np.full(3, np.inf))
 """A tracked volume without walls (flight_samples keeps every flight sample)."""
 SPLITS = ("train", "test", "all")
@@ -303,6 +300,13 @@ def _dataset_and_split(name):
     return name, None
 
 
+def reference_path(tracks_path) -> Path:
+    """Where `eval --tracks-out SIM.csv` on the `track` task writes the references its episodes
+    followed, beside the flights: SIM.reference.csv (same columns and obj_ids; analysis/paired_tracks.py)."""
+    p = Path(str(tracks_path))
+    return p.with_name(p.stem + ".reference" + (p.suffix or ".csv"))
+
+
 def paired_flights(candidate) -> bool:
     """Whether a candidate CSV holds `track`-task flights of real references (SIM.reference.csv
     beside it). Their references are the real flight segments, already cut to the real rig's
@@ -310,9 +314,7 @@ def paired_flights(candidate) -> bool:
     episode's spawn point. The flights then take no wall cut of their own: the extent of the
     translated flights is set by the spawn draws, not by walls, and cutting at it made a perfect
     copy of the references score err_turn 0.05 to 0.14 by eval seed (docs/training.md)."""
-    path = Path(str(candidate))
-    beside = path.with_name(path.name.removesuffix(".csv") + REFERENCE_SUFFIX)
-    return path.suffix == ".csv" and beside.exists()
+    return reference_path(candidate).exists()
 
 
 def _one_split(tracks: Tracks, split: str) -> Tracks:

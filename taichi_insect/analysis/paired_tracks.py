@@ -17,13 +17,8 @@ from taichi_insect.errors import DataFileError
 from taichi_insect.validation import read_text_file
 
 COLUMNS = ("obj_id", "time_s", "x_m", "y_m", "z_m")
-REFERENCE_SUFFIX = fidelity.REFERENCE_SUFFIX
-
-
-def reference_path(candidate) -> Path:
-    """The reference file beside a candidate track CSV: SIM.csv -> SIM.reference.csv."""
-    path = Path(candidate)
-    return path.with_name(path.name.removesuffix(".csv") + REFERENCE_SUFFIX)
+reference_path = fidelity.reference_path
+"""The reference file beside a candidate track CSV: SIM.csv -> SIM.reference.csv."""
 
 
 def _check_columns(path: Path) -> None:

@@ -102,11 +102,8 @@ def factor_blocks(a11, a12, a21, a22, rescale: ti.template()):
     intervals in which an insect went non-finite (rescale off compiles to the plain inverse, whose
     results are bit for bit those of before)."""
     a11_inv = a11.inverse()
-    schur = a22 - a21 @ a11_inv @ a12
-    s_inv = schur.inverse()
-    if ti.static(rescale):
-        s_inv = (SCHUR_SCALE * schur).inverse() * SCHUR_SCALE
-    return a11_inv, s_inv
+    scale = ti.static(SCHUR_SCALE if rescale else 1.0)  # x 1.0 is exact: the plain inverse
+    return a11_inv, (scale * (a22 - a21 @ a11_inv @ a12)).inverse() * scale
 
 
 @ti.func

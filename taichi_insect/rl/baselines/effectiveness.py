@@ -162,4 +162,4 @@ def of_env(env, species: int = 0) -> Effectiveness:
     if env.action_term.name == "steering":
         ranges += (float(r.plane_range), float(r.feather_range))
     return measure(sp.path, cfg.simulation.model, cfg.simulation.kinematics, cfg.dynamics, cfg.flow_terms,
-                   tuple(getattr(env, "wing_trim_action", env.trim_action)[i].tolist()), float(pitch), ranges)
+                   tuple(env.wing_trim_action[i].tolist()), float(pitch), ranges)

@@ -18,11 +18,11 @@ flown before termination, the error over the time flown, per-episode and per-tra
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from taichi_insect.analysis import fidelity
 from taichi_insect.atomic import write_text
 from taichi_insect.progress import close, progress_bar
 from taichi_insect.rl.env.rewards import weighted_reward
@@ -229,17 +229,10 @@ def evaluate(path, episodes: int = 64, seed: int = 12345, task: str | None = Non
         period = env.control_period_s().cpu().numpy()
         out["tracks_out"] = write_tracks(tracks_out, log.positions, run.ended_at.numpy(), period)
         if log.references is not None:  # the references its episodes followed, paired by obj_id
-            out["reference_tracks_out"] = write_tracks(reference_path(tracks_out), log.references,
+            out["reference_tracks_out"] = write_tracks(fidelity.reference_path(tracks_out), log.references,
                                                        run.ended_at.numpy(), period)
     out["wall_s"] = time.perf_counter() - t0
     return out
-
-
-def reference_path(tracks_path) -> Path:
-    """Where `eval --tracks-out X.csv` writes the references its episodes followed: X.reference.csv
-    (the same columns and obj_ids: the target at each control step, world frame)."""
-    p = Path(tracks_path)
-    return p.with_name(p.stem + ".reference" + (p.suffix or ".csv"))
 
 
 def write_tracks(path, positions, ended_at, period_s) -> str:
