@@ -1,4 +1,4 @@
-"""A float32 fruit fly lighter than tabulated (Simulator.advance's rerun, kernels/coupled.py
+"""A float32 fruit fly lighter than tabulated (Simulator.advance's rerun, kernels/block_solve.py
 factor_blocks): the body's inertia about its centre of mass has a determinant near float32's
 smallest normal number (about 1.6e-38 kg^3 m^6 for the fruit fly), and a mass factor of 0.9 takes
 it below, where it is flushed to zero and the plain step turns the insect non-finite. The step is

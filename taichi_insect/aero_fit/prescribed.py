@@ -11,7 +11,7 @@ basis that fitting computes once.
 
 With `impulse` (flight dynamics v3, physics/flow_terms.py) each added-mass column also carries
 the turning part of the element's fluid impulse, -m_a v_n dn/dt per unit coefficient, as the
-v3 coupled step applies it (kernels/coupled.py `impulse_added_mass`): with the paper's C_am on
+v3 coupled step applies it (kernels/fluid_loads.py `impulse_added_mass`): with the paper's C_am on
 the "added_mass" column and with qsm's C_am_acc (layout.QSM_AM_ACC) on that one, so a fitted
 coefficient means in the fit what it means in v3 flight.
 """

@@ -67,62 +67,17 @@ import taichi as ti
 
 from taichi_insect.kernels import aero, frames, state_io, wingbeat
 from taichi_insect.kernels import layout as L
+from taichi_insect.kernels.block_solve import factor_blocks, solve_factored
+from taichi_insect.kernels.fluid_loads import (
+    PI,
+    added_mass_blocks,
+    body_drag,
+    impulse_added_mass,
+    inflow_rate,
+)
 
 ROS2_GAMMA = 1.7071067811865475  # 1 + 1/sqrt(2)
-PI = 3.141592653589793
 MAX_PAIRS = 2  # wing pairs per species: physics/species.py MAX_WING_PAIRS (a test holds them equal)
-MIN_LAG_WINGBEATS = 0.5  # physics/flow_terms.py MIN_LAG_WINGBEATS
-
-
-@ti.func
-def added_mass_blocks(k, axis, s0, p1, p2):
-    """Blocks (11, 12, 22) of the sum over a wing's elements of k c^2 dr g g^T with
-    g = (axis, p x axis), p = hinge + x t + r s, from the wing's tabulated added-mass moments:
-    s0 = sum c^2 dr, p1 = sum c^2 dr p, p2 = sum c^2 dr p p^T (block 21 is 12 transposed)."""
-    ax = frames.skew(axis)
-    return (k * s0 * axis.outer_product(axis), k * axis.outer_product(p1.cross(axis)),
-            k * (ax @ p2 @ ax.transpose()))
-
-
-SCHUR_SCALE = 2.0 ** 64
-"""The power of two factor_blocks scales the Schur complement by, with `rescale`."""
-
-
-@ti.func
-def factor_blocks(a11, a12, a21, a22, rescale: ti.template()):
-    """The inverses of a11 and of its Schur complement a22 - a21 a11^-1 a12, which solve
-    [[a11, a12], [a21, a22]] (x, y) = (f, g) with 3x3 blocks (`solve_factored`; a11 = the
-    insect's mass plus its added mass: well conditioned).
-
-    The Schur complement is the body's inertia about its centre of mass in kg m^2: for a fruit fly
-    its determinant is about 1.6e-38, just above float32's smallest normal number (1.2e-38), and a
-    lighter, smaller body takes it below: the determinant is flushed to zero and the inverse is
-    infinite. With `rescale` (compile time) the complement is inverted times SCHUR_SCALE, a power of
-    two (exact), so that its determinant stays normal; Simulator.advance reruns with it only the
-    intervals in which an insect went non-finite (rescale off compiles to the plain inverse, whose
-    results are bit for bit those of before)."""
-    a11_inv = a11.inverse()
-    scale = ti.static(SCHUR_SCALE if rescale else 1.0)  # x 1.0 is exact: the plain inverse
-    return a11_inv, (scale * (a22 - a21 @ a11_inv @ a12)).inverse() * scale
-
-
-@ti.func
-def solve_factored(a11_inv, s_inv, a12, a21, f, g):
-    """(x, y) of the block system factored by `factor_blocks`: vec6."""
-    y = s_inv @ (g - a21 @ (a11_inv @ f))
-    x = a11_inv @ (f - a12 @ y)
-    return ti.Vector([x[0], x[1], x[2], y[0], y[1], y[2]])
-
-
-@ti.func
-def quat_rate(q, w):
-    """dq/dt of a body->world quaternion for body angular velocity w: vec4."""
-    return 0.5 * frames.quat_multiply(q, ti.Vector([0.0, w[0], w[1], w[2]]))
-
-
-@ti.func
-def normalised(q):
-    return q / q.norm()
 
 
 @ti.func
@@ -137,54 +92,6 @@ def wing_pose(body: ti.template(), pair: ti.template(), coeff: ti.template(), si
     c = ti.Vector([ang[2, 0], ang[2, 1], ang[2, 2]])
     plane = ti.Vector([off[0, 1], off[1, 1], off[2, 1]])
     return frames.wing_frame(a, r, c, pair[sid, p, L.ETA0], side, plane)
-
-
-@ti.func
-def impulse_added_mass(kc, pair: ti.template(), sid, p, vn, hinge, t_ax, s_ax, n_dot, w_w):
-    """Flight dynamics v3's part of a wing's added-mass load that v2 drops: each element's fluid
-    impulse k c^2 dr v_n n turns with the wing, so minus its rate of change adds
-    -k c^2 dr v_n dn/dt to v2's -k c^2 dr (dv_n/dt) n (physics/flow_terms.py). With v_n affine
-    in the element's place (vn: value at the hinge, d/dx, d/dr) its sums over the elements come
-    from the wing's added-mass moments (layout.AM0..). kc = C_am (pi/4) rho; n_dot: dn/dt
-    (body coordinates); w_w: the wing's rate relative to the body. Returns 3x3: row 0 the
-    force, row 1 its moment about O (body coordinates), row 2 [0, 0] its power against the
-    wing's motion relative to the body (W)."""
-    s0, sx, sr = pair[sid, p, L.AM0], pair[sid, p, L.AMX], pair[sid, p, L.AMR]
-    sxx, srr, sxr = pair[sid, p, L.AMXX], pair[sid, p, L.AMRR], pair[sid, p, L.AMXR]
-    s_v = s0 * vn[0] + sx * vn[1] + sr * vn[2]    # sum c^2 dr v_n
-    x_v = sx * vn[0] + sxx * vn[1] + sxr * vn[2]  # sum c^2 dr v_n x
-    r_v = sr * vn[0] + sxr * vn[1] + srr * vn[2]  # sum c^2 dr v_n r
-    lever = x_v * t_ax + r_v * s_ax
-    f = -kc * s_v * n_dot
-    tq = hinge.cross(f) - kc * lever.cross(n_dot)
-    power = kc * n_dot.dot(w_w.cross(lever))
-    return ti.Matrix.rows([f, tq, ti.Vector([power, 0.0, 0.0])])
-
-
-@ti.func
-def body_drag(cds, rho, u_free):
-    """The body's drag (body coordinates, N) in the undisturbed air u_free (its velocity
-    relative to the body): -1/2 rho |u| (C_D S_x u_x, C_D S_y u_y, C_D S_z u_z) with u the
-    body's velocity through the air, acting at the centre of mass (physics/flow_terms.py)."""
-    u = -u_free
-    return -0.5 * rho * u.norm() * (cds * u)
-
-
-@ti.func
-def inflow_rate(f_wings, ind, u_free, w_body, phi, radius, rho, freq, f_base):
-    """d/dt of the induced velocity at the stroke disk (body coordinates, m/s^2): momentum
-    theory with the disk's apparent mass, m_app dw/dt = -F - 2 rho A |u + w| w, the lag never
-    shorter than half a wingbeat at the frequency freq (Hz; at least half the baseline f_base),
-    less the body's rotation (w is a fluid velocity, not fixed to the body); physics/flow_terms.py."""
-    area = ti.min(phi, PI) * radius * radius
-    r_eq = ti.sqrt(area / PI)
-    speed = (u_free + ind).norm()
-    floor = 4.0 * rho * area * speed * MIN_LAG_WINGBEATS / ti.max(freq, 0.5 * f_base)
-    m_app = ti.max((8.0 / 3.0) * rho * r_eq * r_eq * r_eq, floor)
-    rate = ti.Vector([0.0, 0.0, 0.0])
-    if m_app > 0.0:
-        rate = (-f_wings - 2.0 * rho * area * speed * ind) / m_app - w_body.cross(ind)
-    return rate
 
 
 @ti.func
@@ -312,7 +219,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
             for stage in range(2):
                 if stage == 1:
                     vel_s = vel + dt * k1_v
-                    q_s = normalised(q + dt * k1_q)
+                    q_s = frames.normalised(q + dt * k1_q)
                     w_s = w + dt * k1_w
                     ind_s = ind + dt * k1_ind
                 rot = frames.quat_to_matrix(q_s)
@@ -562,7 +469,7 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                     k1 = solve_factored(w_inv11, w_inv_s, w_12, w_21, f_gen, t_gen)
                     k1_v = rot @ ti.Vector([k1[0], k1[1], k1[2]])
                     k1_w = ti.Vector([k1[3], k1[4], k1[5]])
-                    k1_q = quat_rate(q, w)
+                    k1_q = frames.quat_rate(q, w)
                     f_world = rot @ f_aero
                     torque = t_aero
                     mean_f += f_world
@@ -577,12 +484,12 @@ def step_insects_coupled(state: ti.types.ndarray(), wb: ti.types.ndarray(), diag
                                         m1_21 @ z_v + m1_22 @ z_w)
                     k2_v = rot1 @ ti.Vector([k2[0], k2[1], k2[2]])
                     k2_w = ti.Vector([k2[3], k2[4], k2[5]])
-                    k2_q = quat_rate(q_s, w_s) - 2.0 * k1_q
+                    k2_q = frames.quat_rate(q_s, w_s) - 2.0 * k1_q
             if free[i] != 0:
                 vel_new = vel + dt * (1.5 * k1_v + 0.5 * k2_v)
                 w_new = w + dt * (1.5 * k1_w + 0.5 * k2_w)
                 pos += 0.5 * dt * (vel + vel_s)  # Heun: the position sees no W
-                q = normalised(q + dt * (1.5 * k1_q + 0.5 * k2_q))
+                q = frames.normalised(q + dt * (1.5 * k1_q + 0.5 * k2_q))
                 acc = (vel_new - vel) / dt
                 wdot = (w_new - w) / dt
                 vel = vel_new

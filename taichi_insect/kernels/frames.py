@@ -94,3 +94,15 @@ def quat_multiply(a, b):
 def skew(p):
     """[p]x, the 3x3 matrix of p x (.)."""
     return ti.Matrix([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+
+
+@ti.func
+def quat_rate(q, w):
+    """dq/dt of a body->world quaternion for body angular velocity w: vec4."""
+    return 0.5 * quat_multiply(q, ti.Vector([0.0, w[0], w[1], w[2]]))
+
+
+@ti.func
+def normalised(q):
+    """q over its norm (a unit quaternion)."""
+    return q / q.norm()

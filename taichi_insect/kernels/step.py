@@ -31,7 +31,7 @@ def euler_rhs(x, torque, inertia):
     """d/dt of x = (quaternion w,x,y,z; body angular velocity): vec7 (Euler, Eq 10)."""
     q = ti.Vector([x[0], x[1], x[2], x[3]])
     w = ti.Vector([x[4], x[5], x[6]])
-    dq = 0.5 * frames.quat_multiply(q, ti.Vector([0.0, w[0], w[1], w[2]]))
+    dq = frames.quat_rate(q, w)
     iw = inertia * w
     dw = (torque - w.cross(iw)) / inertia
     return ti.Vector([dq[0], dq[1], dq[2], dq[3], dw[0], dw[1], dw[2]])

@@ -128,7 +128,7 @@ class Simulator:
         self.diag = torch.zeros(n, L.N_DIAG, **kw)
         self.time = torch.zeros(n, dtype=torch.float64, device=self.device)
         self.rescued = 0
-        """Insect-intervals rerun with the rescaled Schur inverse (advance; kernels/coupled.py
+        """Insect-intervals rerun with the rescaled Schur inverse (advance; kernels/block_solve.py
         factor_blocks): a float32 body light and small enough that its inertia's determinant
         underflowed."""
         self.air = torch.zeros(n, L.N_AIR, **kw)
@@ -383,7 +383,7 @@ class Simulator:
     def advance(self):
         """Run one control interval of physics for every insect (one kernel launch). With the coupled
         dynamics, an interval in which an insect went non-finite is run again for every insect with
-        the Schur complements rescaled (kernels/coupled.py factor_blocks: in float32 the fruit fly's
+        the Schur complements rescaled (kernels/block_solve.py factor_blocks: in float32 the fruit fly's
         inertia has a determinant near the smallest normal number, and a lighter randomised body
         underflows it), and only the insects that went non-finite take the rerun's result: the
         others' are bit for bit the plain step's. Counted in `rescued`."""
@@ -400,7 +400,7 @@ class Simulator:
             step_insects(*args, self.inflow, self.variant, self.model_id, self.gravity, self.model == "qsm",
                          self.loop_stride, self.terms_mask, False)
             bad = ~self.finite()
-            if bool(bad.any()):  # a Schur complement's determinant underflowed (kernels/coupled.py)
+            if bool(bad.any()):  # a Schur complement's determinant underflowed (kernels/block_solve.py)
                 first = self._written()
                 self._restore(before)
                 step_insects(*args, self.inflow, self.variant, self.model_id, self.gravity,
