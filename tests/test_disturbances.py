@@ -373,3 +373,44 @@ def test_the_airspeed_term_is_the_velocity_through_the_air_in_body_axes(f32):
             assert torch.allclose(state[:, 3:6], expected, atol=1e-5)
             assert (wind is None) == torch.allclose(state[:, :3], state[:, 3:6], atol=1e-5)
             obs, *_ = env.step(trim_actions(env))
+
+
+def test_a_spawn_into_the_wind_faces_the_air_at_its_level_trim_and_rests_over_the_ground(f32):
+    """events.spawn_into_wind: in a uniform 0.5 m/s wind the hoverflies spawn at rest over the
+    ground, their body x axis's horizontal part pointing into the air (the heading -W / |W|), at
+    the level-flight trim of 0.5 m/s (trim_command's pitch and frequency: 0.5 is on the grid); at
+    0.25 m/s (between grid speeds) the pitch lies between the two grid trims'. In still air the
+    option changes nothing, bit for bit."""
+    from taichi_insect.physics.frames import euler_from_quat
+    from taichi_insect.physics.kinematics import FREQ_CMD
+    from taichi_insect.rl.env.trim_commands import in_range_hz, trim_command
+
+    def spawned(wind, into):
+        env = InsectVectorEnv(recover_config(n=4, wind=wind, events={"push_peak_deg": dict(PUSHES),
+                                                                    "spawn_into_wind": into}))
+        env.reset(seed=5)
+        return env
+
+    still = [spawned(None, into) for into in (False, True)]
+    assert torch.equal(still[0].sim.state, still[1].sim.state)
+    assert torch.equal(still[0].sim.wingbeat, still[1].sim.wingbeat)
+    cfg = still[0].config
+    sp = still[0].sim.species[0]
+    for speed, direction in ((0.5, [0.6, 0.8]), (0.25, [-1.0, 0.0])):
+        wind = {"kind": "uniform", "velocity_m_s": [speed * direction[0], speed * direction[1], 0.0]}
+        env, plain = spawned(wind, True), spawned(wind, False)
+        _, pitch, yaw = euler_from_quat(env.sim.quaternion.double().numpy()).T
+        assert np.abs(env.sim.velocity.double().numpy()).max() == 0.0
+        assert np.allclose(np.cos(yaw), -direction[0], atol=1e-6) and np.allclose(np.sin(yaw), -direction[1], atol=1e-6)
+        trims = [trim_command(sp.path, cfg.simulation.model, cfg.simulation.kinematics, cfg.physics, v)
+                 for v in ((0.5,) if speed == 0.5 else (0.2, 0.3))]
+        if speed == 0.5:
+            assert np.allclose(pitch, trims[0].body_pitch_rad, atol=1e-6)
+            f = env.sim.wingbeat[:, :, FREQ_CMD].double().numpy()
+            assert np.allclose(f, in_range_hz(trims[0].frequency_hz, sp), rtol=1e-12)
+        else:
+            lo, hi = sorted(t.body_pitch_rad for t in trims)
+            assert np.all((pitch > lo) & (pitch < hi))
+        _, plain_pitch, plain_yaw = euler_from_quat(plain.sim.quaternion.double().numpy()).T
+        assert np.all(np.abs(plain_yaw) <= 0.25 + 1e-6)  # the spawn's own heading without it
+        assert not np.allclose(plain_pitch, pitch, atol=1e-3)

@@ -106,3 +106,32 @@ def test_a_zero_residual_on_the_hold_flies_as_the_hold_alone_with_the_delay(f32)
     assert torch.equal(plain.sim.position, res.sim.position)
     with pytest.raises(ValueError, match="needs action.term in"):
         make("recover", action={"term": "extended", "residual": "hold"}, **kw)
+
+
+def test_the_wind_schedule_changes_nothing_in_still_air_and_holds_the_point_closer_in_wind(f32):
+    """In still air the hold's wind schedule (HoldGains.wind_*) is off: the same actions, bit for
+    bit, as the hold without a schedule (wind_advance_ratio None). In a steady 0.5 m/s wind, spawned into
+    the wind (events.spawn_into_wind), the scheduled hold (integral action, stiffer tilt loop) stays
+    less than half as far from its point (RMS over 0.15 s) as the same hold with the still-air
+    settings, which drifts downwind."""
+    from taichi_insect.rl.baselines.hold_controller import HoldGains
+
+    def rms_error(wind, gains, steps):
+        env = fly_env(6, "steering", push_start_s=[0.25, 0.26], spawn_into_wind=True)
+        if wind is not None:
+            env = InsectVectorEnv(env.config.replace(simulation={**HALF_BEAT, "wind": wind}))
+        hold = HoldController(env, gains)
+        env.reset(seed=3)
+        actions, sq = [], torch.zeros(env.num_envs, dtype=torch.float64)
+        for _ in range(steps):
+            actions.append(hold.act())
+            env.step(actions[-1])
+            sq += ((env.sim.position.double() - env.target_m().double()) ** 2).sum(-1)
+        return torch.stack(actions), (sq / steps).sqrt()
+
+    still = [rms_error(None, g, 20)[0] for g in (HoldGains(), HoldGains(wind_advance_ratio=None))]
+    assert torch.equal(still[0], still[1])
+    wind = {"kind": "uniform", "velocity_m_s": [0.0, -0.5, 0.0]}
+    _, scheduled = rms_error(wind, HoldGains(), 65)
+    _, unscheduled = rms_error(wind, HoldGains(wind_advance_ratio=None), 65)
+    assert scheduled.mean() < 0.5 * unscheduled.mean()

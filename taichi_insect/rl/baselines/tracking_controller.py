@@ -163,13 +163,17 @@ class TrackingController:
         torque, about t1 and t2)."""
         return self._tilt_torque(e_b, w_b, moving_b)
 
-    def _tilt_torque(self, e_b: torch.Tensor, w_b: torch.Tensor, moving_b: torch.Tensor) -> torch.Tensor:
+    def _tilt_torque(self, e_b: torch.Tensor, w_b: torch.Tensor, moving_b: torch.Tensor,
+                     k_a: torch.Tensor | None = None, c_a: torch.Tensor | None = None) -> torch.Tensor:
         """(N, 2) N m: the torque wanted about the tilt axes t1, t2 for the attitude error e_b
         (N, 3) rad and body rates w_b (N, 3) rad/s (body frame), less the moment of the body's
-        motion moving_b (N, 3) N m (body frame)."""
+        motion moving_b (N, 3) N m (body frame); k_a, c_a (N, 2, 2): the tilt loop's stiffness and
+        damping (None: this controller's own)."""
+        k_a = self.k_a if k_a is None else k_a
+        c_a = self.c_a if c_a is None else c_a
         ft = self.frame.transpose(-1, -2)[:, :2]  # (N, 2, 3): body -> (t1, t2) components
         e_t, w_t, m_t = (torch.einsum("nij,nj->ni", ft, x) for x in (e_b, w_b, moving_b))
-        return torch.einsum("nij,nj->ni", self.k_a, e_t) - torch.einsum("nij,nj->ni", self.c_a, w_t) - m_t
+        return torch.einsum("nij,nj->ni", k_a, e_t) - torch.einsum("nij,nj->ni", c_a, w_t) - m_t
 
     def _motion(self, dt: torch.Tensor):
         """(R (N, 3, 3) body->world, position (N, 3) m, velocity (N, 3) m/s world, body rates (N, 3)
@@ -184,6 +188,15 @@ class TrackingController:
         w = torch.where(follows, attitude.attitude_error(last["rotation"], r) / dt[:, None], w)
         last["step"], last["rotation"], last["position"] = step.clone(), r, p
         return r, p, v, w
+
+    def _position_integral_gain(self) -> torch.Tensor:
+        """(N,) N/(m s): the position loop's integral gain now (here the constant k_i)."""
+        return self.k_i
+
+    def _max_tilt_rad(self) -> float | torch.Tensor:
+        """The largest tilt the position loop may ask for now: rad, a float or (N,) (here the
+        gains' max_tilt_deg)."""
+        return math.radians(self.gains.max_tilt_deg)
 
     def _acceleration_ahead(self) -> torch.Tensor | None:
         """(N, 3) m/s^2 world: acceleration_feedforward x the reference's acceleration over the
@@ -206,11 +219,12 @@ class TrackingController:
         """(N, 3) N world: m (g z + a), a the position loop's acceleration (with the reference's
         acceleration a_ff (N, 3) m/s^2 ahead, if given) within its limits."""
         g, grav = self.gains, self.env.sim.gravity
-        a = (self.k_p[:, None] * e_p + self.k_i[:, None] * self.integral + self.c_p[:, None] * e_v) \
+        k_i, tilt = self._position_integral_gain(), self._max_tilt_rad()
+        a = (self.k_p[:, None] * e_p + k_i[:, None] * self.integral + self.c_p[:, None] * e_v) \
             / self.mass[:, None]
         if a_ff is not None:
             a = a + a_ff
-        top = grav * math.tan(math.radians(g.max_tilt_deg))
+        top = grav * (math.tan(tilt) if isinstance(tilt, float) else torch.tan(tilt)[:, None])
         a_h = a[:, :2] * (top / a[:, :2].norm(dim=-1, keepdim=True).clamp(min=top))
         a_z = a[:, 2].clamp(-g.max_sink_g * grav, g.max_climb_g * grav)
         return self.mass[:, None] * torch.cat([a_h, (a_z + grav)[:, None]], -1)

@@ -234,6 +234,11 @@ class EventConfig(Section):
     speed (trim.solve; physics v2), an airspeed: in wind the insect moves with the air at the spawn
     plus this speed (world.carry_in_flight_spawns). For insects that cannot hover (the Morpho trims
     in range only from about 0.7 m/s on physics v2). Our option, not the paper's."""
+    spawn_into_wind: bool = False
+    """Insects spawned at rest start holding their station in the wind: facing the horizontal air
+    at the spawn, at the body pitch and frequency of level flight at that airspeed, at rest over
+    the ground (world.face_the_wind; in still air, or air below 0.05 m/s, the spawn is as without
+    it). Our option, for tasks that hold a point in wind (`recover`)."""
     push_peak_deg: dict = field(default_factory=dict)
     """The `push` event (pushes.py): the axes pushed (roll, pitch, yaw) and each one's largest peak
     (deg, in (0, 170]), the attitude error a pulse of one wingbeat would reach with the wingbeat

@@ -68,3 +68,21 @@ def in_range_hz(frequency_hz: float, species) -> float:
     """A frequency (Hz) clamped to the species' allowed range."""
     lo, hi = species.frequency_range_hz
     return min(max(frequency_hz, lo), hi)
+
+
+LEVEL_TRIM_GRID_M_S = 0.1
+"""Spacing (m/s) of the level-flight trims `level_trim` interpolates between (each solved once)."""
+
+
+def level_trim(species, model: str, kinematics: str, physics: str, speed_m_s: float) -> tuple[float, float]:
+    """(wingbeat frequency Hz within the species' range, body pitch rad nose up) of steady level
+    flight at the airspeed speed_m_s (m/s, >= 0): linear between the trim_commands at the two
+    multiples of LEVEL_TRIM_GRID_M_S around it (cached, so a batch of spawns in varied air solves
+    a few trims, not one each); the species' flight pitch where a trim solved none."""
+    low = math.floor(speed_m_s / LEVEL_TRIM_GRID_M_S)
+    share = speed_m_s / LEVEL_TRIM_GRID_M_S - low
+    ends = [trim_command(species.path, model, kinematics, physics, round(k * LEVEL_TRIM_GRID_M_S, 9))
+            for k in (low, low + 1)]
+    pitch = [species.body_pitch_rad if t.body_pitch_rad is None else t.body_pitch_rad for t in ends]
+    frequency = (1 - share) * ends[0].frequency_hz + share * ends[1].frequency_hz
+    return in_range_hz(frequency, species), (1 - share) * pitch[0] + share * pitch[1]

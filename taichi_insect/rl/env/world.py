@@ -13,8 +13,11 @@ air (their trim speed is an airspeed). Still air costs nothing: the air is left 
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
+from taichi_insect.physics.kinematics import PHASE
+from taichi_insect.rl.env.trim_commands import level_trim
 from taichi_insect.wind import build_wind
 
 
@@ -59,6 +62,7 @@ def redraw(env, d):
     rows = torch.cat([sample.velocity, sample.gradient.reshape(-1, 9), sample.rate], 1)
     env.sim.air[d.idx] = rows.to(env.sim.air)[d.idx.to(env.sim.air.device)]
     carry_in_flight_spawns(env, d, sample.velocity)
+    face_the_wind(env, d, sample.velocity)
     env.sim.settle_wake(d.idx)
 
 
@@ -73,6 +77,40 @@ def carry_in_flight_spawns(env, d, air_velocity):
     rows = d.idx[flying.to(d.idx.device)]
     velocity = env.sim.velocity
     velocity[rows] = velocity[rows] + air_velocity.to(velocity)[rows.to(air_velocity.device)]
+
+
+FACE_WIND_MIN_M_S = 0.05
+"""Below this horizontal air speed (m/s) at the spawn, `face_the_wind` leaves the spawn as it is."""
+
+
+def face_the_wind(env, d, air_velocity):
+    """events.spawn_into_wind: insects spawned at rest over the ground (no spawn speed, no task
+    spawn motion) start as a fly already holding its station in the wind: facing the horizontal
+    air at the spawn (air_velocity (N, 3) world m/s), at the body pitch and wingbeat frequency of
+    level flight at that airspeed (trim_commands.level_trim), still at rest over the ground, at
+    the spawn's point and wingbeat phase. Where that air is slower than FACE_WIND_MIN_M_S they
+    keep the spawn's heading and hover trim. An insect that faces the wind flies forward through
+    it, the way flies hold their place in a wind (upwind orientation, anemotaxis: Budick &
+    Dickinson 2006, J Exp Biol 209:3001), not sideways or backwards at the heading it was given."""
+    if not env.config.events.spawn_into_wind:
+        return
+    at_rest = torch.as_tensor(env.spawn.speed[d.sel] == 0)
+    if env.task.spawn_motion(d.target, d.yaw) is not None or not at_rest.any():
+        return
+    air = air_velocity.double().cpu()[d.idx.cpu()]
+    rows = at_rest & (air[:, :2].norm(dim=-1) >= FACE_WIND_MIN_M_S)
+    if not rows.any():
+        return
+    sim, cfg = env.sim, env.config
+    idx, air = d.idx[rows.to(d.idx.device)], air[rows]
+    trims = [level_trim(sim.species[int(sim.species_id[i])], cfg.simulation.model, cfg.simulation.kinematics,
+                        cfg.physics, float(speed)) for i, speed in zip(idx.tolist(), air[:, :2].norm(dim=-1))]
+    mask = torch.zeros(env.num_envs, dtype=torch.bool, device=sim.device)
+    mask[idx.to(sim.device)] = True
+    sim.reset(mask=mask, position=sim.position.double()[idx.to(sim.device)].cpu().numpy(),
+              pitch=np.array([p for _, p in trims]), yaw=torch.atan2(-air[:, 1], -air[:, 0]).numpy(),
+              phase=sim.wingbeat[idx.to(sim.device), 0, PHASE].cpu().numpy(), velocity=np.zeros((len(idx), 3)),
+              frequency=np.repeat(np.array([f for f, _ in trims])[:, None], 2, 1))
 
 
 def state_dict(env) -> dict:
