@@ -401,7 +401,8 @@ def test_a_spawn_into_the_wind_faces_the_air_at_its_level_trim_and_rests_over_th
         env, plain = spawned(wind, True), spawned(wind, False)
         _, pitch, yaw = euler_from_quat(env.sim.quaternion.double().numpy()).T
         assert np.abs(env.sim.velocity.double().numpy()).max() == 0.0
-        assert np.allclose(np.cos(yaw), -direction[0], atol=1e-6) and np.allclose(np.sin(yaw), -direction[1], atol=1e-6)
+        assert np.allclose(np.cos(yaw), -direction[0], atol=1e-6)
+        assert np.allclose(np.sin(yaw), -direction[1], atol=1e-6)
         trims = [trim_command(sp.path, cfg.simulation.model, cfg.simulation.kinematics, cfg.physics, v)
                  for v in ((0.5,) if speed == 0.5 else (0.2, 0.3))]
         if speed == 0.5:

@@ -148,7 +148,8 @@ class HoldController(TrackingController):
         self.air[mask] = self.env.sim.wind.double().to(self.device)[mask]
 
     def state_dict(self) -> dict:
-        return {**super().state_dict(), "air": self.air.clone(), "attitude_integral": self.attitude_integral.clone()}
+        return {**super().state_dict(), "air": self.air.clone(),
+                "attitude_integral": self.attitude_integral.clone()}
 
     def load_state_dict(self, state: dict):
         super().load_state_dict(state)

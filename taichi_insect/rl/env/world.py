@@ -107,9 +107,10 @@ def face_the_wind(env, d, air_velocity):
                         cfg.physics, float(speed)) for i, speed in zip(idx.tolist(), air[:, :2].norm(dim=-1))]
     mask = torch.zeros(env.num_envs, dtype=torch.bool, device=sim.device)
     mask[idx.to(sim.device)] = True
-    sim.reset(mask=mask, position=sim.position.double()[idx.to(sim.device)].cpu().numpy(),
+    rows_sim = idx.to(sim.device)
+    sim.reset(mask=mask, position=sim.position.double()[rows_sim].cpu().numpy(),
               pitch=np.array([p for _, p in trims]), yaw=torch.atan2(-air[:, 1], -air[:, 0]).numpy(),
-              phase=sim.wingbeat[idx.to(sim.device), 0, PHASE].cpu().numpy(), velocity=np.zeros((len(idx), 3)),
+              phase=sim.wingbeat[rows_sim, 0, PHASE].cpu().numpy(), velocity=np.zeros((len(idx), 3)),
               frequency=np.repeat(np.array([f for f, _ in trims])[:, None], 2, 1))
 
 
