@@ -421,3 +421,30 @@ def test_build_wind_refuses_bad_configs(config, words):
         build_wind(config, 2)
     for word in words:
         assert word in str(caught.value)
+
+
+def test_a_turbulence_strength_range_scales_each_episodes_whole_field_by_its_own_draw():
+    """strength_range [lo, hi]: each insect-episode's mean velocity and mode amplitudes are the
+    default field's times one factor s in [lo, hi] (the same direction and modes: other streams),
+    s differs between insects and is redrawn per episode; [1, 1] is the field as configured, and a
+    range outside [0, 1] or reversed is refused naming the key."""
+    n = 64
+    plain = build_wind({"kind": "turbulence"}, n)
+    scaled = build_wind({"kind": "turbulence", "strength_range": [0.2, 0.9]}, n)
+    for field in (plain, scaled):
+        field.redraw(*keys(n))
+    s = scaled.mean_velocity.norm(dim=-1) / plain.mean_velocity.norm(dim=-1)
+    assert bool(((s >= 0.2) & (s <= 0.9)).all()) and float(s.std()) > 0.1
+    torch.testing.assert_close(scaled.wavevector, plain.wavevector, rtol=0, atol=0)
+    for name in ("cos_amplitude", "sin_amplitude"):
+        torch.testing.assert_close(getattr(scaled, name), getattr(plain, name) * s[:, None, None])
+    before = s.clone()
+    scaled.redraw(*keys(n, episode=4))
+    plain.redraw(*keys(n, episode=4))
+    assert not torch.allclose(scaled.mean_velocity.norm(dim=-1) / plain.mean_velocity.norm(dim=-1), before)
+    same = build_wind({"kind": "turbulence", "strength_range": [1.0, 1.0]}, n)
+    same.redraw(*keys(n, episode=4))
+    assert torch.equal(same.cos_amplitude, plain.cos_amplitude)
+    for bad in ([0.5, 0.2], [0.0, 1.5], [-0.1, 0.5]):
+        with pytest.raises(ValueError, match="strength_range"):
+            build_wind({"kind": "turbulence", "strength_range": bad}, n)

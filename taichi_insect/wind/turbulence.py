@@ -44,7 +44,7 @@ from taichi_insect.wind.fourier_modes import modes_velocity_and_gradient
 from taichi_insect.wind.uniform import MAX_SPEED_M_S
 
 KEYS = {"length_scale_m", "intensity", "mean_speed_m_s", "mean_direction", "modes", "min_wavelength_m",
-        "air_fit"}
+        "air_fit", "strength_range"}
 DEFAULTS = {
     "length_scale_m": 0.1,  # the issue's default (an insect-scale estimate, see the module docstring)
     "intensity": 0.3,  # sigma / mean speed, the issue's default
@@ -53,11 +53,14 @@ DEFAULTS = {
     "modes": 64,
     "min_wavelength_m": 0.02,  # a choice: of the order of an insect's wing span
     "air_fit": "centre",
+    "strength_range": (1.0, 1.0),
 }
 AIR_FITS = ("centre", "wing")
 """What `sample` hands the first-order air model: "centre", the field's value and gradient at the
 insect's centre; "wing", their least-squares linear fit over a ball of the insect's wing length
 (ball_average.py; the env sets each insect's radius, `set_fit_radius`)."""
+STRENGTH_STREAM = 5
+"""The field stream of the per-episode strength draw (streams 0-4 draw the direction and the modes)."""
 MAX_MODES = 4096
 
 
@@ -70,11 +73,14 @@ class Turbulence(WindField):
 
     def __init__(self, num_insects: int, length_scale_m: float, intensity: float, mean_speed_m_s: float,
                  mean_direction=None, modes: int = 64, min_wavelength_m: float = 0.02, stream: int = 0,
-                 air_fit: str = "centre"):
+                 air_fit: str = "centre", strength_range=(1.0, 1.0)):
         """mean_direction: None for a direction per insect uniform in the horizontal plane, else a
-        (3,) unit vector, world. air_fit: one of AIR_FITS."""
+        (3,) unit vector, world. air_fit: one of AIR_FITS. strength_range (lo, hi): per episode the
+        whole field, its mean and its fluctuations, times a factor uniform in [lo, hi] (domain
+        randomisation of the wind's strength, the intensity kept; (1, 1): the field as configured)."""
         super().__init__(num_insects, stream)
         self.air_fit = air_fit
+        self.strength_range = tuple(float(x) for x in strength_range)
         self.fit_radius_m = torch.zeros(num_insects, dtype=F64)
         """(N,) m: each insect's least-squares ball (0: the value and gradient at the centre)."""
         self.length_scale_m = length_scale_m
@@ -100,10 +106,16 @@ class Turbulence(WindField):
         scale = self.sigma_m_s * math.sqrt(3.0 / (2.0 * m))
         zeta = normals(seed, episode, streams[3], 3 * m).reshape(count, m, 3)
         eta = normals(seed, episode, streams[4], 3 * m).reshape(count, m, 3)
-        return {"mean_velocity": self.mean_speed_m_s * direction.clone(),
-                "wavevector": magnitude[..., None] * unit,
-                "cos_amplitude": scale * torch.linalg.cross(zeta, unit),
-                "sin_amplitude": scale * torch.linalg.cross(eta, unit)}
+        out = {"mean_velocity": self.mean_speed_m_s * direction.clone(),
+               "wavevector": magnitude[..., None] * unit,
+               "cos_amplitude": scale * torch.linalg.cross(zeta, unit),
+               "sin_amplitude": scale * torch.linalg.cross(eta, unit)}
+        lo, hi = self.strength_range
+        if (lo, hi) != (1.0, 1.0):
+            strength = lo + (hi - lo) * uniforms(seed, episode, streams[STRENGTH_STREAM], 1)
+            for name in ("mean_velocity", "cos_amplitude", "sin_amplitude"):
+                out[name] = out[name] * strength.reshape(-1, *([1] * (out[name].ndim - 1)))
+        return out
 
     def fluctuation_points(self, position: torch.Tensor, time_s: torch.Tensor) -> torch.Tensor:
         """(N, P, 3) m: points x - U t of the frozen pattern for positions (N, P, 3) m, times (N,) s."""
@@ -155,5 +167,9 @@ def from_config(config: dict, num_insects: int, stream: int = 0) -> Turbulence:
         unit = cv.vector(config, "mean_direction", None, 3, 1e6, kind, nonzero=True)
         unit = unit / float((unit ** 2).sum() ** 0.5)
     air_fit = cv.choice(config, "air_fit", DEFAULTS["air_fit"], AIR_FITS, kind)
+    strength = cv.vector(config, "strength_range", DEFAULTS["strength_range"], 2, 1.0, kind)
+    if not 0.0 <= strength[0] <= strength[1]:
+        raise ValueError(f"wind field {kind!r}: strength_range must be [lo, hi] with 0 <= lo <= hi <= 1; "
+                         f"got {config.get('strength_range')!r}")
     return Turbulence(num_insects, length, intensity, speed, unit, modes, cutoff, stream=stream,
-                      air_fit=air_fit)
+                      air_fit=air_fit, strength_range=strength)

@@ -35,8 +35,8 @@ attitude_integral_limit_rad) and on the position error, stiffer tilt loops and a
 still air the share is 0 and every setting is the still-air one, bit for bit; the hoverfly, whose
 wings are 2.6 times faster, stays below the schedule's start in the default 0.5 m/s turbulence (it
 flew worse with it: fewer pushes recovered, measured). Turning the held heading into the air was
-tried too and dropped (it chases the gusts' direction: the hoverfly recovered 6 % of its pushes
-in turbulence against 48 % without it). docs/disturbances.md, "The hold in wind", has the figures.
+tried too and dropped (it chases the gusts' direction: the hoverfly succeeded in 6 % of its
+episodes in turbulence against 48 % without it). docs/disturbances.md, "The hold in wind", has the figures.
 """
 
 from __future__ import annotations
