@@ -105,9 +105,9 @@ def face_the_wind(env, d, air_velocity):
     idx, air = d.idx[rows.to(d.idx.device)], air[rows]
     trims = [level_trim(sim.species[int(sim.species_id[i])], cfg.simulation.model, cfg.simulation.kinematics,
                         cfg.physics, float(speed)) for i, speed in zip(idx.tolist(), air[:, :2].norm(dim=-1))]
-    mask = torch.zeros(env.num_envs, dtype=torch.bool, device=sim.device)
-    mask[idx.to(sim.device)] = True
     rows_sim = idx.to(sim.device)
+    mask = torch.zeros(env.num_envs, dtype=torch.bool, device=sim.device)
+    mask[rows_sim] = True
     sim.reset(mask=mask, position=sim.position.double()[rows_sim].cpu().numpy(),
               pitch=np.array([p for _, p in trims]), yaw=torch.atan2(-air[:, 1], -air[:, 0]).numpy(),
               phase=sim.wingbeat[rows_sim, 0, PHASE].cpu().numpy(), velocity=np.zeros((len(idx), 3)),
