@@ -114,7 +114,7 @@ class HoldController(TrackingController):
         attitude integral (N, 3) rad s (body frame)."""
         super()._build_gains()
         g = self.gains
-        self.k_a, self.c_a = self._tilt_gains(g.attitude_hz, g.roll_hz)
+        self.k_a, self.c_a = self._tilt_gains(g.attitude_hz, g.roll_hz)  # the base's, with roll_hz
         self.k_a_wind, self.c_a_wind = self._tilt_gains(g.wind_attitude_hz, g.wind_roll_hz)
         k, c = g.second_order(g.heading_hz, g.heading_damping)
         inertia_3 = self.inertia_thrust_frame[:, 2, 2]
@@ -128,18 +128,6 @@ class HoldController(TrackingController):
         n, f64 = self.env.num_envs, dict(dtype=torch.float64, device=self.device)
         self.air, self.share = torch.zeros(n, 3, **f64), torch.zeros(n, **f64)
         self.attitude_integral = torch.zeros(n, 3, **f64)
-
-    def _tilt_gains(self, attitude_hz: float, roll_hz: float):
-        """(stiffness, damping) (N, 2, 2) of the tilt loop at attitude_hz about t2 and roll_hz about
-        t1 (0: attitude_hz)."""
-        g = self.gains
-        k, c = g.second_order(attitude_hz, g.attitude_damping)
-        k_a, c_a = self.inertia_tilt * k, self.inertia_tilt * c
-        if roll_hz:
-            k, c = g.second_order(roll_hz, g.attitude_damping)
-            i_1 = self.inertia_tilt[:, 0, 0]
-            k_a[:, 0, 0], c_a[:, 0, 0] = i_1 * k, i_1 * c
-        return k_a, c_a
 
     def reset(self, mask: torch.Tensor | None = None):
         super().reset(mask)
@@ -156,24 +144,16 @@ class HoldController(TrackingController):
         self.air.copy_(state["air"])
         self.attitude_integral.copy_(state["attitude_integral"])
 
-    @torch.no_grad()
-    def act(self, obs=None, stochastic: bool = False,
-            generator: torch.Generator | None = None) -> torch.Tensor:
-        """As TrackingController.act, after sensing the air: the low-pass of the air velocity at
-        the insect (restarted at a reset) and the wind schedule's share."""
-        env, g = self.env, self.gains
-        new = env.episode.to(self.device) != self._episode
-        if bool(new.any()):
-            self.reset(new)
-        air = env.sim.wind.double().to(self.device)
-        dt = env.period.double().to(self.device)[:, None]
+    def _sense(self, dt: torch.Tensor):
+        """The air at each insect, low-passed (restarted at a reset), and the wind schedule's share."""
+        g, dt = self.gains, dt[:, None]
+        air = self.env.sim.wind.double().to(self.device)
         self.air += (air - self.air) * dt / (g.air_filter_s + dt)
         if g.wind_advance_ratio is not None:
             j_on, j_full = g.wind_advance_ratio
             advance = self.air[:, :2].norm(dim=-1) / self.tip_speed
             self.share = ((advance - j_on) / (j_full - j_on)).clamp(0.0, 1.0)
         self._dt = dt
-        return super().act(obs, stochastic, generator)
 
     def _position_integral_gain(self) -> torch.Tensor:
         return self.k_i + self.share * (self.k_i_wind - self.k_i)

@@ -108,8 +108,19 @@ class TrackingController:
         k, c = g.second_order(g.position_hz, g.position_damping)
         self.k_p, self.c_p = k * self.mass, c * self.mass
         self.k_i = self.k_p * 2 * math.pi * g.position_integral_hz
-        k, c = g.second_order(g.attitude_hz, g.attitude_damping)
-        self.k_a, self.c_a = self.inertia_tilt * k, self.inertia_tilt * c
+        self.k_a, self.c_a = self._tilt_gains(g.attitude_hz)
+
+    def _tilt_gains(self, attitude_hz: float, roll_hz: float = 0.0):
+        """(stiffness N m/rad, damping N m s/rad) (N, 2, 2) of the tilt loop at attitude_hz about
+        the tilt axes, about t1 at roll_hz instead where it is not 0."""
+        g = self.gains
+        k, c = g.second_order(attitude_hz, g.attitude_damping)
+        k_a, c_a = self.inertia_tilt * k, self.inertia_tilt * c
+        if roll_hz:
+            k, c = g.second_order(roll_hz, g.attitude_damping)
+            i_1 = self.inertia_tilt[:, 0, 0]
+            k_a[:, 0, 0], c_a[:, 0, 0] = i_1 * k, i_1 * c
+        return k_a, c_a
 
     def reset(self, mask: torch.Tensor | None = None):
         """Restart the per-episode state of the insects where mask (N,) bool (all if None)."""
@@ -140,6 +151,7 @@ class TrackingController:
         if bool(new.any()):
             self.reset(new)
         dt = env.period.double().to(self.device)
+        self._sense(dt)
         r, p, v, w = self._motion(dt)
         e_p = env.target_m().to(self.device) - p
         self.integral += e_p * dt[:, None]
@@ -153,6 +165,10 @@ class TrackingController:
         torque = self._torque(attitude.attitude_error(r, r_des), w, moving[:, 3:])
         wrench = torch.cat([thrust[:, None], torque], -1) - self.wrench0
         return (self.trim + torch.einsum("nij,nj->ni", self.inverse, wrench)).clamp(-1.0, 1.0)
+
+    def _sense(self, dt: torch.Tensor):
+        """What a subclass reads of the env before each decision (dt (N,) s: the control period);
+        here nothing."""
 
     def _heading_wanted(self, r: torch.Tensor) -> torch.Tensor:
         """(N,) rad: the heading of the desired attitude; the current one (the heading is free)."""
